@@ -12,7 +12,9 @@ Runs, side by side and interleaved (so machine-speed drift hits all alike):
 3. the testbed: ``scenarios/jsbsim/global5000_roll_step.toml`` through the one
    simulation loop (two SISO MFSMC laws, command filters, actuators, safety
    checks, full logging), timed from ``simulate`` (the trim of the fresh
-   instance made by ``reset`` is inside, as in every run, and in 1 and 2);
+   instance made by ``reset`` is inside, as in every run, and in 1 and 2; so
+   is the teardown of one instance: ``reset`` frees the previous run's, 1 and
+   2 free their own before the clock stops);
 
 and prints the CPU time of each (``time.process_time``), the ratios of 3 to 1
 and to 2, and the real-time factors.  Target (issue 4): the testbed costs at
@@ -45,6 +47,7 @@ def bare(ac, dt, n, out_dir):
     run = fdm.run
     for _ in range(n):
         run()
+    del run, fdm   # the teardown, as the testbed's reset pays for the previous run's instance
     return t1 - t0, time.process_time() - t1
 
 
@@ -63,6 +66,7 @@ def replay(ac, dt, commands, out_dir):
         pa(ta + sa * a)
         pr(tr + sr * r)
         run()
+    del puts, pa, pr, run, node, pm, fdm   # the teardown (see bare)
     return time.process_time() - t0
 
 

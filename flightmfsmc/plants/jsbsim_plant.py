@@ -623,22 +623,25 @@ class JSBSimPlant:
         self._h_node = pm.get_node(lim["altitude_property"])
         self._n_node = pm.get_node(lim["load_factor_property"])
         self._phi_node = pm.get_node(lim["bank_property"])
-        self._unit_one = all(s == 1.0 for s in self._out_scale)
-        # bound methods, looked up once: step() runs at every plant step
+        # looked up once: step() runs at every plant step.  The outputs and the three limit
+        # properties are read in one C-level map of the unbound getter over their nodes (measured
+        # 0.4 us for 11 nodes against 1.1 us for a list comprehension of bound methods); only the
+        # outputs with a scale other than 1 are multiplied afterwards.
         self._setters = tuple(zip([n.set_double_value for n in self._in_nodes], self._in_trim, self._in_sign,
                                   self._in_lo, self._in_hi, self.input_names))
-        self._getters = tuple(n.get_double_value for n in self._out_nodes)
-        self._limit_getters = (self._h_node.get_double_value, self._n_node.get_double_value,
-                               self._phi_node.get_double_value)
+        self._get = type(self._h_node).get_double_value
+        self._read_nodes = tuple(self._out_nodes) + (self._h_node, self._n_node, self._phi_node)
+        self._scaled = tuple((i, s) for i, s in enumerate(self._out_scale) if s != 1.0)
         self._run = fdm.run
         self.k = 0
         self.t = 0.0
         return self._read()
 
     def _read(self):
-        if self._unit_one:
-            return [g() for g in self._getters]
-        return [g() * s for g, s in zip(self._getters, self._out_scale)]
+        y = list(map(self._get, self._out_nodes))
+        for i, s in self._scaled:
+            y[i] *= s
+        return y
 
     def step(self, d):
         """Hold the input increments ``d`` over one step; return the outputs at its end.
@@ -662,9 +665,12 @@ class JSBSimPlant:
                 raise PlantLimit(f"{self.name}: JSBSim stopped running (run() returned False)", self.t)
         self.k += 1
         self.t = t = self.k * self.dt
-        y = [g() for g in self._getters] if self._unit_one else self._read()
-        gh, gn, gp = self._limit_getters
-        h, n, phi = gh(), gn(), gp()
+        y = list(map(self._get, self._read_nodes))
+        phi = y.pop()
+        n = y.pop()
+        h = y.pop()
+        for i, s in self._scaled:
+            y[i] *= s
         if not (math.isfinite(sum(y)) and h >= self._floor and self._nmin <= n <= self._nmax
                 and abs(phi) <= self._bank):
             self._limit(y, h, n, phi, t)
