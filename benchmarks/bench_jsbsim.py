@@ -9,17 +9,21 @@ Runs, side by side and interleaved (so machine-speed drift hits all alike):
    command history the testbed applied (replayed from its log), so JSBSim
    flies the same manoeuvre with the least Python around it (measured: its
    ``run()`` costs the same as hands off, about 8 us at 200 Hz);
-3. the testbed: ``scenarios/jsbsim/global5000_roll_step.toml`` through the one
+3. the testbed's plant layer alone: :class:`JSBSimPlant` ``reset`` and
+   ``step(d)`` with the same positions (sign flips, clamps, cached-node reads,
+   safety checks), no controller and no log;
+4. the testbed: ``scenarios/jsbsim/global5000_roll_step.toml`` through the one
    simulation loop (two SISO MFSMC laws, command filters, actuators, safety
    checks, full logging), timed from ``simulate`` (the trim of the fresh
-   instance made by ``reset`` is inside, as in every run, and in 1 and 2; so
+   instance made by ``reset`` is inside, as in every run, and in 1 to 3; so
    is the teardown of one instance: ``reset`` frees the previous run's, 1 and
    2 free their own before the clock stops);
 
-and prints the CPU time of each (``time.process_time``), the ratios of 3 to 1
-and to 2, and the real-time factors.  Target (issue 4): the testbed costs at
-most 1.5x bare JSBSim; the like-for-like ratio is 3 / 2 (the testbed's own
-cost), 3 / 1 is printed beside it.
+and prints the CPU time of each (``time.process_time``), the ratios of 4 to 1
+and to 2, the split of the extra time into the plant layer (3 - 2) and the
+rest (4 - 3), and the real-time factors.  Target (issue 4): the testbed costs
+at most 1.5x bare JSBSim; the like-for-like ratio is 4 / 2 (the testbed's own
+cost), 4 / 1 is printed beside it.
 
 Usage: ``python benchmarks/bench_jsbsim.py [--repeats N]``
 """
@@ -70,6 +74,16 @@ def replay(ac, dt, commands, out_dir):
     return time.process_time() - t0
 
 
+def plant_only(plant, commands):
+    """The testbed's plant layer alone: ``reset`` then ``step(d)`` with the replayed positions; CPU seconds."""
+    t0 = time.process_time()
+    plant.reset()
+    step = plant.step
+    for d in commands:
+        step(list(d))
+    return time.process_time() - t0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -97,23 +111,28 @@ def main(argv=None):
     names = list(ac["inputs"])
     # the positions applied over steps 0..n-1 are logged in rows 1..n
     commands = list(zip(log[names[0]].to_numpy()[1:].tolist(), log[names[1]].to_numpy()[1:].tolist()))
-    t_bare, t_trim, t_bed, t_rep = [], [], [], []
+    t_bare, t_trim, t_bed, t_rep, t_plant = [], [], [], [], []
     for _ in range(args.repeats):
         tr, st = bare(ac, dt, n, tmp)
         t_trim.append(tr)
         t_bare.append(tr + st)
         t_rep.append(replay(ac, dt, commands, tmp))
+        t_plant.append(plant_only(setup.plant, commands))
         t_bed.append(testbed())
     mb, mt, mtr = statistics.median(t_bare), statistics.median(t_bed), statistics.median(t_trim)
-    mr = statistics.median(t_rep)
+    mr, mp = statistics.median(t_rep), statistics.median(t_plant)
     print(f"scenario: {SCENARIO.relative_to(ROOT)} ({t_final:g} s at {1 / dt:g} Hz, {n} steps), "
           f"{args.repeats} interleaved repeats, CPU time")
     print(f"  bare JSBSim (trim + run()):  median {1e3 * mb:7.1f} ms  ({1e6 * (mb - mtr) / n:5.1f} us/step after a "
           f"{1e3 * mtr:.1f} ms trim) -> {t_final / mb:6.1f}x real time")
     print(f"  bare JSBSim, same manoeuvre: median {1e3 * mr:7.1f} ms  ({1e6 * (mr - mtr) / n:5.1f} us/step)"
           f"            -> {t_final / mr:6.1f}x real time")
+    print(f"  testbed plant layer alone:   median {1e3 * mp:7.1f} ms  ({1e6 * (mp - mtr) / n:5.1f} us/step)"
+          f"            -> {t_final / mp:6.1f}x real time  (reset + step(d), same manoeuvre, no controller/log)")
     print(f"  testbed closed loop:         median {1e3 * mt:7.1f} ms  ({1e6 * (mt - mtr) / n:5.1f} us/step)"
           f"            -> {t_final / mt:6.1f}x real time")
+    print(f"  where the testbed's extra time goes: plant layer {1e3 * (mp - mr):.1f} ms, controller + filters + "
+          f"actuators + checks + log {1e3 * (mt - mp):.1f} ms (of {1e3 * (mt - mr):.1f} ms over bare)")
     ratio = mt / mr
     print(f"  ratio testbed / bare same manoeuvre: {ratio:.2f} (best {min(t_bed) / min(t_rep):.2f})")
     print(f"  ratio testbed / bare hands off:      {mt / mb:.2f} (best {min(t_bed) / min(t_bare):.2f})")

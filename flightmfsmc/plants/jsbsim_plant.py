@@ -94,6 +94,19 @@ def _trim_schema():
     }
 
 
+# [[jsbsim.patch]]: edits of the model's XML, as data.  Two kinds suffice: 'remove' (the <input>/<output>
+# directives that open sockets or write files; a component) and 'insert' (a switch: a <property> declaring it
+# and a <gain> naming it in the component to switch off).  A path is a subset of ElementTree's: tags (and
+# [@attr='value'] predicates, values without '/', quotes or brackets) from the root <fdm_config>.
+PATCH_OPS = ("remove", "insert")
+_PATCH_STEP = r"[A-Za-z_][A-Za-z0-9_.\-]*(?:\[@[A-Za-z_][A-Za-z0-9_.\-]*='[^'/\[\]]*'\])*"
+PATCH_PATH_RE = re.compile(rf"\.|{_PATCH_STEP}(?:/{_PATCH_STEP})*")
+PATCH_PATH_RULE = ("an element path from the root <fdm_config>: tags joined by '/', each with optional "
+                   "[@attr='value'] predicates (value without '/', quotes or brackets), or '.' for the root; "
+                   "e.g. \"flight_control/channel[@name='Yaw']/scheduled_gain[@name='Yaw Damper Final']\"")
+DERIVED_MANIFEST = "DERIVED.json"
+
+
 AIRCRAFT_SCHEMA = {
     "model": Field("str", doc="JSBSim model name: a folder of jsbsim.get_default_root_dir()/aircraft"),
     "description": Field("str", "", doc="one-line description"),
@@ -104,6 +117,14 @@ AIRCRAFT_SCHEMA = {
                    "value": Field("float", doc="value, in the property's own unit"),
                    "doc": Field("str", "", doc="why")},
                   doc="properties written after load (augmentation switched off, ...)"),
+    "patch": ListOf({"op": Field("str", choices=PATCH_OPS, doc="'remove' every element at path, or 'insert' "
+                                 "xml as the last child of the one element at path"),
+                     "path": Field("str", doc="element path from the root <fdm_config>: tags joined by '/', each "
+                                   "with optional [@attr='value'] predicates ('.' is the root)"),
+                     "xml": Field("str", "", doc="insert: one XML element (empty for remove)"),
+                     "doc": Field("str", "", doc="why")},
+                    doc="edits of the model's XML: JSBSim then loads a derived copy made in the run's output "
+                        "directory (never in the installed package); an edit matching nothing is an error"),
     "inputs": MapOf({"cmd_property": Field("str", doc="JSBSim command property (normalized -1..1)"),
                      "sign": Field("float", 1.0, choices=(1.0, -1.0),
                                    doc="JSBSim command = trim + sign * plant input"),
@@ -195,6 +216,34 @@ def _check_aircraft(ac, file):
         check_property_name(s["property"], file, f"jsbsim.set[{i}].property")
     for k in ("altitude_property", "load_factor_property", "bank_property"):
         check_property_name(ac["limits"][k], file, f"jsbsim.limits.{k}")
+    _check_patches(ac["patch"], file)
+
+
+def _check_patches(patches, file):
+    """Static checks of ``[[jsbsim.patch]]`` (that each edit matches the model is checked when deriving it)."""
+    import xml.etree.ElementTree as ET
+
+    for i, pt in enumerate(patches):
+        key = f"jsbsim.patch[{i}]"
+        if not PATCH_PATH_RE.fullmatch(pt["path"]):
+            raise ScenarioError(file, f"{key}.path", PATCH_PATH_RULE, pt["path"], has_got=True)
+        if pt["op"] == "remove":
+            if pt["path"] == ".":
+                raise ScenarioError(file, f"{key}.path", "a path below the root (remove cannot remove <fdm_config>)",
+                                    pt["path"])
+            if pt["xml"]:
+                raise ScenarioError(file, f"{key}.xml", "no xml for op = 'remove' (only 'insert' takes one)",
+                                    pt["xml"])
+            continue
+        if not pt["xml"].strip():
+            raise ScenarioError(file, f"{key}.xml", "one XML element to insert (op = 'insert')", pt["xml"],
+                                has_got=True)
+        try:
+            el = ET.fromstring(pt["xml"])
+        except ET.ParseError as exc:
+            raise ScenarioError(file, f"{key}.xml", f"one well-formed XML element ({exc})", pt["xml"]) from None
+        for sub in el.iter("property"):   # a JSBSim property the derived model declares
+            check_property_name((sub.text or "").strip(), file, f"{key}.xml")
 
 
 def _check_speed(trim, file, key):
@@ -287,12 +336,119 @@ def _has(fdm, name):
     return bool(fdm.get_property_manager().hasNode(name))
 
 
+def derive_model(ac, work_dir):
+    """Derive the patched copy of ``ac``'s model (``[[jsbsim.patch]]``) in ``work_dir``; return its record.
+
+    The model's folder ``jsbsim.get_default_root_dir()/aircraft/<model>/`` is
+    copied to ``work_dir/jsbsim-derived-<hash>/<model>/`` (its own files, e.g. a
+    ``Systems/`` folder, keep working; engines and shared systems still come
+    from the installed package, as JSBSim's engine and systems paths are left
+    alone) and the edits are applied to ``<model>.xml`` with
+    ``xml.etree.ElementTree`` (comments are dropped).  Point JSBSim at the copy
+    with ``fdm.set_aircraft_path(record["aircraft_path"])`` before
+    ``load_model``.  Nothing is written into the installed package.  The hash
+    covers the installed XML and the edits, so a later reset with the same
+    directory reuses the copy (the record is kept in ``DERIVED.json`` beside
+    the derived XML).
+
+    Parameters
+    ----------
+    ac : dict
+        Validated aircraft (:func:`load_aircraft`) with a non-empty ``patch`` list.
+    work_dir : str or Path
+        The run's output (working) directory.
+
+    Returns
+    -------
+    dict
+        ``model``, ``source`` (installed XML), ``source_sha256``, ``derived``
+        (derived XML), ``aircraft_path`` (for ``set_aircraft_path``),
+        ``patches`` (each edit with ``matched``, the number of elements it
+        removed or 1 for an insert), ``jsbsim_version``.
+
+    Raises
+    ------
+    ScenarioError
+        The model has no XML in the package, or an edit matches no element
+        (an upstream change of the model must not leave the augmentation on
+        silently), or an insert matches more than one.
+    """
+    import hashlib
+    import json
+    import shutil
+    import xml.etree.ElementTree as ET
+
+    jsbsim = _jsbsim()
+    file, model = ac.get("path"), ac["model"]
+    src_dir = Path(jsbsim.get_default_root_dir()) / "aircraft" / model
+    src_xml = src_dir / f"{model}.xml"
+    if not src_xml.is_file():
+        raise ScenarioError(file, "jsbsim.model", f"a JSBSim model with an XML file {src_xml} to derive the "
+                            "patched copy from ([[jsbsim.patch]])", model)
+    source = src_xml.read_bytes()
+    patches = [{k: pt[k] for k in ("op", "path", "xml", "doc")} for pt in ac["patch"]]
+    digest = hashlib.sha256(source + json.dumps(patches, sort_keys=True).encode()).hexdigest()[:16]
+    work_dir = Path(work_dir)
+    final = work_dir / f"jsbsim-derived-{digest}"
+    manifest = final / model / DERIVED_MANIFEST
+    if manifest.is_file():   # derived by an earlier reset into the same directory
+        return json.loads(manifest.read_text())
+
+    tree = ET.ElementTree(ET.fromstring(source))
+    root = tree.getroot()
+    name = src_xml.name
+    done = []
+    for i, pt in enumerate(patches):
+        key = f"jsbsim.patch[{i}]"
+        steps = pt["path"].split("/")
+        if pt["op"] == "remove":
+            parent_path = "/".join(steps[:-1]) or "."
+            hits = [(par, el) for par in root.findall(parent_path) for el in par.findall(steps[-1])]
+            for par, el in hits:
+                par.remove(el)
+        else:
+            hits = [root] if pt["path"] == "." else root.findall(pt["path"])
+            if len(hits) > 1:
+                raise ScenarioError(file, f"{key}.path", f"a path matching exactly one element of {name} for an "
+                                    f"insert (patch {key} matched {len(hits)}: add an [@name='...'] predicate)",
+                                    pt["path"])
+            if hits:
+                hits[0].append(ET.fromstring(pt["xml"]))
+        if not hits:
+            raise ScenarioError(file, f"{key}.path", f"a path matching an element of {name}: patch {key} "
+                                f"({pt['op']} {pt['path']!r}) matched no element in {name} (installed {src_xml}); "
+                                "has the model changed upstream? Its edit would silently not happen", pt["path"])
+        done.append({**pt, "matched": len(hits)})
+    record = {"model": model, "source": str(src_xml), "source_sha256": hashlib.sha256(source).hexdigest(),
+              "derived": str(final / model / name), "aircraft_path": str(final), "patches": done,
+              "jsbsim_version": getattr(jsbsim, "__version__", "")}
+    # build beside the final folder and rename it into place: a reader never sees a half-written copy
+    work_dir.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".derive-", dir=work_dir))
+    try:
+        shutil.copytree(src_dir, tmp / model)
+        ET.register_namespace("xsi", "http://www.w3.org/2001/XMLSchema-instance")
+        tree.write(tmp / model / name, encoding="utf-8", xml_declaration=True)
+        (tmp / model / DERIVED_MANIFEST).write_text(json.dumps(record, indent=2) + "\n")
+        try:
+            os.rename(tmp, final)
+        except OSError:
+            if not manifest.is_file():   # not a concurrent derivation of the same copy
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return record
+
+
 def new_trimmed_fdm(ac, dt, output_dir, jsbsim_output=False):
     """Build a fresh ``FGFDMExec`` for aircraft ``ac``, set up and trimmed.
 
     The recipe of ``shared/spec/jsbsim.md``: debug off, ``set_dt`` before
     ``load_model``, output directed to ``output_dir`` (and disabled unless
-    ``jsbsim_output``), every configured property checked to exist, the
+    ``jsbsim_output``), the model loaded from its derived copy in
+    ``output_dir`` when the aircraft has ``[[jsbsim.patch]]`` edits
+    (:func:`derive_model`; the record goes to ``ac["derived"]``, ``None``
+    for the model as shipped), every configured property checked to exist, the
     ``[[jsbsim.set]]`` properties written, the initial conditions set in the
     order altitude, airspeed, beta/gamma/phi, heading, then ``run_ic``, gear up,
     engines running and ``do_trim(1)``.
@@ -322,10 +478,14 @@ def new_trimmed_fdm(ac, dt, output_dir, jsbsim_output=False):
     jsbsim = _jsbsim()
     file = ac.get("path")
     with _Captured() as log:
+        derived = derive_model(ac, output_dir) if ac.get("patch") else None
+        ac["derived"] = derived   # what was derived and how (None: the installed model as shipped)
         fdm = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
         fdm.set_debug_level(0)
         fdm.set_output_path(str(output_dir))
         fdm.set_dt(float(dt))
+        if derived is not None:
+            fdm.set_aircraft_path(derived["aircraft_path"])
         if not fdm.load_model(ac["model"]):
             raise ScenarioError(file, "jsbsim.model", "a JSBSim model shipped with the jsbsim package "
                                 f"(a folder of {Path(jsbsim.get_default_root_dir()) / 'aircraft'}); JSBSim said: "
@@ -414,14 +574,16 @@ def jsbsim_linearization(ac, dt=1.0 / 120.0):
     dict
         ``A, B, C, D`` (ndarrays), ``x_names, x_units, u_names, u_units,
         y_names, y_units`` (lists of str), ``x0, u0`` (ndarrays), ``trim``
-        (:func:`trim_values`), ``condition`` (str) and ``aircraft`` (the
-        validated aircraft dict).
+        (:func:`trim_values`), ``condition`` (str), ``aircraft`` (the
+        validated aircraft dict) and ``derived`` (:func:`derive_model`'s record
+        of the throw-away copy, already removed; ``None`` without patches).
     """
     if not isinstance(ac, dict):
         ac = load_aircraft(ac)
     jsbsim = _jsbsim()
     with tempfile.TemporaryDirectory(prefix="flightmfsmc-jsbsim-") as tmp:
-        fdm = new_trimmed_fdm(ac, dt, tmp)
+        work = dict(ac)   # its "derived" record points into tmp: keep it off the caller's aircraft (a plant's)
+        fdm = new_trimmed_fdm(work, dt, tmp)
         trim = trim_values(fdm, ac)
         with _Captured():
             lin = jsbsim.FGLinearization(fdm)
@@ -431,7 +593,7 @@ def jsbsim_linearization(ac, dt=1.0 / 120.0):
                "x_names": list(lin.x_names), "x_units": list(lin.x_units), "u_names": list(lin.u_names),
                "u_units": list(lin.u_units), "y_names": list(lin.y_names), "y_units": list(lin.y_units),
                "x0": np.array(lin.x0, dtype=float), "u0": np.array(lin.u0, dtype=float), "trim": trim,
-               "condition": describe_condition(ac), "aircraft": ac}
+               "condition": describe_condition(ac), "aircraft": ac, "derived": work.get("derived")}
         del lin, fdm
     return out
 
