@@ -10,7 +10,9 @@ its state and returns the outputs at ``t = 0``; ``step(d)`` holds the input
 vector ``d`` (one float per name in ``input_names``) over one step and returns
 the outputs at the end of it (one float per name in ``output_names``).
 Derivative outputs (``pdot_radps2``) are evaluated with the input that was
-held over the step just taken.
+held over the step just taken.  A plant may also offer ``provenance()``, a
+JSON-able dict of what it was built from (model, files, trim point), which
+the runner stores in the run's ``meta.json``.
 
 A controller is clocked at its own step.  ``update(y, r)`` takes the
 measurement vector ``y`` (plant outputs followed by applied actuator

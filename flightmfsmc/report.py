@@ -31,6 +31,7 @@ CASES = [
     ("3_3_6_yaw.toml", 1.0, "<= 1 % on p and r"),
     ("../jsbsim/global5000_roll_step.toml", 5.0, "<= 5 %"),
     ("../jsbsim/global5000_yaw_step.toml", 5.0, "<= 5 %"),
+    ("../jsbsim/b737_roll_step.toml", None, "no target (second aircraft, derived XML copy)"),
 ]
 # MIMO variants beyond the thesis's setting (no target): the model's real signs, online B_hat
 MIMO_VARIANTS = ["3_3_6_roll_true_sign.toml", "3_3_6_roll_true_sign_preserving.toml", "3_3_6_roll_online_B.toml",

@@ -116,6 +116,8 @@ def write_run(out, overrides=(), figures=True):
     meta = {"scenario_file": str(out.setup.path) if out.setup.path else None, "overrides": list(overrides),
             "scenario_resolved": _jsonable(cfg), "seed": cfg["run"]["seed"], "versions": versions(),
             "plant": getattr(out.setup.plant, "name", type(out.setup.plant).__name__),
+            "plant_provenance": _jsonable(out.setup.plant.provenance()) if hasattr(out.setup.plant, "provenance")
+            else None,
             "log_file": log_path.name, "wall_time_s": out.wall_s,
             "columns": list(out.log.columns)}
     (d / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")

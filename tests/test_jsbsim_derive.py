@@ -207,3 +207,22 @@ def test_no_jsbsim_file_is_in_the_repository():
         if path.suffix.lower() == ".xml" and path.is_file():
             assert path.name not in pkg_names, f"{rel}: a copy of a JSBSim package file"
             assert b"<fdm_config" not in path.read_bytes(), f"{rel}: a JSBSim aircraft definition"
+
+
+def test_run_meta_records_the_derived_copy(tmp_path):
+    """A 737 run's meta.json names the installed XML (its SHA-256 recomputed here) and the edits applied."""
+    import hashlib
+    import json
+
+    from flightmfsmc.runner import run_scenario
+
+    root = Path(__file__).resolve().parent.parent
+    d = tmp_path / "run"
+    run_scenario(root / "scenarios" / "jsbsim" / "b737_roll_step.toml", ["run.t_final_s=0.05"], out_dir=d,
+                 figures=False)
+    prov = json.loads((d / "meta.json").read_text())["plant_provenance"]
+    rec = prov["derived"]
+    assert prov["model"] == "737"
+    assert rec["source_sha256"] == hashlib.sha256(Path(rec["source"]).read_bytes()).hexdigest()
+    assert [p["matched"] for p in rec["patches"]] == [2, 1, 1]
+    assert prov["trim"]["mach"] == pytest.approx(0.74, abs=1e-3)   # the file's trim condition

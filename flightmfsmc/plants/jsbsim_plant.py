@@ -857,6 +857,21 @@ class JSBSimPlant:
                              f"{when}", t)
         # otherwise only the sum of the outputs overflowed: no limit is crossed
 
+    def provenance(self):
+        """What this plant was built from, for a run's ``meta.json``.
+
+        Returns
+        -------
+        dict
+            ``model``, ``aircraft_file``, ``source``, ``condition``, ``trim``
+            (:func:`trim_values` of the last reset) and ``derived`` (the
+            :func:`derive_model` record of the patched XML copy, ``None`` for
+            the model as shipped).
+        """
+        ac = self.aircraft
+        return {"model": ac["model"], "aircraft_file": ac.get("path"), "source": ac["source"],
+                "condition": self.condition, "trim": self.trim, "derived": ac.get("derived")}
+
     def linear_model(self):
         """The lateral linearization at the trim point in the plant's conventions (:func:`lateral_model`), cached."""
         if self._gains is None:
