@@ -5,11 +5,12 @@ runs, the metrics kept, and ``[[sweep.params]]`` varied as lists, grids or rando
 optionally scaling the base value), the deterministic generation of every run's parameters and
 seed, the execution backends (``local``, ``processes``, ``dask``) that send scenario paths and
 ``key=value`` overrides (never plants) to the workers, the choice between the batched linear engine
-(:mod:`flightmfsmc.batched`) and single runs (:func:`flightmfsmc.runner.run_scenario`), the
-incremental, resumable results table, the decimated and kept histories, and the aggregation
-(percentiles, failure rate, worst cases with the command that re-runs them, histograms and
-envelopes as CSV; the figures come from :mod:`flightmfsmc.plotting`).  It must not change scenario
-files, plants or controllers, nor import matplotlib.
+(:mod:`flightmfsmc.batched`) and single runs (:func:`flightmfsmc.runner.run_scenario`), the rows of
+runs whose worker process dies (``failed``; the sweep goes on), the incremental, resumable results
+table, the decimated and kept histories, and the aggregation (percentiles, failure rate, worst
+cases with the command that re-runs them, histograms and envelopes as CSV; the figures come from
+:mod:`flightmfsmc.plotting`).  It must not change scenario files, plants or controllers, nor
+import matplotlib.
 """
 from __future__ import annotations
 
@@ -18,8 +19,8 @@ import json
 import math
 import os
 import shlex
+import signal
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -34,7 +35,6 @@ from .schema import Field, ListOf, validate
 DISTRIBUTIONS = ("uniform", "normal", "loguniform")
 BACKENDS = ("local", "processes", "dask")
 ENGINES = ("auto", "batched", "single")
-B_SCALE_KEY = "plant.B_scale"
 DEFAULT_METRICS = ("max_error_pct", "rms_error", "max_abs_u", "max_abs_u_rate", "total_variation_u",
                    "chatter_index", "sliding_condition_pct", "phi_min", "phi_max", "overshoot_pct",
                    "rise_time_s", "settling_time_s")
@@ -241,7 +241,6 @@ class Plan:
         self.grid = [p for p in self.params if p["grid"] is not None]
         self.grid_size = int(np.prod([len(p["grid"]) for p in self.grid])) if self.grid else 1
         self.total = self.grid_size * cfg["runs"]
-        self.has_b_scale_key = "B_scale" in _linear_schema()
         self._base_values = {}
         for i, p in enumerate(self.params):
             if p["scale"]:
@@ -250,8 +249,6 @@ class Plan:
         self._check_keys()
 
     def _base_value(self, key, i):
-        if key == B_SCALE_KEY and not self.has_b_scale_key:
-            return 1.0
         for doc in (self.base_doc, self.base_cfg):
             try:
                 return _get(doc, key)
@@ -266,8 +263,6 @@ class Plan:
             return
         first = self.run(0)
         for i, p in enumerate(self.params):
-            if p["key"] == B_SCALE_KEY and not self.has_b_scale_key:
-                continue
             ovr = f"{p['key']}={toml_value(first['params'][p['key']])}"
             try:
                 scn.resolve(scn.apply_overrides(self.base_doc, [ovr], self.base), self.base)
@@ -335,12 +330,6 @@ def _draw(rng, p):
     return float(v) if shape is None else v.tolist()
 
 
-def _linear_schema():
-    from .plants import PLANTS
-
-    return PLANTS["linear"].schema
-
-
 # ---------------------------------------------------------------- engine choice
 KNOWN_TABLES = ("meta", "run", "plant", "actuator", "channels", "controller")
 
@@ -385,51 +374,6 @@ def _base_doc(base, set_overrides):
     return doc
 
 
-def _split_b_scale(overrides, has_key):
-    """(overrides without plant.B_scale, the B_scale value or None) when the plant schema lacks the key."""
-    if has_key:
-        return list(overrides), None
-    rest, value = [], None
-    for o in overrides:
-        if o.split("=", 1)[0].strip() == B_SCALE_KEY:
-            value = scn.parse_override(o)[1]
-        else:
-            rest.append(o)
-    return rest, value
-
-
-def scaled_aircraft_file(cfg, file, B_scale, path):
-    """Write the aircraft of a resolved linear scenario with ``B`` scaled (:func:`batched.scale_input_matrices`).
-
-    Stands in for the ``plant.B_scale`` key while the linear plant has none: a run with
-    ``--set plant.aircraft=<this file>`` is the run with ``plant.B_scale``.
-
-    Returns
-    -------
-    Path
-    """
-    from .linearize import write_linear_model_toml
-    from .plants.linear import load_linear_model
-
-    if cfg["plant"]["type"] != "linear":
-        raise ScenarioError(file, B_SCALE_KEY, "a linear plant (B_scale scales a linear model's B)",
-                            cfg["plant"]["type"])
-    ac = scn.Context(file).resolve_aircraft(cfg["plant"]["aircraft"], "plant.aircraft")
-    m = load_linear_model(ac)
-    B, D = m["B"], m["D"]
-    if cfg["plant"]["positive_B"]:
-        B, D = np.abs(B), np.abs(D)
-    try:
-        B, D = batched.scale_input_matrices(m["A"], B, m["C"], D, B_scale, m["states"], m["outputs"])
-    except ValueError as exc:
-        raise ScenarioError(file, B_SCALE_KEY, str(exc)) from None
-    model = dict(m, B=B, D=D, name=f"{m['name']}_B_scaled",
-                 description=f"{m['name']} with B scaled elementwise by {json.dumps(np.asarray(B_scale).tolist())}",
-                 source=f"{m['path']} scaled by flightmfsmc.sweep (positive_B already applied)")
-    path = write_linear_model_toml(model, path)
-    return path
-
-
 def _metric_row(i, seed, summary, engine, plan_info):
     row = {"run": i, "seed": seed, "status": summary["status"], "reason": summary["reason"],
            "t_stop_s": summary["t_stop_s"] if summary["status"] != "ok" else None, "engine": engine}
@@ -458,16 +402,6 @@ def _decimate(log, info):
     return out
 
 
-def _single(base, overrides, bscale, tmpdir):
-    from .runner import run_scenario
-
-    if bscale is not None:
-        cfg, path = scn.load(base, overrides)
-        ac = scaled_aircraft_file(cfg, path, bscale, Path(tmpdir) / "aircraft.toml")
-        overrides = list(overrides) + [f"plant.aircraft={toml_value(str(ac))}"]
-    return run_scenario(base, overrides, figures=False)
-
-
 def run_job(job):
     """Run one job of a sweep (a worker's unit of work); return its rows and histories.
 
@@ -493,13 +427,12 @@ def run_job(job):
         doc0 = _base_doc(base, job["set"])
         specs, who = [], []
         for i, seed, ovr in job["runs"]:
-            rest, bscale = _split_b_scale(ovr[len(job["set"]):], info["has_b_scale_key"])
             try:
-                cfg = scn.resolve(scn.apply_overrides(doc0, rest, base), base)
+                cfg = scn.resolve(scn.apply_overrides(doc0, ovr[len(job["set"]):], base), base)
                 if batched.unsupported(cfg):
                     singles.append((i, seed, ovr))
                     continue
-                specs.append(batched.run_spec(cfg, base, B_scale=bscale))
+                specs.append(batched.run_spec(cfg, base))
                 who.append((i, seed))
             except Exception as exc:  # a bad run is a row, not the end of the sweep
                 rows.append(_error_row(i, seed, exc, "batched", info))
@@ -522,19 +455,19 @@ def run_job(job):
                         logs[i] = res.log
     else:
         singles = list(job["runs"])
-    with tempfile.TemporaryDirectory(prefix="flightmfsmc-sweep-") as tmp:
-        for i, seed, ovr in singles:
-            rest, bscale = _split_b_scale(ovr, info["has_b_scale_key"])
-            try:
-                out = _single(base, rest, bscale, tmp)
-            except Exception as exc:  # noqa: BLE001
-                rows.append(_error_row(i, seed, exc, "single", info))
-                continue
-            rows.append(_metric_row(i, seed, out.summary, "single", info))
-            if info["history_len"]:
-                dec[i] = _decimate(out.log, info)
-            if i in keep:
-                logs[i] = out.log
+    if singles:
+        from .runner import run_scenario
+    for i, seed, ovr in singles:
+        try:
+            out = run_scenario(base, ovr, figures=False)
+        except Exception as exc:  # noqa: BLE001
+            rows.append(_error_row(i, seed, exc, "single", info))
+            continue
+        rows.append(_metric_row(i, seed, out.summary, "single", info))
+        if info["history_len"]:
+            dec[i] = _decimate(out.log, info)
+        if i in keep:
+            logs[i] = out.log
     return {"rows": rows, "dec": dec, "logs": logs, "wall_s": time.perf_counter() - t0}
 
 
@@ -548,52 +481,228 @@ def _fit(v, S):
 
 
 # ---------------------------------------------------------------- backends
-def _execute(jobs, backend, workers, scheduler, on_result):
+WORKER_DIED = "worker process died"
+
+
+def _death_reason(exitcode):
+    """The ``reason`` of a run whose worker process died with ``exitcode`` (negative: killed by a signal)."""
+    if exitcode is not None and exitcode < 0:
+        try:
+            sig = signal.Signals(-exitcode).name
+        except ValueError:
+            sig = f"signal {-exitcode}"
+        what = f"exit code {exitcode}, signal {sig}"
+    else:
+        what = f"exit code {exitcode}"
+    return f"{WORKER_DIED} ({what}) while running this run"
+
+
+def _failed_result(job, reason):
+    """The result of a one-run job whose worker died: a ``failed`` row, no histories."""
+    (i, seed, _), = job["runs"]
+    row = _metric_row(i, seed, {"status": "failed", "reason": reason, "t_stop_s": None, "channels": {}},
+                      job["engine"], job["info"])
+    return {"rows": [row], "dec": {}, "logs": {}, "wall_s": 0.0}
+
+
+def _split_job(job):
+    """One job per run of ``job`` (to find the run that kills its worker)."""
+    return [dict(job, runs=[r]) for r in job["runs"]]
+
+
+def _runs_text(job):
+    idx = [r[0] for r in job["runs"]]
+    return f"run {idx[0]}" if len(idx) == 1 else f"{len(idx)} runs ({idx[0]}..{idx[-1]})"
+
+
+class _RemoteTraceback(Exception):
+    def __str__(self):
+        return self.args[0]
+
+
+def _worker_main(conn):
+    """A ``processes`` worker: run the ``(function, job)`` pairs received on ``conn``, one at a time, until ``None``."""
+    import traceback
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)    # the parent handles Ctrl-C and ends its workers
+    conn.send(("ready", None))
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        fn, job = msg
+        try:
+            out = ("done", fn(job))
+        except BaseException as exc:  # noqa: BLE001  (re-raised in the parent)
+            out = ("raise", (exc, traceback.format_exc()))
+        try:
+            conn.send(out)
+        except Exception as exc:  # noqa: BLE001  (an unpicklable result or exception)
+            conn.send(("raise", (RuntimeError(f"{type(exc).__name__}: {exc}"), traceback.format_exc())))
+
+
+class _Worker:
+    """One spawned worker process of the ``processes`` backend and the job it is running."""
+
+    def __init__(self, ctx):
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        self.proc.start()
+        child.close()
+        self.ready = False
+        self.job = None
+
+    def stop(self, graceful):
+        if graceful and self.proc.is_alive():
+            try:
+                self.conn.send(None)
+            except OSError:
+                pass
+            self.proc.join(5)
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join(5)
+        if self.proc.is_alive():  # pragma: no cover
+            self.proc.kill()
+            self.proc.join()
+        self.conn.close()
+
+
+def _run_processes(jobs, n, on_result, say):
+    """The ``processes`` backend: ``n`` spawned workers, one job each at a time.
+
+    A worker that dies (a segfault in JSBSim, ``os._exit``, the OOM killer) takes only its own job with
+    it, and the parent knows which job and the exit code: a one-run job becomes a ``failed`` row, the runs
+    of a larger job are run again one per job (on the other workers and a fresh one), so the run that
+    kills its worker is the only ``failed`` row.  The sweep goes on with a new worker.
+    """
+    import multiprocessing
+    from collections import deque
+    from multiprocessing.connection import wait
+
+    ctx = multiprocessing.get_context("spawn")
+    queue = deque(jobs)
+    workers = []
+    ok = False
+    try:
+        while queue or any(w.job is not None for w in workers):
+            wanted = min(n, len(queue) + sum(w.job is not None for w in workers))
+            while len(workers) < wanted:
+                workers.append(_Worker(ctx))
+            hits = set(wait([w.conn for w in workers] + [w.proc.sentinel for w in workers]))
+            results = []
+            for w in list(workers):
+                if w.conn not in hits and w.proc.sentinel not in hits:
+                    continue
+                dead = False
+                while not dead and w.conn.poll():
+                    try:
+                        kind, value = w.conn.recv()
+                    except (EOFError, OSError):
+                        dead = True
+                        break
+                    if kind == "ready":
+                        w.ready = True
+                    elif kind == "done":
+                        w.job = None
+                        results.append(value)
+                    else:
+                        exc, tb = value
+                        raise exc from _RemoteTraceback(tb)
+                if not (dead or w.proc.sentinel in hits):
+                    continue
+                w.proc.join()
+                workers.remove(w)
+                code = w.proc.exitcode
+                w.stop(graceful=False)
+                if not w.ready:
+                    raise RuntimeError(f"a sweep worker process exited with code {code} before it started")
+                if w.job is None:
+                    continue
+                job, reason = w.job, _death_reason(code)
+                if len(job["runs"]) > 1:
+                    say(f"{reason}: {_runs_text(job)}; running them again one per job to find the run")
+                    queue.extendleft(reversed(_split_job(job)))
+                else:
+                    say(f"{reason}: {_runs_text(job)} recorded as failed")
+                    results.append(_failed_result(job, reason))
+            for w in workers:   # dispatch before writing the results: the workers stay busy
+                if w.ready and w.job is None and queue:
+                    w.job = queue.popleft()
+                    w.conn.send((run_job, w.job))
+            for res in results:
+                on_result(res)
+        ok = True
+    finally:
+        for w in workers:
+            w.stop(graceful=ok)
+
+
+def _run_dask(jobs, workers, scheduler, on_result, say):
+    """The ``dask`` backend.  A task whose workers die (``KilledWorker``, after Dask's retries) is recorded:
+    a one-run job as a ``failed`` row with Dask's message, the runs of a larger job again one per task."""
+    try:
+        import dask
+        from dask.distributed import Client, KilledWorker, LocalCluster, as_completed
+    except ImportError:
+        raise ScenarioError(None, "--backend", "dask installed (pip install 'flightmfsmc[sweep]')", "dask") \
+            from None
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        # a worker holds only the task it runs, so a worker's death counts against that task alone
+        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                                   processes=True, dashboard_address=None)
+        client = Client(cluster)
+    try:
+        futures = client.map(run_job, jobs, pure=False)
+        job_of = {f.key: job for f, job in zip(futures, jobs)}
+        pending = as_completed(futures)
+        try:
+            for fut in pending:
+                try:
+                    res = fut.result()
+                except KilledWorker as exc:
+                    job = job_of.pop(fut.key)
+                    reason = f"{WORKER_DIED} while running this run (dask KilledWorker: {exc})"
+                    if len(job["runs"]) > 1:
+                        say(f"{WORKER_DIED} (dask KilledWorker): {_runs_text(job)}; running them again one per "
+                            "task to find the run")
+                        parts = _split_job(job)
+                        more = client.map(run_job, parts, pure=False)
+                        job_of.update({f.key: j for f, j in zip(more, parts)})
+                        futures += more
+                        pending.update(more)
+                        continue
+                    say(f"{WORKER_DIED} (dask KilledWorker): {_runs_text(job)} recorded as failed")
+                    res = _failed_result(job, reason)
+                on_result(res)
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _execute(jobs, backend, workers, scheduler, on_result, log=None):
     """Run ``jobs`` on a backend, calling ``on_result(result)`` in the calling process as each finishes."""
+    say = log or (lambda msg: print(msg, file=sys.stderr))
     if backend == "local":
         for job in jobs:
             on_result(run_job(job))
         return
     if backend == "processes":
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        n = workers or os.cpu_count() or 1
-        with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as ex:
-            futures = [ex.submit(run_job, job) for job in jobs]
-            try:
-                for fut in as_completed(futures):
-                    on_result(fut.result())
-            except BaseException:
-                for f in futures:
-                    f.cancel()
-                raise
+        _run_processes(jobs, workers or os.cpu_count() or 1, on_result, say)
         return
     if backend == "dask":
-        try:
-            from dask.distributed import Client, LocalCluster, as_completed
-        except ImportError:
-            raise ScenarioError(None, "--backend", "dask installed (pip install 'flightmfsmc[sweep]')", "dask") \
-                from None
-        cluster = None
-        if scheduler:
-            client = Client(scheduler)
-        else:
-            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
-            client = Client(cluster)
-        try:
-            futures = client.map(run_job, jobs, pure=False)
-            try:
-                for fut in as_completed(futures):
-                    on_result(fut.result())
-            except BaseException:
-                client.cancel(futures)
-                raise
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        _run_dask(jobs, workers, scheduler, on_result, say)
         return
     raise ScenarioError(None, "--backend", "one of " + ", ".join(BACKENDS), backend)
 
@@ -619,15 +728,18 @@ class Table:
         if self.csv.exists():
             self.csv.unlink()
         if self.parts.is_dir():
-            for p in self.parts.glob("*.parquet"):
+            for p in [*self.parts.glob("*.parquet"), *self.parts.glob(".part-*.tmp")]:
                 p.unlink()
 
     def repair(self):
-        """Drop a partial last line left by an interrupted write."""
+        """Drop a partial last line (CSV) or the temporary part file (Parquet) left by an interrupted write."""
         if self.csv.exists():
             data = self.csv.read_bytes()
             if data and not data.endswith(b"\n"):
                 self.csv.write_bytes(data[:data.rfind(b"\n") + 1])
+        if self.parts.is_dir():
+            for p in self.parts.glob(".part-*.tmp"):
+                p.unlink()
 
     def append(self, rows):
         if not rows:
@@ -637,7 +749,12 @@ class Table:
             self.parts.mkdir(parents=True, exist_ok=True)
             first = int(df["run"].min())
             tmp = self.parts / f".part-{first:08d}-{os.getpid()}.tmp"
-            df.astype({c: "object" for c in df.columns if df[c].dtype == object}).to_parquet(tmp, index=False)
+            for c in df.columns:
+                if df[c].dtype == object and pd.api.types.infer_dtype(df[c], skipna=True) in ("mixed", "mixed-integer"):
+                    df[c] = df[c].map(_text_cell)   # e.g. values = [2.0, "bad"]: text, as the CSV holds it
+            df.to_parquet(tmp, index=False)
+            with open(tmp, "rb") as f:
+                os.fsync(f.fileno())
             tmp.replace(self.parts / f"part-{first:08d}-{len(df):06d}-{time.time_ns()}.parquet")
             return
         header = not self.csv.exists() or self.csv.stat().st_size == 0
@@ -652,7 +769,13 @@ class Table:
             parts = sorted(self.parts.glob("part-*.parquet")) if self.parts.is_dir() else []
             if not parts:
                 return pd.DataFrame(columns=self.columns)
-            df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
+            frames = []
+            for p in parts:
+                f = pd.read_parquet(p)
+                # a column without a value in this part (pyarrow's null type, read as object) must not make the
+                # whole column object: it takes its type from the other parts (float NaN if none, as in a CSV)
+                frames.append(f[[c for c in f.columns if not (f[c].dtype == object and f[c].isna().all())]])
+            df = pd.concat(frames, ignore_index=True).reindex(columns=self.columns)
         else:
             if not self.csv.exists() or self.csv.stat().st_size == 0:
                 return pd.DataFrame(columns=self.columns)
@@ -663,6 +786,13 @@ class Table:
     def done(self):
         df = self.read()
         return set(int(r) for r in df["run"]) if len(df) else set()
+
+
+def _text_cell(v):
+    """A cell of a column of mixed types as the text a CSV table holds (missing values stay missing)."""
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return None
+    return str(v)
 
 
 def _fingerprint(plan):
@@ -757,15 +887,13 @@ def run_sweep(path, out_dir, backend="local", workers=None, scheduler=None, resu
         done = set()
     meta = {"sweep_file": str(path), "base": str(plan.base), "title": cfg["title"], "total_runs": plan.total,
             "grid_size": plan.grid_size, "engine": engine, "engine_reason": why, "backend": backend,
-            "fingerprint": fp, "history_every": every, "history_len": S, "dt_s": dt,
-            "b_scale_key_in_plant_schema": plan.has_b_scale_key}
+            "fingerprint": fp, "history_every": every, "history_len": S, "dt_s": dt}
     meta_path.write_text(json.dumps(meta, indent=2, default=str) + "\n")
     todo = [i for i in range(plan.total) if i not in done]
     if done:
         say(f"resume: {len(done)} runs already recorded, {len(todo)} to run")
     info = {"metrics": metrics, "outputs": plan.outputs, "history_every": every, "history_len": S,
-            "history_signals": signals, "keep": [i for i in cfg["keep_histories"] if i < plan.total],
-            "has_b_scale_key": plan.has_b_scale_key}
+            "history_signals": signals, "keep": [i for i in cfg["keep_histories"] if i < plan.total]}
     n_workers = 1 if backend == "local" else (workers or os.cpu_count() or 1)
     if engine == "batched":
         size = max(1, min(cfg["batch_size"], math.ceil(len(todo) / n_workers) if todo else 1))
@@ -812,7 +940,7 @@ def run_sweep(path, out_dir, backend="local", workers=None, scheduler=None, resu
 
     t0 = time.perf_counter()
     try:
-        _execute(jobs, backend, workers, scheduler, on_result)
+        _execute(jobs, backend, workers, scheduler, on_result, log=say)
     finally:
         if bar is not None:
             bar.close()
@@ -841,7 +969,7 @@ def _numeric(s):
     return v[np.isfinite(v)]
 
 
-def rerun_command(plan, row, out_dir=None):
+def rerun_command(plan, row):
     """The ``flightmfsmc run`` command line that re-runs one row of the table as a single scenario."""
     r = plan.run(int(row["run"]))
     base = plan.base
@@ -849,17 +977,7 @@ def rerun_command(plan, row, out_dir=None):
         base_txt = str(base.relative_to(Path.cwd()))
     except ValueError:
         base_txt = str(base)
-    ovr = list(r["overrides"])
-    rest, bscale = _split_b_scale(ovr, plan.has_b_scale_key)
-    if bscale is not None and out_dir is not None:
-        try:
-            cfg, p = scn.load(base, rest)
-        except ScenarioError:   # the run itself is invalid: its aircraft is the base's
-            cfg, p = plan.base_cfg, base
-        ac = scaled_aircraft_file(cfg, p, bscale, Path(out_dir) / "worst" / f"run_{r['index']:06d}_aircraft.toml")
-        rest.append(f"plant.aircraft={toml_value(str(ac.resolve()))}")
-        ovr = rest
-    return "flightmfsmc run " + shlex.quote(base_txt) + "".join(f" --set {shlex.quote(o)}" for o in ovr)
+    return "flightmfsmc run " + shlex.quote(base_txt) + "".join(f" --set {shlex.quote(o)}" for o in r["overrides"])
 
 
 def aggregate(df, plan, out_dir, metric_cols, signals=(), figures=True):
@@ -899,7 +1017,7 @@ def aggregate(df, plan, out_dir, metric_cols, signals=(), figures=True):
                           worst_metric: None if not np.isfinite(score.iloc[i]) else float(score.iloc[i]),
                           "params": {p["key"]: _cell(plan.run(int(row["run"]))["params"][p["key"]])
                                      for p in plan.params},
-                          "command": rerun_command(plan, row, out)})
+                          "command": rerun_command(plan, row)})
     pd.DataFrame([{**{k: v for k, v in w.items() if k != "params"}, **{f"param.{k}": v for k, v in w["params"].items()}}
                   for w in worst]).to_csv(out / "worst.csv", index=False)
     hist_rows = []
@@ -916,6 +1034,7 @@ def aggregate(df, plan, out_dir, metric_cols, signals=(), figures=True):
         env.to_csv(out / "envelopes.csv", index=False, float_format="%.10g")
     agg = {"title": plan.cfg["title"], "runs": n, "failures": fail, "failure_rate": fail / n if n else None,
            "stopped": int((status == "stopped").sum()), "errors": int((status == "error").sum()),
+           "worker_deaths": int((status == "failed").sum()),
            "engines": {k: int(v) for k, v in df["engine"].value_counts().items()} if n else {},
            "percentiles": pct, "worst_metric": worst_metric, "worst": worst}
     (out / "aggregate.json").write_text(json.dumps(agg, indent=2, default=_json_default) + "\n")
@@ -985,7 +1104,9 @@ def _fmt(v):
 def _markdown(agg):
     lines = [f"# Sweep: {agg['title'] or ''}".rstrip(), "",
              f"{agg['runs']} runs, {agg['failures']} failed ({_fmt(agg['failure_rate'])}: "
-             f"{agg['stopped']} stopped, {agg['errors']} errors); engines {agg['engines']}", "",
+             f"{agg['stopped']} stopped, {agg['errors']} errors"
+             + (f", {agg['worker_deaths']} worker deaths" if agg["worker_deaths"] else "")
+             + f"); engines {agg['engines']}", "",
              "| metric | n | p5 | p50 | p95 | min | max |", "|---|---|---|---|---|---|---|"]
     for p in agg["percentiles"]:
         lines.append(f"| {p['metric']} | {p['n']} | {_fmt(p['p5'])} | {_fmt(p['p50'])} | {_fmt(p['p95'])} | "

@@ -187,14 +187,17 @@ grid = ["actuator1", "command2"]
     assert "failed" in capsys.readouterr().out
 
 
-def test_rerun_command_reproduces_a_row(tmp_path):
-    params = '''
+LAMBDA_PARAM = '''
 [[sweep.params]]
 key = "controller.aileron.lambda"
 dist = "uniform"
 low = 10.0
 high = 20.0
 '''
+
+
+@pytest.mark.parametrize("params", [LAMBDA_PARAM, None], ids=["lambda", "B_scale"])
+def test_rerun_command_reproduces_a_row(tmp_path, params):
     p = _write(tmp_path, _sweep_text(runs=2, params=params))
     df = run_sweep(p, tmp_path / "o", progress=False, figures=False)
     worst = pd.read_csv(tmp_path / "o" / "worst.csv")
@@ -204,6 +207,9 @@ high = 20.0
 
     words = shlex.split(worst["command"][0])
     sets = [words[i + 1] for i, w in enumerate(words) if w == "--set"]
+    if params is None:       # plant.B_scale goes to the single run as a plain scenario key
+        assert any(s.startswith("plant.B_scale=[[") for s in sets)
+        assert not any(s.startswith("plant.aircraft=") for s in sets)
     out = run_scenario(words[2], sets, figures=False)
     row = df[df["run"] == worst["run"][0]].iloc[0]
     assert out.summary["channels"]["p_radps"]["max_error_pct"] == pytest.approx(row["p_radps.max_error_pct"],
