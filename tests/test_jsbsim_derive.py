@@ -74,8 +74,50 @@ def test_derived_737_loads_trims_and_holds(b737):
     assert Path(rec["source"]) == _package_dir() / "aircraft" / "737" / "737.xml"
     assert Path(rec["derived"]).is_file() and Path(b737.output_dir) in Path(rec["derived"]).parents
     assert [p["matched"] for p in rec["patches"]] == [2, 1, 1]
+    manifest = Path(rec["derived"]).parent / "DERIVED.json"
+    stamp = manifest.stat().st_mtime_ns, manifest.stat().st_ino
     b737.reset()
-    assert b737.aircraft["derived"]["derived"] == rec["derived"]   # a reset reuses the copy
+    assert b737.aircraft["derived"]["derived"] == rec["derived"]
+    assert (manifest.stat().st_mtime_ns, manifest.stat().st_ino) == stamp   # a reset reuses the copy
+
+
+def test_a_moved_or_edited_copy_is_not_trusted(tmp_path):
+    # a copy found by its hash is used from where it is now, and re-derived when its XML was edited:
+    # the oracle is the SHA-256 of the file on disk, recomputed here
+    import hashlib
+    import shutil
+
+    plant = JSBSimPlant(B737, DT, output_dir=tmp_path / "a")
+    rec = plant.aircraft["derived"]
+    del plant
+    shutil.move(tmp_path / "a", tmp_path / "b")
+    moved = JSBSimPlant(B737, DT, output_dir=tmp_path / "b")
+    rec_b = moved.aircraft["derived"]
+    assert Path(rec_b["aircraft_path"]).parent == (tmp_path / "b").resolve()
+    xml = Path(rec_b["derived"])
+    assert hashlib.sha256(xml.read_bytes()).hexdigest() == rec_b["derived_sha256"] == rec["derived_sha256"]
+    xml.write_bytes(xml.read_bytes().replace(b"fcs/yaw-damper-enable</gain>", b"1.0</gain>"))
+    del moved
+    again = JSBSimPlant(B737, DT, output_dir=tmp_path / "b")
+    assert hashlib.sha256(Path(again.aircraft["derived"]["derived"]).read_bytes()).hexdigest() == rec["derived_sha256"]
+
+
+def test_a_relative_output_dir_stays_out_of_the_package(tmp_path, monkeypatch):
+    # JSBSim resolves relative paths against its own root: the plant must hand it absolute ones
+    monkeypatch.chdir(tmp_path)
+    plant = JSBSimPlant(B737, DT, output_dir="rel_out")
+    assert Path(plant.aircraft["derived"]["derived"]).is_relative_to(tmp_path.resolve() / "rel_out")
+    assert not (_package_dir() / "rel_out").exists()
+
+
+def test_a_bad_property_in_an_inserted_element_names_the_patch(tmp_path):
+    text = B737.read_text().replace("<gain>fcs/yaw-damper-enable</gain>", "<gain>fcs/yaw-damper-enabl</gain>")
+    bad = tmp_path / "bad737.toml"
+    bad.write_text(text)
+    with pytest.raises(ScenarioError) as err:
+        JSBSimPlant(bad, DT)
+    msg = str(err.value)
+    assert str(bad) in msg and "jsbsim.patch" in msg and "fcs/yaw-damper-enabl" in msg
 
 
 def test_derived_737_holds_no_socket_and_port_5137_is_free(b737):

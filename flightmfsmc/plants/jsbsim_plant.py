@@ -105,6 +105,7 @@ PATCH_PATH_RULE = ("an element path from the root <fdm_config>: tags joined by '
                    "[@attr='value'] predicates (value without '/', quotes or brackets), or '.' for the root; "
                    "e.g. \"flight_control/channel[@name='Yaw']/scheduled_gain[@name='Yaw Damper Final']\"")
 DERIVED_MANIFEST = "DERIVED.json"
+DERIVE_FORMAT = 2   # part of a derived copy's hash: bump when derive_model writes copies differently
 
 
 AIRCRAFT_SCHEMA = {
@@ -123,8 +124,9 @@ AIRCRAFT_SCHEMA = {
                                    "with optional [@attr='value'] predicates ('.' is the root)"),
                      "xml": Field("str", "", doc="insert: one XML element (empty for remove)"),
                      "doc": Field("str", "", doc="why")},
-                    doc="edits of the model's XML: JSBSim then loads a derived copy made in the run's output "
-                        "directory (never in the installed package); an edit matching nothing is an error"),
+                    doc="edits of the model's XML: JSBSim then loads a derived copy made in the plant's output "
+                        "directory (a temporary one, or plant.jsbsim_output_dir; never in the installed "
+                        "package); an edit matching nothing is an error"),
     "inputs": MapOf({"cmd_property": Field("str", doc="JSBSim command property (normalized -1..1)"),
                      "sign": Field("float", 1.0, choices=(1.0, -1.0),
                                    doc="JSBSim command = trim + sign * plant input"),
@@ -347,22 +349,25 @@ def derive_model(ac, work_dir):
     ``xml.etree.ElementTree`` (comments are dropped).  Point JSBSim at the copy
     with ``fdm.set_aircraft_path(record["aircraft_path"])`` before
     ``load_model``.  Nothing is written into the installed package.  The hash
-    covers the installed XML and the edits, so a later reset with the same
-    directory reuses the copy (the record is kept in ``DERIVED.json`` beside
-    the derived XML).
+    covers every file of the model folder, the edits, the jsbsim version and
+    :data:`DERIVE_FORMAT`, so a later reset with the same directory reuses the
+    copy (the record is kept in ``DERIVED.json`` beside the derived XML; its
+    paths are those of where the copy is now, and a copy whose XML no longer
+    has the recorded SHA-256 is derived again).
 
     Parameters
     ----------
     ac : dict
         Validated aircraft (:func:`load_aircraft`) with a non-empty ``patch`` list.
     work_dir : str or Path
-        The run's output (working) directory.
+        The plant's output (working) directory (made absolute: JSBSim resolves
+        relative paths against its own root, inside the package).
 
     Returns
     -------
     dict
         ``model``, ``source`` (installed XML), ``source_sha256``, ``derived``
-        (derived XML), ``aircraft_path`` (for ``set_aircraft_path``),
+        (derived XML), ``derived_sha256``, ``aircraft_path`` (for ``set_aircraft_path``),
         ``patches`` (each edit with ``matched``, the number of elements it
         removed or 1 for an insert), ``jsbsim_version``.
 
@@ -387,15 +392,27 @@ def derive_model(ac, work_dir):
                             "patched copy from ([[jsbsim.patch]])", model)
     source = src_xml.read_bytes()
     patches = [{k: pt[k] for k in ("op", "path", "xml", "doc")} for pt in ac["patch"]]
-    digest = hashlib.sha256(source + json.dumps(patches, sort_keys=True).encode()).hexdigest()[:16]
-    work_dir = Path(work_dir)
+    version = getattr(jsbsim, "__version__", "")
+    # the copy's name hashes everything it is made of: every file of the model folder, the edits, the
+    # jsbsim version and this function's format; a cached copy whose XML no longer hashes as recorded
+    # is made again
+    h = hashlib.sha256(json.dumps({"format": DERIVE_FORMAT, "jsbsim": version, "patches": patches},
+                                  sort_keys=True).encode())
+    for f in sorted(q for q in src_dir.rglob("*") if q.is_file()):
+        h.update(f.relative_to(src_dir).as_posix().encode() + b"\0" + f.read_bytes())
+    digest = h.hexdigest()[:16]
+    work_dir = Path(work_dir).resolve()   # JSBSim resolves relative paths against its own root
     final = work_dir / f"jsbsim-derived-{digest}"
     manifest = final / model / DERIVED_MANIFEST
-    if manifest.is_file():   # derived by an earlier reset into the same directory
-        return json.loads(manifest.read_text())
+    if manifest.is_file():   # derived by an earlier reset into the same directory (it may have moved since)
+        record = json.loads(manifest.read_text())
+        record.update(derived=str(final / model / src_xml.name), aircraft_path=str(final))
+        xml_now = final / model / src_xml.name
+        if xml_now.is_file() and hashlib.sha256(xml_now.read_bytes()).hexdigest() == record.get("derived_sha256"):
+            return record
+        shutil.rmtree(final, ignore_errors=True)   # edited or damaged since: derive it again
 
-    tree = ET.ElementTree(ET.fromstring(source))
-    root = tree.getroot()
+    root = ET.fromstring(source)
     name = src_xml.name
     done = []
     for i, pt in enumerate(patches):
@@ -419,16 +436,17 @@ def derive_model(ac, work_dir):
                                 f"({pt['op']} {pt['path']!r}) matched no element in {name} (installed {src_xml}); "
                                 "has the model changed upstream? Its edit would silently not happen", pt["path"])
         done.append({**pt, "matched": len(hits)})
+    ET.register_namespace("xsi", "http://www.w3.org/2001/XMLSchema-instance")
+    derived_xml = ET.tostring(root, encoding="utf-8", xml_declaration=True)
     record = {"model": model, "source": str(src_xml), "source_sha256": hashlib.sha256(source).hexdigest(),
-              "derived": str(final / model / name), "aircraft_path": str(final), "patches": done,
-              "jsbsim_version": getattr(jsbsim, "__version__", "")}
+              "derived": str(final / model / name), "derived_sha256": hashlib.sha256(derived_xml).hexdigest(),
+              "aircraft_path": str(final), "patches": done, "jsbsim_version": version}
     # build beside the final folder and rename it into place: a reader never sees a half-written copy
     work_dir.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".derive-", dir=work_dir))
     try:
         shutil.copytree(src_dir, tmp / model)
-        ET.register_namespace("xsi", "http://www.w3.org/2001/XMLSchema-instance")
-        tree.write(tmp / model / name, encoding="utf-8", xml_declaration=True)
+        (tmp / model / name).write_bytes(derived_xml)
         (tmp / model / DERIVED_MANIFEST).write_text(json.dumps(record, indent=2) + "\n")
         try:
             os.rename(tmp, final)
@@ -484,12 +502,23 @@ def new_trimmed_fdm(ac, dt, output_dir, jsbsim_output=False):
         fdm.set_debug_level(0)
         fdm.set_output_path(str(output_dir))
         fdm.set_dt(float(dt))
+        blame, copy_note = "jsbsim.trim", ""
         if derived is not None:
             fdm.set_aircraft_path(derived["aircraft_path"])
-        if not fdm.load_model(ac["model"]):
+            blame = "jsbsim.patch"
+            copy_note = (f" (the model is the derived copy {derived['derived']} made by jsbsim.patch[0.."
+                         f"{len(derived['patches']) - 1}]: check those edits)")
+        try:
+            loaded, raised = fdm.load_model(ac["model"]), ""
+        except Exception as exc:  # noqa: BLE001  (jsbsim's own exception types, e.g. on a bad inserted element)
+            loaded, raised = False, f"load_model raised {type(exc).__name__}: {exc}; "
+        if not loaded:
+            if derived is not None:
+                raise ScenarioError(file, "jsbsim.patch", f"edits after which JSBSim still loads the model"
+                                    f"{copy_note}; {raised}JSBSim said: {log.said()}", ac["model"])
             raise ScenarioError(file, "jsbsim.model", "a JSBSim model shipped with the jsbsim package "
-                                f"(a folder of {Path(jsbsim.get_default_root_dir()) / 'aircraft'}); JSBSim said: "
-                                + log.said(), ac["model"])
+                                f"(a folder of {Path(jsbsim.get_default_root_dir()) / 'aircraft'}); {raised}"
+                                f"JSBSim said: {log.said()}", ac["model"])
         if not jsbsim_output:
             fdm.disable_output()
         _check_properties_exist(fdm, ac, file)
@@ -507,9 +536,13 @@ def new_trimmed_fdm(ac, dt, output_dir, jsbsim_output=False):
         fdm["ic/gamma-rad"] = t["gamma_rad"]
         fdm["ic/phi-rad"] = 0.0
         fdm["ic/psi-true-rad"] = t["heading_rad"]  # last: setting beta with IC airspeed 0 resets the heading
-        if not fdm.run_ic():
-            raise ScenarioError(file, "jsbsim.trim", f"initial conditions JSBSim accepts ({describe_condition(ac)}); "
-                                "JSBSim said: " + log.said())
+        try:
+            ic_ok, said = fdm.run_ic(), ""
+        except Exception as exc:  # noqa: BLE001  (e.g. a property an inserted element names does not exist)
+            ic_ok, said = False, f"{type(exc).__name__}: {exc}; "
+        if not ic_ok:
+            raise ScenarioError(file, blame, f"initial conditions JSBSim accepts ({describe_condition(ac)})"
+                                f"{copy_note}; JSBSim said: {said}{log.said()}")
         if t["gear_up"]:
             fdm["gear/gear-cmd-norm"] = 0.0
         fdm["propulsion/set-running"] = -1
@@ -517,7 +550,11 @@ def new_trimmed_fdm(ac, dt, output_dir, jsbsim_output=False):
             fdm.do_trim(1)
         except jsbsim.TrimFailureError as exc:
             raise ScenarioError(file, "jsbsim.trim", f"a condition JSBSim can trim (full trim, do_trim(1)): "
-                                f"{describe_condition(ac)} failed with '{exc}'; JSBSim said: {log.said()}") from None
+                                f"{describe_condition(ac)} failed with '{exc}'{copy_note}; JSBSim said: "
+                                f"{log.said()}") from None
+        except Exception as exc:  # noqa: BLE001  (jsbsim's other exception types)
+            raise ScenarioError(file, blame, f"a model JSBSim can trim ({describe_condition(ac)}){copy_note}; "
+                                f"do_trim(1) raised {type(exc).__name__}: {exc}; JSBSim said: {log.said()}") from None
     return fdm
 
 
@@ -697,8 +734,9 @@ class JSBSimPlant:
             self.output_dir, self.jsbsim_output = self._tmp.name, False
         else:
             self._tmp = None
-            self.output_dir, self.jsbsim_output = str(output_dir), True
-            Path(output_dir).mkdir(parents=True, exist_ok=True)
+            # absolute: JSBSim resolves a relative output path against its own root (inside the package)
+            self.output_dir, self.jsbsim_output = str(Path(output_dir).resolve()), True
+            Path(self.output_dir).mkdir(parents=True, exist_ok=True)
         self._gains = None
         lim = ac["limits"]
         self._floor, self._nmax, self._nmin = lim["altitude_floor_m"], lim["max_load_factor"], lim["min_load_factor"]
@@ -760,7 +798,9 @@ class JSBSimPlant:
         random generators and the turbulence starts after the trim.
         """
         ac = self.aircraft
-        self.fdm = None  # release the previous instance first
+        # release the previous instance first (its bound methods would keep it alive during the new build)
+        self.fdm = self._run = self._setters = self._read_nodes = None
+        self._in_nodes = self._out_nodes = self._h_node = self._n_node = self._phi_node = None
         fdm = new_trimmed_fdm(ac, self.jsbsim_dt, self.output_dir, self.jsbsim_output)
         self.fdm = fdm
         self.trim = trim_values(fdm, ac)
