@@ -95,7 +95,7 @@ def toml_value(v):
 
 
 def _cell(v):
-    """A parameter value as a table cell (lists as JSON text)."""
+    """A parameter value as JSON-friendly data (lists as JSON text), for ``aggregate.json`` and ``worst.csv``."""
     if isinstance(v, np.ndarray):
         v = v.tolist()
     if isinstance(v, (list, tuple)):
@@ -103,6 +103,63 @@ def _cell(v):
     if isinstance(v, np.generic):
         return v.item()
     return v
+
+
+def _is_number(v):
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def _param_kind(p, base=None):
+    """How the results table holds the column of parameter ``p``: ``"float"``, ``"bool"`` or ``"text"``.
+
+    Fixed from the sweep file alone (every value the parameter can take), never from the runs of a
+    batch, so a row's cells do not depend on the batching, the backend or the table format.
+
+    Parameters
+    ----------
+    p : dict
+        A validated ``[[sweep.params]]`` entry.
+    base : object, optional
+        The base scenario's value of the key (``scale = true``).
+
+    Returns
+    -------
+    str
+        ``"float"`` when every possible value is a number (a draw without ``shape``; lists and grids
+        of numbers; a scaled number), ``"bool"`` for lists of booleans only, else ``"text"`` (strings,
+        matrices, numbers mixed with strings: every cell through :func:`_param_text`).
+    """
+    listed = p["values"] if p["values"] is not None else p["grid"]
+    if p["scale"]:
+        factors_are_numbers = all(_is_number(v) for v in listed) if listed is not None else not p["shape"]
+        return "float" if _is_number(base) and factors_are_numbers else "text"
+    if listed is None:
+        return "text" if p["shape"] else "float"
+    if all(_is_number(v) for v in listed):
+        return "float"
+    if all(isinstance(v, bool) for v in listed):
+        return "bool"
+    return "text"
+
+
+def _param_text(v):
+    """A parameter value as the text of a ``"text"`` column (lists and matrices as JSON; ``2.0`` as ``"2.0"``)."""
+    if isinstance(v, np.ndarray):
+        v = v.tolist()
+    if isinstance(v, (list, tuple)):
+        return json.dumps(v)
+    if isinstance(v, np.generic):
+        v = v.item()
+    return str(v)
+
+
+def _param_cell(v, kind):
+    """A parameter value as the cell of a column of ``kind`` (see :func:`_param_kind`)."""
+    if kind == "float":
+        return float(v)
+    if kind == "bool":
+        return bool(v)
+    return _param_text(v)
 
 
 # ---------------------------------------------------------------- the sweep file
@@ -229,6 +286,9 @@ class Plan:
     total : int
         Number of runs (grid size x ``runs``).
     grid_size : int
+    column_kinds : dict
+        ``{"param.<key>": "float" | "bool" | "text"}``: how the table holds each parameter (see
+        :func:`_param_kind`); :meth:`cells` writes a run's parameters that way.
     """
 
     def __init__(self, cfg, path):
@@ -246,7 +306,13 @@ class Plan:
             if p["scale"]:
                 self._base_values[p["key"]] = self._base_value(p["key"], i)
         self.outputs = [ch["y"] for ch in self.base_cfg["channels"].values()]
+        self.column_kinds = {f"param.{p['key']}": _param_kind(p, self._base_values.get(p["key"]))
+                             for p in self.params}
         self._check_keys()
+
+    def cells(self, params):
+        """The table cells ``{"param.<key>": cell}`` of a run's parameter values (``run(i)["params"]``)."""
+        return {f"param.{k}": _param_cell(v, self.column_kinds[f"param.{k}"]) for k, v in params.items()}
 
     def _base_value(self, key, i):
         for doc in (self.base_doc, self.base_cfg):
@@ -482,19 +548,29 @@ def _fit(v, S):
 
 # ---------------------------------------------------------------- backends
 WORKER_DIED = "worker process died"
+RUN_ATTEMPTS = 2
+"""Worker deaths a one-run job may cause before its row is ``failed``: it runs once more, on another worker
+process (Dask too retries a task whose worker died, ``distributed.scheduler.allowed-failures`` times)."""
+SPARE_RESPAWNS = 2
+"""The ``processes`` backend tolerates ``workers + SPARE_RESPAWNS`` worker deaths in a row that started no job
+(before ``ready``, while idle, or between receiving a job and acknowledging it); the next one ends the sweep
+(with one worker: the fourth death in a row)."""
 
 
-def _death_reason(exitcode):
-    """The ``reason`` of a run whose worker process died with ``exitcode`` (negative: killed by a signal)."""
+def _exit_text(exitcode):
+    """``exit code -11, signal SIGSEGV``, or ``exit code 3`` for a process that exited by itself."""
     if exitcode is not None and exitcode < 0:
         try:
             sig = signal.Signals(-exitcode).name
         except ValueError:
             sig = f"signal {-exitcode}"
-        what = f"exit code {exitcode}, signal {sig}"
-    else:
-        what = f"exit code {exitcode}"
-    return f"{WORKER_DIED} ({what}) while running this run"
+        return f"exit code {exitcode}, signal {sig}"
+    return f"exit code {exitcode}"
+
+
+def _death_reason(exitcode):
+    """The ``reason`` of a run whose worker process died with ``exitcode`` (negative: killed by a signal)."""
+    return f"{WORKER_DIED} ({_exit_text(exitcode)}) while running this run"
 
 
 def _failed_result(job, reason):
@@ -521,7 +597,12 @@ class _RemoteTraceback(Exception):
 
 
 def _worker_main(conn):
-    """A ``processes`` worker: run the ``(function, job)`` pairs received on ``conn``, one at a time, until ``None``."""
+    """A ``processes`` worker: run the ``(function, job)`` pairs received on ``conn``, one at a time, until ``None``.
+
+    Messages to the parent: ``("ready", None)`` once, then for each job ``("start", None)`` before it runs
+    (a worker that dies before it gets that far has run nothing: the parent puts its job back unblamed),
+    then ``("done", result)`` or ``("raise", (exception, traceback text))``.
+    """
     import traceback
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # the parent handles Ctrl-C and ends its workers
@@ -535,6 +616,10 @@ def _worker_main(conn):
             return
         fn, job = msg
         try:
+            conn.send(("start", None))
+        except OSError:
+            return
+        try:
             out = ("done", fn(job))
         except BaseException as exc:  # noqa: BLE001  (re-raised in the parent)
             out = ("raise", (exc, traceback.format_exc()))
@@ -545,7 +630,17 @@ def _worker_main(conn):
 
 
 class _Worker:
-    """One spawned worker process of the ``processes`` backend and the job it is running."""
+    """One spawned worker process of the ``processes`` backend and the job it holds.
+
+    Attributes
+    ----------
+    ready : bool
+        The worker said ``ready`` (it imported what it needs and waits for jobs).
+    job : dict or None
+        The job sent to it and not finished.
+    started : bool
+        The worker acknowledged ``job`` (``start``): from then on, its death is the job's doing.
+    """
 
     def __init__(self, ctx):
         self.conn, child = ctx.Pipe()
@@ -554,6 +649,17 @@ class _Worker:
         child.close()
         self.ready = False
         self.job = None
+        self.started = False
+
+    def receive(self):
+        """``(messages, eof)``: the messages waiting on the pipe, and whether it is closed (the worker is gone)."""
+        msgs = []
+        try:
+            while self.conn.poll():
+                msgs.append(self.conn.recv())
+        except (EOFError, OSError):
+            return msgs, True
+        return msgs, False
 
     def stop(self, graceful):
         if graceful and self.proc.is_alive():
@@ -571,79 +677,171 @@ class _Worker:
         self.conn.close()
 
 
+class _ProcessPool:
+    """The ``processes`` backend: ``n`` spawned workers, one job each at a time (see :func:`_run_processes`)."""
+
+    def __init__(self, jobs, n, on_result, say):
+        import multiprocessing
+        from collections import deque
+
+        self.ctx = multiprocessing.get_context("spawn")
+        self.queue = deque(jobs)
+        self.n, self.on_result, self.say = n, on_result, say
+        self.workers = []
+        self.kills = {}         # run index -> worker deaths it caused as a one-run job
+        self.idle_deaths = []   # (when, exit code) of the deaths in a row that started no job
+        self.abort = None       # the RuntimeError to raise once this round's results are written
+
+    def run(self):
+        from multiprocessing.connection import wait
+
+        ok = False
+        try:
+            while self.queue or any(w.job is not None for w in self.workers):
+                busy = sum(w.job is not None for w in self.workers)
+                while len(self.workers) < min(self.n, len(self.queue) + busy):
+                    self.workers.append(_Worker(self.ctx))
+                hits = set(wait([w.conn for w in self.workers] + [w.proc.sentinel for w in self.workers]))
+                results, error = [], None
+                for w in [w for w in self.workers if w.conn in hits or w.proc.sentinel in hits]:
+                    error = self._read(w, w.proc.sentinel in hits, results) or error
+                if error is None and self.abort is None:
+                    self._dispatch(results)      # before writing the results: the workers stay busy
+                for res in results:              # also when a worker raised: the other rows are kept
+                    self.on_result(res)
+                if error is not None:
+                    exc, tb = error
+                    raise exc from _RemoteTraceback(tb)
+                if self.abort is not None:
+                    raise self.abort
+            ok = True
+        finally:
+            for w in self.workers:
+                w.stop(graceful=ok)
+
+    def _read(self, w, exited, results):
+        """Handle the messages of worker ``w`` (results into ``results``) and its death; return a ``raise`` value."""
+        msgs, eof = w.receive()
+        error = None
+        for kind, value in msgs:
+            if kind == "ready":
+                w.ready = True
+            elif kind == "start":
+                w.started = True
+                self.idle_deaths.clear()
+            else:                                # "done" or "raise": the job is over
+                w.job, w.started = None, False
+                if kind == "done":
+                    results.append(value)
+                elif error is None:
+                    error = value
+        if eof or exited:
+            self._retire(w, results)
+        return error
+
+    def _dispatch(self, results):
+        for w in list(self.workers):
+            if self.abort is not None:
+                return
+            if not (w.ready and w.job is None and self.queue):
+                continue
+            w.job = self.queue.popleft()
+            try:
+                w.conn.send((run_job, w.job))
+            except OSError as exc:               # the worker died since it was last heard from
+                self.say(f"could not send {_runs_text(w.job)} to a sweep worker process "
+                         f"({type(exc).__name__}: {exc})")
+                self._retire(w, results)
+
+    def _retire(self, w, results):
+        """Worker ``w`` is gone: replace it (the loop spawns), and requeue, split or record its job."""
+        self.workers.remove(w)
+        w.stop(graceful=False)
+        code, job = w.proc.exitcode, w.job
+        if job is not None and w.started:
+            self._blame(job, code, results)
+            return
+        when = ("before it was ready" if not w.ready else
+                "before it started its job" if job is not None else "while idle")
+        note = f"a sweep worker process died ({_exit_text(code)}) {when}"
+        if job is not None:
+            self.queue.appendleft(job)           # it ran nothing: no blame
+            note += f"; {_runs_text(job)} back in the queue"
+        self.say(note)
+        self.idle_deaths.append((when, code))
+        if len(self.idle_deaths) > self.n + SPARE_RESPAWNS and self.abort is None:
+            self.abort = RuntimeError(_respawn_error(self.idle_deaths))
+
+    def _blame(self, job, code, results):
+        """The worker died while running ``job``: split it, retry it, or record its run ``failed``."""
+        reason = _death_reason(code)
+        if len(job["runs"]) > 1:
+            self.say(f"{reason}: {_runs_text(job)}; running them again one per job to find the run")
+            self.queue.extendleft(reversed(_split_job(job)))
+            return
+        i = job["runs"][0][0]
+        self.kills[i] = self.kills.get(i, 0) + 1
+        if self.kills[i] < RUN_ATTEMPTS:
+            self.say(f"{reason}: {_runs_text(job)}; retrying it once on another worker process")
+            self.queue.appendleft(job)
+        else:
+            self.say(f"{reason}: {_runs_text(job)} recorded as failed (it took {self.kills[i]} worker processes "
+                     "with it)")
+            results.append(_failed_result(job, reason))
+
+
+def _respawn_error(deaths):
+    """The message of the ``processes`` backend giving up on workers that keep dying without running a job."""
+    codes = "; ".join(f"{_exit_text(code)} {when}" for when, code in deaths)
+    text = (f"the sweep's worker processes keep dying without running a job ({len(deaths)} in a row: {codes}). ")
+    if any(when == "before it was ready" for when, _ in deaths):
+        text += ("A worker that dies before it is ready could not start: check its traceback on stderr, that "
+                 "`python -c 'import flightmfsmc.sweep'` works with this interpreter, and that a script calling "
+                 "run_sweep keeps its code under `if __name__ == '__main__':` (the workers are spawned and "
+                 "import the main module). ")
+    if any(when != "before it was ready" for when, _ in deaths):
+        text += ("Workers killed while idle are killed from outside the sweep: check the OOM killer (dmesg), "
+                 "memory and process limits (ulimit, cgroups) and other programs sending signals. ")
+    return text + "The rows already written are kept: run again with --resume."
+
+
 def _run_processes(jobs, n, on_result, say):
     """The ``processes`` backend: ``n`` spawned workers, one job each at a time.
 
     A worker that dies (a segfault in JSBSim, ``os._exit``, the OOM killer) takes only its own job with
-    it, and the parent knows which job and the exit code: a one-run job becomes a ``failed`` row, the runs
-    of a larger job are run again one per job (on the other workers and a fresh one), so the run that
-    kills its worker is the only ``failed`` row.  The sweep goes on with a new worker.
-    """
-    import multiprocessing
-    from collections import deque
-    from multiprocessing.connection import wait
+    it, and the parent knows which job and the exit code.  Each worker acknowledges a job (``start``)
+    before it runs it; a worker that dies before that (or that cannot be sent the job) ran nothing, so
+    its job goes back to the front of the queue unblamed.  A worker that dies while running a job of
+    several runs has them run again one per job, so the run that kills its worker is the only one
+    blamed; a one-run job that kills its worker runs once more on another worker process
+    (:data:`RUN_ATTEMPTS`) and becomes a ``failed`` row if it kills that one too.  Every dead worker is
+    replaced and the sweep goes on; only workers that keep dying without starting a job (more than ``n``
+    + :data:`SPARE_RESPAWNS` in a row, e.g. a worker that cannot import the package, or the OOM killer)
+    end it with a ``RuntimeError`` naming their exit codes and what to check.
 
-    ctx = multiprocessing.get_context("spawn")
-    queue = deque(jobs)
-    workers = []
-    ok = False
-    try:
-        while queue or any(w.job is not None for w in workers):
-            wanted = min(n, len(queue) + sum(w.job is not None for w in workers))
-            while len(workers) < wanted:
-                workers.append(_Worker(ctx))
-            hits = set(wait([w.conn for w in workers] + [w.proc.sentinel for w in workers]))
-            results = []
-            for w in list(workers):
-                if w.conn not in hits and w.proc.sentinel not in hits:
-                    continue
-                dead = False
-                while not dead and w.conn.poll():
-                    try:
-                        kind, value = w.conn.recv()
-                    except (EOFError, OSError):
-                        dead = True
-                        break
-                    if kind == "ready":
-                        w.ready = True
-                    elif kind == "done":
-                        w.job = None
-                        results.append(value)
-                    else:
-                        exc, tb = value
-                        raise exc from _RemoteTraceback(tb)
-                if not (dead or w.proc.sentinel in hits):
-                    continue
-                w.proc.join()
-                workers.remove(w)
-                code = w.proc.exitcode
-                w.stop(graceful=False)
-                if not w.ready:
-                    raise RuntimeError(f"a sweep worker process exited with code {code} before it started")
-                if w.job is None:
-                    continue
-                job, reason = w.job, _death_reason(code)
-                if len(job["runs"]) > 1:
-                    say(f"{reason}: {_runs_text(job)}; running them again one per job to find the run")
-                    queue.extendleft(reversed(_split_job(job)))
-                else:
-                    say(f"{reason}: {_runs_text(job)} recorded as failed")
-                    results.append(_failed_result(job, reason))
-            for w in workers:   # dispatch before writing the results: the workers stay busy
-                if w.ready and w.job is None and queue:
-                    w.job = queue.popleft()
-                    w.conn.send((run_job, w.job))
-            for res in results:
-                on_result(res)
-        ok = True
-    finally:
-        for w in workers:
-            w.stop(graceful=ok)
+    When a worker reports an exception (``run_job`` itself failed, not a run), the results already
+    received in that round are written (``on_result``) before it is raised.
+    """
+    _ProcessPool(jobs, n, on_result, say).run()
+
+
+def _dask_death_reason(exc):
+    """The ``reason`` of a run whose Dask task raised ``KilledWorker`` ``exc``: a fixed text with Dask's
+    retry count (``allowed-failures``), never the message (it names the task key and a worker address)."""
+    retries = getattr(exc, "allowed_failures", None)
+    how = f" after {retries} retries" if isinstance(retries, int) else ""
+    return f"{WORKER_DIED} while running this run (dask KilledWorker{how})"
 
 
 def _run_dask(jobs, workers, scheduler, on_result, say):
-    """The ``dask`` backend.  A task whose workers die (``KilledWorker``, after Dask's retries) is recorded:
-    a one-run job as a ``failed`` row with Dask's message, the runs of a larger job again one per task."""
+    """The ``dask`` backend.
+
+    A task whose workers die raises ``KilledWorker`` once Dask has retried it on other workers
+    (``distributed.scheduler.allowed-failures`` times, default 3): a one-run job becomes a ``failed`` row
+    whose reason is a fixed text (:func:`_dask_death_reason`; Dask's own message, with the task key and
+    the last worker's address, goes to ``say`` only, so the table is deterministic), the runs of a larger
+    job run again one per task.
+    """
     try:
         import dask
         from dask.distributed import Client, KilledWorker, LocalCluster, as_completed
@@ -669,7 +867,8 @@ def _run_dask(jobs, workers, scheduler, on_result, say):
                     res = fut.result()
                 except KilledWorker as exc:
                     job = job_of.pop(fut.key)
-                    reason = f"{WORKER_DIED} while running this run (dask KilledWorker: {exc})"
+                    reason = _dask_death_reason(exc)
+                    say(f"{WORKER_DIED} (dask KilledWorker: {exc})")
                     if len(job["runs"]) > 1:
                         say(f"{WORKER_DIED} (dask KilledWorker): {_runs_text(job)}; running them again one per "
                             "task to find the run")
@@ -709,12 +908,24 @@ def _execute(jobs, backend, workers, scheduler, on_result, log=None):
 
 # ---------------------------------------------------------------- the results table
 class Table:
-    """The incremental results table of a sweep directory (CSV, or Parquet part files with pyarrow)."""
+    """The incremental results table of a sweep directory (CSV, or Parquet part files with pyarrow).
 
-    def __init__(self, out_dir, columns, fmt):
+    Parameters
+    ----------
+    out_dir : str or Path
+    columns : list of str
+    fmt : {"csv", "parquet"}
+    kinds : dict, optional
+        ``{column: "float" | "bool" | "text"}`` (the parameter columns, :attr:`Plan.column_kinds`):
+        :meth:`read` returns those columns with that type whatever the file holds, so a CSV table
+        (where ``2.0`` is written ``2``) and a Parquet table read back the same.
+    """
+
+    def __init__(self, out_dir, columns, fmt, kinds=None):
         self.dir = Path(out_dir)
         self.columns = list(columns)
         self.fmt = fmt
+        self.kinds = dict(kinds or {})
         if fmt == "parquet":
             try:
                 import pyarrow  # noqa: F401
@@ -779,13 +990,21 @@ class Table:
         else:
             if not self.csv.exists() or self.csv.stat().st_size == 0:
                 return pd.DataFrame(columns=self.columns)
-            df = pd.read_csv(self.csv)
+            # only an empty cell is missing: a text parameter "nan" or "NA" stays text, as in Parquet
+            df = pd.read_csv(self.csv, dtype={c: _READ_TYPES[k] for c, k in self.kinds.items()},
+                             keep_default_na=False, na_values=[""])
+        for c, k in self.kinds.items():
+            if c in df and len(df):
+                df[c] = df[c].astype(_READ_TYPES[k])
         df = df.drop_duplicates(subset="run", keep="first")
         return df.sort_values("run", kind="stable").reset_index(drop=True)
 
     def done(self):
         df = self.read()
         return set(int(r) for r in df["run"]) if len(df) else set()
+
+
+_READ_TYPES = {"float": "float64", "bool": "bool", "text": str}
 
 
 def _text_cell(v):
@@ -863,7 +1082,7 @@ def run_sweep(path, out_dir, backend="local", workers=None, scheduler=None, resu
     metrics = list(cfg["metrics"])
     param_cols = [f"param.{p['key']}" for p in plan.params]
     metric_cols = [f"{y}.{m}" for y in plan.outputs for m in metrics]
-    table = Table(out, list(FIXED_COLUMNS) + param_cols + metric_cols, cfg["format"])
+    table = Table(out, list(FIXED_COLUMNS) + param_cols + metric_cols, cfg["format"], kinds=plan.column_kinds)
     every, S, dt = _history_setup(plan)
     signals = []
     for ch in plan.base_cfg["channels"].values():
@@ -905,7 +1124,7 @@ def run_sweep(path, out_dir, backend="local", workers=None, scheduler=None, resu
         for i in todo[a:a + size]:
             r = plan.run(i)
             runs.append((i, r["seed"], r["overrides"]))
-            cells[i] = {f"param.{k}": _cell(v) for k, v in r["params"].items()}
+            cells[i] = plan.cells(r["params"])
         jobs.append({"base": str(plan.base), "set": list(cfg["set"]), "engine": engine, "runs": runs, "info": info})
     bar = _progress(plan.total, len(done), progress)
     failures = [0]

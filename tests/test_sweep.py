@@ -10,9 +10,12 @@ Oracles:
 - sweep tables against each other: uninterrupted vs interrupted + resumed, local vs Dask, same seed
   twice, batched vs single runs (1e-10);
 - parameter generation against the distributions' definitions (bounds, grid size and order, the
-  log-mean of a log-uniform within 5 standard errors).
+  log-mean of a log-uniform within 5 standard errors);
+- the kind of each parameter column (float / bool / text) against the values the sweep file lists;
+- tables that must be identical compared with ``check_exact=True``.
 """
 import argparse
+import json
 import math
 
 import numpy as np
@@ -236,7 +239,7 @@ def test_resume_after_an_interrupted_sweep_gives_the_same_table(tmp_path):
     seen = []
     resumed = run_sweep(p, tmp_path / "cut", resume=True, progress=False, figures=False, callback=seen.append)
     assert seen[-1] == 7 and seen[0] > 4                  # only the 3 missing runs ran
-    pd.testing.assert_frame_equal(resumed, full)
+    pd.testing.assert_frame_equal(resumed, full, check_exact=True)
     assert (tmp_path / "cut" / "table.csv").read_text() == (tmp_path / "full" / "table.csv").read_text()
     other = _write(tmp_path, _sweep_text(runs=7, seed=4, extra="batch_size = 2"), "other.toml")
     with pytest.raises(ScenarioError, match="resume"):
@@ -247,7 +250,7 @@ def test_same_seed_same_table_and_batched_equals_single(tmp_path):
     p = _write(tmp_path, _sweep_text(runs=4))
     a = run_sweep(p, tmp_path / "a", progress=False, figures=False)
     b = run_sweep(p, tmp_path / "b", progress=False, figures=False)
-    pd.testing.assert_frame_equal(a, b)
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
     assert set(a["engine"]) == {"batched"}
     q = _write(tmp_path, _sweep_text(runs=4, extra='engine = "single"'), "single.toml")
     s = run_sweep(q, tmp_path / "s", progress=False, figures=False)
@@ -270,7 +273,7 @@ def test_dask_backend_gives_the_in_process_table(tmp_path):
                                   dashboard_address=None) as cluster:
         remote = run_sweep(p, tmp_path / "dask", backend="dask", scheduler=cluster.scheduler_address,
                            progress=False, figures=False)
-    pd.testing.assert_frame_equal(local, remote)
+    pd.testing.assert_frame_equal(local, remote, check_exact=True)
 
 
 def test_parameter_generation(tmp_path):
@@ -319,6 +322,48 @@ values = [5.0, 10.0]
     # overrides round-trip exactly
     ovr = dict(o.split("=", 1) for o in runs[7]["overrides"])
     assert float(ovr["controller.aileron.b_upp0"]) == runs[7]["params"]["controller.aileron.b_upp0"]
+
+
+KINDS_PARAMS = '''
+[[sweep.params]]
+key = "plant.B_scale"
+dist = "loguniform"
+low = 0.5
+high = 2.0
+shape = [4, 2]
+[[sweep.params]]
+key = "controller.aileron.b_upp0"
+grid = [0.5, 2]
+scale = true
+[[sweep.params]]
+key = "controller.aileron.eta"
+values = [2.0, "bad"]
+[[sweep.params]]
+key = "controller.rudder.eta"
+values = [1, 2.5]
+[[sweep.params]]
+key = "controller.aileron.memory"
+grid = ["actuator1", "command2"]
+[[sweep.params]]
+key = "plant.positive_B"
+values = [false, true]
+'''
+
+
+def test_parameter_column_kinds_come_from_the_sweep_file(tmp_path):
+    """Each parameter column's kind follows from the values the sweep file allows, not from the runs."""
+    plan = Plan(*load_sweep(_write(tmp_path, _sweep_text(runs=2, params=KINDS_PARAMS))))
+    assert plan.column_kinds == {"param.plant.B_scale": "text", "param.controller.aileron.b_upp0": "float",
+                                 "param.controller.aileron.eta": "text", "param.controller.rudder.eta": "float",
+                                 "param.controller.aileron.memory": "text", "param.plant.positive_B": "bool"}
+    values = plan.run(0)["params"]
+    cells = plan.cells(values)
+    assert cells["param.controller.aileron.eta"] == "2.0"            # text: str(2.0), whatever the batch holds
+    assert cells["param.controller.rudder.eta"] == 1.0 and isinstance(cells["param.controller.rudder.eta"], float)
+    assert cells["param.plant.positive_B"] is False
+    assert cells["param.controller.aileron.memory"] == "actuator1"
+    assert json.loads(cells["param.plant.B_scale"]) == values["plant.B_scale"]
+    assert cells["param.controller.aileron.b_upp0"] == values["controller.aileron.b_upp0"]
 
 
 def test_bad_sweep_files_name_file_and_key(tmp_path):
