@@ -15,9 +15,11 @@ own log-uniform factor in 0.5..2 per run):
    (process start-up included).
 
 Target (issue 7): the batched engine sustains at least 10,000 simulated run-seconds per
-wall-second at N = 10000.  The machine is shared (2 cores): numbers vary by about +-30 %.
+wall-second at N = 10000.  The machine is shared (2 cores): numbers vary by about +-30 %, so each
+batched row is timed ``--repeats`` times (fresh specs each time) and reported as the median, with
+the slowest and fastest repeat; the single-run row is the fastest of 3 runs, as before.
 
-Usage: ``python benchmarks/bench_sweep.py [--horizon-10k S] [--jsbsim-runs N] [--skip-jsbsim]``
+Usage: ``python benchmarks/bench_sweep.py [--horizon-10k S] [--repeats R] [--jsbsim-runs N] [--skip-jsbsim]``
 """
 from __future__ import annotations
 
@@ -77,6 +79,13 @@ def _run_part(n, t_final, seed):
     return time.perf_counter() - t0
 
 
+def repeated(fn, repeats):
+    """``fn()`` (returning ``(rate, wall, ...)``) ``repeats`` times: the result of the median repeat (by
+    rate; the lower of the two middle ones for an even count), and the lowest and highest rates."""
+    runs = sorted((fn() for _ in range(max(1, repeats))), key=lambda r: r[0])
+    return runs[(len(runs) - 1) // 2], runs[0][0], runs[-1][0]
+
+
 def batched_two_processes(n, t_final):
     with ProcessPoolExecutor(max_workers=2) as ex:
         list(ex.map(_run_part, [2, 2], [0.01, 0.01], [1, 2]))    # start the workers and import first
@@ -104,19 +113,21 @@ def jsbsim_rate(workers, runs):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--horizon-10k", type=float, default=10.0, help="run length at N = 10000 (s)")
+    ap.add_argument("--repeats", type=int, default=3, help="timings of each batched row (median reported)")
     ap.add_argument("--jsbsim-runs", type=int, default=8)
     ap.add_argument("--skip-jsbsim", action="store_true")
     args = ap.parse_args(argv)
     print(f"machine: {os.cpu_count()} CPUs")
     rate, wall = single_rate()
     print(f"single-run loop (log + summarize), 10 s run: {rate:9.0f} run-s per wall-s  ({wall:.3f} s per run)")
+    rep = max(1, args.repeats)
     for n, tf in ((1, 10.0), (100, 10.0), (1000, 10.0), (10000, args.horizon_10k)):
-        r, w, ok, rc = batched_rate(n, tf)
+        (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(n, tf), rep)
         print(f"batched engine N = {n:5d}, {tf:4.1f} s runs:     {r:9.0f} run-s per wall-s  ({w:.2f} s wall, "
-              f"{ok}/{n} ok; {rc:.0f} run-s per CPU-s)")
-    r, w = batched_two_processes(10000, args.horizon_10k)
+              f"{ok}/{n} ok; {rc:.0f} run-s per CPU-s; {lo:.0f}..{hi:.0f} over {rep} repeats)")
+    (r, w), lo, hi = repeated(lambda: batched_two_processes(10000, args.horizon_10k), rep)
     print(f"batched engine N = 10000 on 2 processes, {args.horizon_10k:.1f} s runs: {r:9.0f} run-s per wall-s  "
-          f"({w:.2f} s wall)")
+          f"({w:.2f} s wall; {lo:.0f}..{hi:.0f} over {rep} repeats)")
     if not args.skip_jsbsim:
         for workers in (1, 2):
             r, w, ok = jsbsim_rate(workers, args.jsbsim_runs)

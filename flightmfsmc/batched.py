@@ -12,6 +12,7 @@ single-run loop, the plants, the controllers or the scenario files it reads.
 """
 from __future__ import annotations
 
+import gc
 import json
 import math
 import threading
@@ -435,6 +436,30 @@ def _reference(cmd, cdt, file, key):
     return _build_reference(cmd, cdt, file, key)
 
 
+def _zoh_many(As, Bs, dt):
+    """:func:`flightmfsmc.discretize.zoh` of many ``(A, B)`` of equal shapes, as a list of ``(Ad, Bd)``.
+
+    One call of ``scipy.linalg.expm`` on the stacked Van Loan matrices (scipy applies the 2-D
+    algorithm to each slice, so every result is the one :func:`zoh` gives -- checked on the first
+    pair; on any difference each pair goes through :func:`zoh` itself).
+    """
+    first = zoh(As[0], Bs[0], dt)
+    if len(As) == 1:
+        return [first]
+    from scipy.linalg import expm
+
+    A = np.array(As, dtype=float)
+    B = np.array(Bs, dtype=float)
+    k, n, m = A.shape[0], A.shape[1], B.shape[2]
+    M = np.zeros((k, n + m, n + m))
+    M[:, :n, :n] = A
+    M[:, :n, n:] = B
+    E = expm(M * dt)
+    if not (np.array_equal(E[0, :n, :n], first[0]) and np.array_equal(E[0, :n, n:], first[1])):
+        return [first] + [zoh(a, b, dt) for a, b in zip(As[1:], Bs[1:])]  # pragma: no cover
+    return [first] + [(E[i, :n, :n], E[i, :n, n:]) for i in range(1, k)]
+
+
 # ---------------------------------------------------------------- references
 class _CommonRef:
     """Every run of the batch has the same command: one trajectory, computed by the single-run code."""
@@ -597,32 +622,114 @@ def _terms(M, Nm):
 def _affine(rows, x, d, out, tmp):
     """``out[i] = sum_j M_ij x_j + sum_j N_ij d_j`` row by row, left to right, zero terms skipped."""
     for i, terms in enumerate(rows):
-        o = out[i]
-        if not terms:
-            o.fill(0.0)
-            continue
-        first = True
-        for src, j, coef, z in terms:
-            v = x[j] if src == 0 else d[j]
-            if first:
-                if coef is None:
-                    np.copyto(o, v)
-                else:
-                    np.multiply(coef, v, out=o)
-                if z is not None:
-                    o[z] = 0.0
-                first = False
+        _affine_rows(terms, x, d, out[i], tmp)
+
+
+def _affine_rows(terms, x, d, o, tmp):
+    """One row (``o`` of shape (R,)) or a stack of rows with equal terms (``o`` of shape (r, R))."""
+    if not terms:
+        o.fill(0.0)
+        return
+    first = True
+    for src, j, coef, z in terms:
+        v = x[j] if src == 0 else d[j]
+        if first:
+            if coef is None:
+                np.copyto(o, v)
             else:
-                t = tmp
-                if coef is None:
-                    t = v
+                np.multiply(coef, v, out=o)
+            if z is not None:
+                o[..., z] = 0.0
+            first = False
+        else:
+            t = tmp
+            if coef is None:
+                t = v
+            else:
+                np.multiply(coef, v, out=t)
+            if z is not None:
+                if t is v:
+                    t = v.copy()
+                t[z] = 0.0
+            np.add(o, t, out=o)
+
+
+def _affine_plan(rows, N):
+    """The rows of :func:`_terms` grouped into blocks that :func:`_affine_run` evaluates with fewer numpy calls.
+
+    Consecutive rows whose terms use the same sources and columns in the same order (and no run
+    with an exact-zero coefficient) are stacked: each term becomes one product of a (rows, 1)
+    column or a (rows, runs) array of coefficients with the shared source row, then one
+    accumulation into the (rows, runs) block -- per entry the same products and the same left to
+    right sums as the row-by-row code (an exact 1.0 coefficient, skipped there, multiplies
+    exactly here).  Consecutive rows that each copy one source row (``y = x`` outputs) become one
+    block copy.  Every other row is a block of its own.
+
+    Returns
+    -------
+    list of tuple
+        ``("copy", r0, r1, src, j0)``, ``("stack", r0, r1, terms)`` or ``("row", r0, terms)``.
+    """
+    plan, i, n = [], 0, len(rows)
+
+    def key(terms):
+        if not terms or any(t[3] is not None for t in terms):
+            return None
+        return tuple((t[0], t[1]) for t in terms)
+
+    def copy_of(terms):
+        if len(terms) == 1 and terms[0][2] is None and terms[0][3] is None:
+            return terms[0][0], terms[0][1]
+        return None
+
+    while i < n:
+        c = copy_of(rows[i])
+        if c is not None:
+            r1 = i + 1
+            while r1 < n and copy_of(rows[r1]) == (c[0], c[1] + r1 - i):
+                r1 += 1
+            if r1 - i > 1:
+                plan.append(("copy", i, r1, c[0], c[1]))
+                i = r1
+                continue
+        k = key(rows[i])
+        r1 = i + 1
+        while k is not None and r1 < n and key(rows[r1]) == k:
+            r1 += 1
+        if r1 - i == 1:
+            plan.append(("row", i, rows[i]))
+        else:
+            block = rows[i:r1]
+            terms = []
+            for t, (src, j) in enumerate(k):
+                coefs = [terms_[t][2] for terms_ in block]
+                if all(c is None for c in coefs):
+                    coef = None
+                elif any(isinstance(c, np.ndarray) for c in coefs):
+                    coef = np.empty((r1 - i, N))
+                    for r, c in enumerate(coefs):
+                        coef[r] = 1.0 if c is None else c
                 else:
-                    np.multiply(coef, v, out=t)
-                if z is not None:
-                    if t is v:
-                        t = v.copy()
-                    t[z] = 0.0
-                np.add(o, t, out=o)
+                    coef = np.array([[1.0 if c is None else c] for c in coefs])
+                terms.append((src, j, coef, None))
+            plan.append(("stack", i, r1, terms))
+        i = r1
+    return plan
+
+
+def _affine_run(plan, x, d, out, tmp):
+    """:func:`_affine` by the blocks of :func:`_affine_plan` (``tmp`` of shape (rows, runs))."""
+    for block in plan:
+        kind = block[0]
+        if kind == "copy":
+            _, r0, r1, src, j0 = block
+            np.copyto(out[r0:r1], (x if src == 0 else d)[j0:j0 + r1 - r0])
+        elif kind == "stack":
+            _, r0, r1, terms = block
+            _affine_rows(terms, x, d, out[r0:r1], tmp[:r1 - r0])
+        else:
+            _, r, terms = block
+            _affine_rows(terms, x, d, out[r], tmp[0])
 
 
 def _compress_terms(rows, keep):
@@ -636,6 +743,31 @@ def _compress_terms(rows, keep):
                 mask[t[3]] = True
                 z = np.nonzero(mask[keep])[0]
                 t[3] = z if z.size else None
+
+
+# the ufuncs behind np.clip, ndarray.max and .min, called directly (no Python wrapper: the loop calls them
+# every step); same results
+_clip = getattr(getattr(np, "_core", getattr(np, "core", None)).umath, "clip", np.clip)
+_max, _min = np.maximum.reduce, np.minimum.reduce
+
+
+def _bit_mask(test, out):
+    """``out`` (int64) = all bits set where ``test`` holds, else zero."""
+    np.copyto(out, test)
+    return np.negative(out, out=out)
+
+
+def _select(mask, a, b, bits):
+    """``b`` overwritten with ``np.where(mask, a, b)`` bit for bit (``mask`` from :func:`_bit_mask`).
+
+    ``b ^ ((a ^ b) & mask)`` on the 64-bit patterns: a choice, no arithmetic, so the values are
+    exactly those of ``a`` or ``b`` (``np.where`` itself is several times slower on a mixed mask).
+    """
+    ai, bi = a.view(np.int64), b.view(np.int64)
+    np.bitwise_xor(ai, bi, out=bits)
+    bits &= mask
+    np.bitwise_xor(bi, bits, out=bi)
+    return b
 
 
 # ---------------------------------------------------------------- the engine
@@ -688,13 +820,15 @@ class _Engine:
         self.C = len(chans)
         self.ids = np.arange(N)
         # plant: exact ZOH per distinct (A, B)
-        cache = {}
+        keys = [(s.A.tobytes(), s.B.tobytes()) for s in specs]
+        first = {}
+        for r, key in enumerate(keys):
+            first.setdefault(key, r)
+        cache = dict(zip(first, _zoh_many([specs[r].A for r in first.values()],
+                                          [specs[r].B for r in first.values()], dt)))
         Ad = np.empty((n, n, N))
         Bd = np.empty((n, m, N))
-        for r, s in enumerate(specs):
-            key = (s.A.tobytes(), s.B.tobytes())
-            if key not in cache:
-                cache[key] = zoh(s.A, s.B, dt)
+        for r, key in enumerate(keys):
             Ad[:, :, r], Bd[:, :, r] = cache[key]
         Cm = np.stack([s.C for s in specs], axis=-1)
         Dm = np.stack([s.D for s in specs], axis=-1)
@@ -710,6 +844,8 @@ class _Engine:
         # actuators
         act = [[Actuator(dt, *s.actuators[j]) for j in range(m)] for s in specs]
         self.alpha = np.array([[a[j].alpha for a in act] for j in range(m)])
+        if N > 1 and np.all(self.alpha == self.alpha[:, :1]):
+            self.alpha = self.alpha[:, :1].copy()   # equal in every run: one column (the same products)
         self.max_step = np.array([[a[j].max_step for a in act] for j in range(m)])
         self.pos_lim = np.array([[a[j].position_limit for a in act] for j in range(m)])
         self.rate_limited = bool(np.any(np.isfinite(self.max_step)))
@@ -743,17 +879,59 @@ class _Engine:
             self.dec_t = np.arange(ns) * self.history_every * dt
             self.dec = {name: np.full((ns, N), np.nan) for name in self._dec_names()}
         self.results = [None] * N
+        self._scratch()
 
     # ------------------------------------------------------------ set-up
+    def _scratch(self):
+        """(Re)build what the loop writes into for the current runs: work arrays and the affine plans.
+
+        Nothing here carries a value from one step to the next (the state lives in the attributes
+        :meth:`_compress` filters), so after a stop these are simply made again for fewer runs.
+        """
+        N, C, m, n = self.N, self.C, self.m, self.n
+        self.step_plan = _affine_plan(self.step_rows, N)
+        self.out_plan = _affine_plan(self.out_rows, N)
+        # outputs that begin with the states themselves (y = [x; ...], as thesis_lateral.toml): the
+        # state lives in those rows of Y (two buffers, swapped each step) instead of being copied there
+        self.y_holds_x = bool(self.out_plan) and self.out_plan[0] == ("copy", 0, n, 0, 0)
+        if self.y_holds_x:
+            self.out_plan = self.out_plan[1:]
+            self.Y = np.array(self.Y)
+            self.Y[:n] = self.X
+            self.Y_next = np.empty_like(self.Y)
+            self.X, self.Xn = self.Y[:n], self.Y_next[:n]
+        rows = max([1] + [b[2] - b[1] for b in self.step_plan + self.out_plan if b[0] == "stack"])
+        self.tmp_rows = np.empty((rows, N))
+        for g in self.groups:
+            shape = (len(g["idx"]), N)
+            w = {k: np.empty(shape) for k in ("e0", "e1", "e2", "le1", "s", "K", "eps", "lp", "z", "p1", "sw",
+                                                "phi", "e_int")}
+            w["test"] = np.empty(shape, dtype=bool)
+            # beta and beta * beta per entry, for the runs redone by index
+            g["beta_full"] = np.ascontiguousarray(np.broadcast_to(g["beta"], shape))
+            g["bb_full"] = np.ascontiguousarray(np.broadcast_to(g["bb"], shape))
+            w["mask"] = np.empty(shape, dtype=np.int64)
+            w["bits"] = np.empty(shape, dtype=np.int64)
+            g["work"] = w
+        self.work = {k: np.empty((C, N)) for k in ("e", "a", "du")}
+        self.work["lp"], self.work["lpa"] = np.empty((C, N)), np.empty((C, N))
+        self.work["inc"] = np.empty((m, N))
+        self.work["okin"] = np.empty((C, N), dtype=bool)
+        self._e_ctrl = None
+
     def _laws(self, specs, cdt):
         chans = specs[0].channels
         C, N = self.C, self.N
-        cache = {}
+        cache, by_id = {}, {}
 
         def law(kw):
+            hit = by_id.get(id(kw))             # runs made by RunSpec.with_B share their channels' dicts
+            if hit is not None and hit[0] is kw:
+                return hit[1]
             key = tuple(sorted(kw.items()))
             if key not in cache:
                 cache[key] = SisoMfsmcLaw(cdt, **kw)
+            by_id[id(kw)] = (kw, cache[key])
             return cache[key]
 
         laws = [[law(s.channels[c].law) for s in specs] for c in range(C)]
@@ -775,6 +953,8 @@ class _Engine:
                  "sign": key[4], "first": True}
 
             def arr(fn, idx=idx):
+                if all(all(w is laws[c][0] for w in laws[c]) for c in idx):     # one law object per channel
+                    return np.array([[fn(laws[c][0])] for c in idx])
                 a = np.array([[fn(laws[c][r]) for r in range(N)] for c in idx])
                 # equal in every run: one column, broadcast (less memory traffic, same products)
                 return a[:, :1].copy() if N > 1 and np.all(a == a[:, :1]) else a
@@ -850,8 +1030,9 @@ class _Engine:
         self.m_maxe = z()
         self.m_sum_e2 = z()
         self.m_cnt_e = np.zeros((C, N), dtype=np.int64)
+        self.n_cnt_e = 0                        # rows every run counted, not yet in m_cnt_e
         self.m_maxu = z()
-        self.m_maxdu = z()
+        self.m_maxdu = z()                      # largest |du| before the transient (after: m_maxdu_late)
         self.m_tv = z()
         self.m_tv_after = z()
         self.m_uprev = z()
@@ -871,7 +1052,7 @@ class _Engine:
         self.k_after = next((k for k in range(self.n_steps + 1) if k * self.dt >= self.transient), self.n_steps + 1)
         # rms_u_rate: command increments between controller steps after the transient
         self.m_du2 = z()
-        self.m_maxdu_late = z()
+        self.m_maxdu_late = z()                 # largest |du| after the transient (before the division by every dt)
         self.m_du_finite = np.ones((C, N), dtype=bool)
         self.m_uctrl_prev = z()
         # limit activity of each channel's actuator (metrics.limit_activity)
@@ -888,9 +1069,11 @@ class _Engine:
         self.m_rate_hit, self.m_rate_hit_after, self.m_pos_hit, self.m_pos_hit_after = zi(), zi(), zi(), zi()
         self.m_dprev = z()
         self.lp_a = math.exp(-2.0 * math.pi * CHATTER_CUTOFF_HZ * self.dt)
+        self.lpa_is_lp = False
         self.lp_b = 1.0 - self.lp_a
-        self.okb = np.zeros((64, C, N), dtype=bool)
-        self.inb = np.zeros((64, C, N), dtype=bool)
+        # rows with the sliding condition met / inside the layer / both, counted in uint8 for at most
+        # 255 rows, then added to m_n_ok, m_n_in, m_n_ok_in (_flush_counts)
+        self.c_ok, self.c_in, self.c_ok_in = (np.zeros((C, N), dtype=np.uint8) for _ in range(3))
         self.cnt_fill = 0
         self.m_bu = z()
         # step figures (control.step_info) per channel whose command is a single held step
@@ -904,15 +1087,32 @@ class _Engine:
                 continue
             self.steps_t0[c] = next(st for st in steps if st is not None)[0]
             yf = np.array([st[1] if st is not None else 0.0 for st in steps])
-            self.steps[c] = {"valid": valid, "yf": yf, "sgn": np.sign(yf), "lo": 0.1 * yf, "hi": 0.9 * yf,
+            self.steps[c] = {"valid": valid, "yf": yf, "sgn": np.sign(yf), "sgn_pos": bool(np.all(yf > 0)),
+                             "lo": 0.1 * yf, "hi": 0.9 * yf,
                              "k_lo": np.full(N, -1, dtype=np.int64), "k_hi": np.full(N, -1, dtype=np.int64),
                              "k_first": -1, "k_out": np.full(N, -1, dtype=np.int64),
                              "cnt": np.zeros(N, dtype=np.int64), "any90": np.zeros(N, dtype=bool),
                              "y_os": np.full(N, -np.inf), "done_rise": False, "all90": False,
-                             "k_last": np.full(N, -1, dtype=np.int64)}
+                             "k_last": np.full(N, -1, dtype=np.int64),
+                             # rows counted in every run / the last such row, not yet in cnt / k_last
+                             "n_cnt": 0, "k_last_all": -1,
+                             "w_ratio": np.empty(N), "w_out": np.empty(N, dtype=bool),
+                             "out_prev": np.zeros(N, dtype=bool), "k_prev": -1, "w_back": np.empty(N, dtype=bool),
+                             "w_ratio2": np.empty(N), "w_hit": np.empty(N, dtype=bool)}
 
     # ------------------------------------------------------------ one controller step
     def _control(self, kc):
+        """One controller step of every law group: the commands ``u`` and the diagnostics (3.148-3.153, 3.231).
+
+        Per entry the float operations of :meth:`SisoMfsmcLaw.update`, in its order.  The
+        intermediate results go into a few work arrays (:meth:`_scratch`), most of them in place
+        (few distinct arrays: they stay in cache); a value the law's diagnostics need
+        afterwards is copied out only when a run's history is kept.  Where the runs take
+        different branches of the varying boundary layer, the branch of most runs is computed
+        for all and the few others (at most 1/8) are redone by index, or, when the runs are
+        more evenly split, both branches are computed and each run's chosen by a bit mask
+        (:func:`_select`).
+        """
         Y, Dp = self.Y, self.Dp
         R = self.R
         if self.vector_refs:
@@ -924,7 +1124,10 @@ class _Engine:
             for c, r in enumerate(self.refs):
                 R[:, c, 0] = r.at(kc)
         diag = self.diag
+        keep = bool(self.hist)                  # diagnostics are read only for the kept histories
+        self._e_ctrl = None
         for g in self.groups:
+            w = g["work"]
             sel = g["sel"]
             if g["all"]:
                 yd, ydotd, yddotd = R[0], R[1], R[2]
@@ -933,18 +1136,17 @@ class _Engine:
             y = Y[g["iy"]]
             ydot = Y[g["iyd"]]
             lam = g["lam"]
+            dt = g["dt"]
             if g["order1"]:
-                e1 = y - yd
+                e1 = np.subtract(y, yd, out=w["e1"])
                 e0 = g["e_int"]
-                e2 = ydot - ydotd
+                e2 = np.subtract(ydot, ydotd, out=w["e2"])
+                if g["all"]:
+                    self._e_ctrl = e1           # y - y_d, the tracking error of this row's metrics
             else:
-                e0 = y - yd
-                e1 = ydot - ydotd
-                e2 = Y[g["iydd"]] - yddotd
-            le1 = lam * e1                      # lam * e1 of 3.238, 3.149 and 3.148: one product, reused
-            s = lam * e0
-            s += e1                             # e1 + lam e0 (3.237 / 3.101)
-            sdot = e2 + le1                     # 3.238 / 3.102
+                e0 = np.subtract(y, yd, out=w["e0"])
+                e1 = np.subtract(ydot, ydotd, out=w["e1"])
+                e2 = np.subtract(Y[g["iydd"]], yddotd, out=w["e2"])
             if g["use_act"]:
                 m2 = Dp[g["iu"]]
                 m1 = m2 if g["first"] else g["d_prev"]
@@ -952,13 +1154,20 @@ class _Engine:
             else:
                 m1, m2 = g["m1"], g["m2"]
             g["first"] = False
-            eps_hat = m2 - m1
-            eps_hat *= g["b_hat"]               # 3.99
-            a_eps = np.abs(eps_hat)
-            a_eps *= g["c_eps"]
-            K = np.abs(e2)
-            K += np.abs(le1)
+            s = np.multiply(lam, e0, out=w["s"])
+            s += e1                             # e1 + lam e0 (3.237 / 3.101)
+            le1 = np.multiply(lam, e1, out=w["le1"])    # lam * e1 of 3.238, 3.149 and 3.148: one product, reused
+            K = np.abs(e2, out=w["K"])
+            sdot = e2
+            sdot += le1                         # e2 + lam e1 (3.238 / 3.102)
+            K += np.abs(le1, out=le1)
             K *= g["c_beta1"]
+            eps_hat = np.subtract(m2, m1, out=w["eps"])
+            eps_hat *= g["b_hat"]               # 3.99
+            if keep:
+                diag_eps = eps_hat.copy()
+            a_eps = np.abs(eps_hat, out=eps_hat)
+            a_eps *= g["c_eps"]
             K += a_eps
             K += g["beta_eta"]                  # 3.149
             Kd = a_eps
@@ -966,63 +1175,107 @@ class _Engine:
             phi = g["phi"]
             beta = g["beta"]
             if g["varying"]:
-                lp = lam * phi
-                test = Kd >= lp / beta          # the derived branch test (3.139-3.146)
-                if test.all():
-                    phidot = beta * Kd
+                lp = np.multiply(lam, phi, out=w["lp"])
+                z = np.divide(lp, beta, out=w["z"])
+                test = np.greater_equal(Kd, z, out=w["test"])     # the derived branch test (3.139-3.146)
+                # branch 1: phidot = beta Kd - lam phi, Kbar = K - phidot / beta;
+                # branch 2: phidot = Kd / beta - lam phi / (beta beta), Kbar = K - beta phidot.
+                # Z is what Kbar subtracts from K.  The branch most runs take is computed for all; the
+                # few others (at most 1/8) are redone by index, else both are computed and selected.
+                size = test.size
+                n1 = np.count_nonzero(test)
+                few = size // 8
+                if n1 >= size - few:
+                    idx = np.flatnonzero(np.logical_not(test, out=test)) if n1 < size else None
+                    if idx is not None:
+                        kd_i, lp_i, b_i = Kd.ravel()[idx], lp.ravel()[idx], g["beta_full"].ravel()[idx]
+                    phidot = np.multiply(beta, Kd, out=w["p1"])
                     phidot -= lp
-                    Kbar = phidot / beta
-                    np.subtract(K, Kbar, out=Kbar)
-                elif not test.any():
-                    phidot = Kd / beta
-                    phidot -= lp / g["bb"]
-                    Kbar = beta * phidot
-                    np.subtract(K, Kbar, out=Kbar)
+                    Z = np.divide(phidot, beta, out=z)
+                    if idx is not None:
+                        p2_i = kd_i / b_i
+                        p2_i -= lp_i / g["bb_full"].ravel()[idx]
+                        phidot.ravel()[idx] = p2_i
+                        Z.ravel()[idx] = b_i * p2_i
+                elif n1 <= few:
+                    idx = np.flatnonzero(test) if n1 else None
+                    if idx is not None:
+                        kd_i, lp_i, b_i = Kd.ravel()[idx], lp.ravel()[idx], g["beta_full"].ravel()[idx]
+                    phidot = np.divide(Kd, beta, out=Kd)
+                    phidot -= np.divide(lp, g["bb"], out=lp)
+                    Z = np.multiply(beta, phidot, out=z)
+                    if idx is not None:
+                        p1_i = b_i * kd_i
+                        p1_i -= lp_i
+                        phidot.ravel()[idx] = p1_i
+                        Z.ravel()[idx] = p1_i / b_i
                 else:
-                    p1 = beta * Kd - lp
-                    p2 = Kd / beta - lp / g["bb"]
-                    phidot = np.where(test, p1, p2)
-                    Kbar = np.where(test, K - p1 / beta, K - beta * p2)
+                    p1 = np.multiply(beta, Kd, out=w["p1"])
+                    p1 -= lp
+                    p2 = np.divide(Kd, beta, out=Kd)
+                    p2 -= np.divide(lp, g["bb"], out=lp)
+                    mask = _bit_mask(test, w["mask"])
+                    Z = _select(mask, np.divide(p1, beta, out=z), np.multiply(beta, p2, out=lp), w["bits"])
+                    phidot = _select(mask, p1, p2, w["bits"])
+                if keep:
+                    diag_K = K.copy()
+                Kbar = np.subtract(K, Z, out=K)
             else:
                 phidot = g["zeros"]
                 Kbar = K
+                if keep:
+                    diag_K = K
             if g["sign"]:
                 sw = (s > 0).astype(float)
                 sw -= s < 0
             else:
-                sw = s / phi
-                np.clip(sw, -1.0, 1.0, out=sw)
+                sw = np.divide(s, phi, out=w["sw"])
+                _clip(sw, -1.0, 1.0, out=sw)
             # 3.148: (-e2 - lam e1 - Kbar sw) / b_hat + memory, with -e2 - lam e1 = -(e2 + lam e1) = -sdot exactly
-            u = Kbar * sw
-            np.subtract(-sdot, u, out=u)
+            # and -sdot - Kbar sw = -(Kbar sw) - sdot
+            u = np.multiply(Kbar, sw)           # a new array: the command outlives the step
+            np.negative(u, out=u)
+            u -= sdot
             u /= g["b_hat"]
             if g["double"]:
                 u += 2.0 * m2 - m1
             else:
                 u += m2
-            abs_s = np.abs(s)
-            margin = phidot - g["eta"]
+            abs_s = np.abs(s, out=w["z"])
+            margin = np.subtract(phidot, g["eta"], out=sw)
             margin *= abs_s
-            ok = s * sdot
-            ok = np.less_equal(ok, margin, out=g["okbuf"])      # 3.231
+            if keep:
+                diag_sdot = sdot.copy()
+            ok = np.less_equal(np.multiply(s, sdot, out=sdot), margin, out=g["okbuf"])      # 3.231
             inside = np.less(abs_s, phi, out=g["inbuf"])
-            g["phi"] = phi + g["dt"] * phidot
+            if keep:
+                diag_phidot = phidot.copy()
+            # the next boundary layer and integral go into the spare arrays (the current ones are this
+            # step's diagnostics phi and e0): swapped, not reallocated
+            phi_next = np.add(phi, np.multiply(dt, phidot, out=phidot if g["varying"] else w["z"]), out=w["phi"])
+            g["phi"], w["phi"] = phi_next, phi
+            # a boundary layer of exactly zero makes the next step divide by zero (_zero_division)
+            g["phi_zero"] = g["varying"] and bool(np.equal(phi_next, 0.0, out=w["test"]).any())
             if g["order1"]:
-                g["e_int"] = e0 + g["dt"] * e1
+                e_next = np.add(e0, np.multiply(dt, e1, out=le1), out=w["e_int"])   # (e1 itself: the metrics' error)
+                g["e_int"], w["e_int"] = e_next, e0
             g["m1"], g["m2"] = m2, u
+            if keep:
+                vals = {"s": s, "sdot": diag_sdot, "phi": phi, "phidot": diag_phidot, "K": diag_K, "Kbar": Kbar,
+                        "eps_hat": diag_eps, "e0": e0}
+            else:
+                vals = {"phi": phi}             # the one diagnostic the metrics read (phi_min, phi_max)
             if g["all"]:
                 self.u_ch = u
                 self.ok, self.inside = ok, inside
-                diag["s"], diag["sdot"], diag["phi"], diag["phidot"] = s, sdot, phi, phidot
-                diag["K"], diag["Kbar"], diag["eps_hat"], diag["e0"] = K, Kbar, eps_hat, e0
+                diag.update(vals)
             else:
                 idx = g["idx"]
                 self.u_ch = self.u_ch.copy()
                 self.u_ch[idx] = u
                 self.ok, self.inside = self.ok.copy(), self.inside.copy()
                 self.ok[idx], self.inside[idx] = ok, inside
-                for k, v in (("s", s), ("sdot", sdot), ("phi", phi), ("phidot", phidot), ("K", K),
-                             ("Kbar", Kbar), ("eps_hat", eps_hat), ("e0", e0)):
+                for k, v in vals.items():
                     diag[k] = diag[k].copy()
                     diag[k][idx] = v
         if self.identity:
@@ -1035,25 +1288,37 @@ class _Engine:
         """Runs whose law divides by a boundary layer of exactly zero this controller step."""
         bad = None
         for g in self.groups:
-            if g["sign"]:
+            if g["sign"] or not g.get("phi_zero", True):    # (set by the previous controller step)
                 continue
-            phi = g["phi"]
-            if phi.all():
+            zero = np.equal(g["phi"], 0.0, out=g["work"]["test"])
+            if not zero.any():
                 continue
-            z = (phi == 0.0).any(axis=0)
+            z = zero.any(axis=0)
             bad = z if bad is None else bad | z
         return bad
 
     # ------------------------------------------------------------ metrics of one logged row
     def _row_metrics(self, k, careful, new_ctrl):
+        """Accumulate the metrics of the row logged at step ``k`` (``careful``: some value is not finite).
+
+        Per run the same float operations as the row-by-row definitions in :mod:`flightmfsmc.metrics`
+        (running maxima, sums and the chatter low-pass filters), into the work arrays of
+        :meth:`_scratch`.  Counts equal in every run are kept as one number until
+        :meth:`_flush_counts`; the largest command increment after the transient is kept before its
+        division by the controller step (:meth:`_summary` divides: the division is monotonic, so
+        the maximum of the quotients is the quotient of the maximum).
+        """
         u = self.u_ch
         y = self.Y[self.iy_sel]
-        e = y - self.R[0]
+        w = self.work
+        e = self._e_ctrl if new_ctrl else None      # y - y_d as the rate law computed it this step
+        if e is None:
+            e = np.subtract(y, self.R[0], out=w["e"])
         after = k >= self.k_after
         if careful:
             fin = np.isfinite(e)
             if after:
-                np.maximum(self.m_maxe, np.abs(e), out=self.m_maxe)
+                np.maximum(self.m_maxe, np.abs(e, out=w["a"]), out=self.m_maxe)
             self.m_sum_e2 += np.where(fin, e * e, 0.0)
             self.m_cnt_e += fin
             ufin = np.isfinite(u)
@@ -1061,55 +1326,66 @@ class _Engine:
             if after:
                 self.m_ufinite_after &= ufin
         else:
+            e = np.abs(e, out=e)                # (|e| |e| = e e exactly)
             if after:
-                np.maximum(self.m_maxe, np.abs(e), out=self.m_maxe)
+                np.maximum(self.m_maxe, e, out=self.m_maxe)
             e *= e
             self.m_sum_e2 += e
-            self.m_cnt_e += 1
+            self.n_cnt_e += 1
         a, b = self.lp_a, self.lp_b
         if new_ctrl:
-            np.maximum(self.m_maxu, np.abs(u), out=self.m_maxu)
-            self.m_bu = b * u                   # the low-pass input term, held with u
+            np.maximum(self.m_maxu, np.abs(u, out=w["a"]), out=self.m_maxu)
+            np.multiply(b, u, out=self.m_bu)    # the low-pass input term, held with u
         if k == 0:
             self.m_uprev = u
             self.m_lp = self.m_bu + a * u       # lfilter with zi = a u[0]
         else:
             if new_ctrl:
-                du = u - self.m_uprev
-                adu = np.abs(du)
-                np.maximum(self.m_maxdu, adu, out=self.m_maxdu)
+                adu = np.subtract(u, self.m_uprev, out=w["du"])
+                adu = np.abs(adu, out=adu)
+                if after:
+                    np.maximum(self.m_maxdu_late, adu, out=self.m_maxdu_late)   # also max_abs_u_rate's
+                else:
+                    np.maximum(self.m_maxdu, adu, out=self.m_maxdu)
                 if after and k > self.k_after:
                     self.m_tv_after += adu
                 else:
                     self.m_tv += adu
                 if after:
                     # metrics.rms_u_rate: increments of the command between controller steps after the transient
-                    du /= self.every * self.dt
+                    # (|du| / (every dt) is |du / (every dt)| exactly)
+                    q = np.divide(adu, self.every * self.dt, out=w["a"])
                     if careful:
-                        self.m_du_finite &= np.isfinite(du)
-                    np.maximum(self.m_maxdu_late, np.abs(du), out=self.m_maxdu_late)
-                    du *= du
-                    self.m_du2 += du
+                        self.m_du_finite &= np.isfinite(q)
+                    q *= q
+                    self.m_du2 += q
                 self.m_uprev = u
-            lp = a * self.m_lp
+            lp = np.multiply(a, self.m_lp, out=w["lp"])
             lp += self.m_bu
-            d = lp - self.m_lp
+            d = np.subtract(lp, self.m_lp, out=self.m_lp)       # (the previous value is not needed again)
             self.m_tv_lp += np.abs(d, out=d)
-            self.m_lp = lp
+            w["lp"], self.m_lp = d, lp
         if after:
             if k == self.k_after:
                 self.m_lpa = self.m_bu + a * u
+            elif self.lpa_is_lp:
+                self.m_tv_lpa += d              # the same filter on the same input, now equal bit for bit
             else:
-                lpa = a * self.m_lpa
+                lpa = np.multiply(a, self.m_lpa, out=w["lpa"])
                 lpa += self.m_bu
-                d = lpa - self.m_lpa
+                d = np.subtract(lpa, self.m_lpa, out=self.m_lpa)
                 self.m_tv_lpa += np.abs(d, out=d)
-                self.m_lpa = lpa
-        i = self.cnt_fill
-        self.okb[i] = self.ok
-        self.inb[i] = self.inside
-        self.cnt_fill = i + 1
-        if i + 1 == self.okb.shape[0]:
+                w["lpa"], self.m_lpa = d, lpa
+                # the filter restarted after the transient forgets its start: once both states are
+                # equal in every run they stay equal (same recursion, same input), so one suffices
+                if k % 64 == 0 and np.array_equal(lpa, self.m_lp):
+                    self.lpa_is_lp = True
+        ok, inside = self.ok.view(np.uint8), self.inside.view(np.uint8)     # (bool: 0 or 1)
+        self.c_ok += ok
+        self.c_in += inside
+        self.c_ok_in += np.bitwise_and(ok, inside, out=self.work["okin"].view(np.uint8))
+        self.cnt_fill += 1
+        if self.cnt_fill == 255:
             self._flush_counts()
         if new_ctrl:
             phi = self.diag["phi"]
@@ -1133,13 +1409,24 @@ class _Engine:
             self._step_metrics(k, y, careful)
 
     def _flush_counts(self):
-        n = self.cnt_fill
-        if n:
-            okb, inb = self.okb[:n], self.inb[:n]
-            self.m_n_ok += okb.sum(axis=0)
-            self.m_n_in += inb.sum(axis=0)
-            self.m_n_ok_in += (okb & inb).sum(axis=0)
+        """Add the buffered sliding-condition flags and the counts kept as one number to the per-run counts."""
+        if self.cnt_fill:
+            for acc, c in ((self.m_n_ok, self.c_ok), (self.m_n_in, self.c_in), (self.m_n_ok_in, self.c_ok_in)):
+                acc += c
+                c.fill(0)
         self.cnt_fill = 0
+        if self.n_cnt_e:
+            self.m_cnt_e += self.n_cnt_e
+            self.n_cnt_e = 0
+        for st in self.steps.values():
+            if st["n_cnt"]:
+                st["cnt"] += st["n_cnt"]
+                st["n_cnt"] = 0
+            if st["k_last_all"] >= 0:
+                st["k_last"].fill(st["k_last_all"])
+                st["k_last_all"] = -1
+            if st["k_prev"] >= 0:
+                st["k_out"][st["out_prev"]] = st["k_prev"]     # runs outside the band at the last row
 
     def _step_metrics(self, k, y, careful):
         """control.step_info's overshoot, rise and settling samples, accumulated row by row."""
@@ -1154,12 +1441,15 @@ class _Engine:
                 fin = np.isfinite(yc)
                 yc = np.where(fin, yc, np.nan)
                 st["cnt"] += fin
+                if st["k_last_all"] >= 0:
+                    st["k_last"].fill(st["k_last_all"])
+                    st["k_last_all"] = -1
                 st["k_last"][fin] = k
             else:
                 fin = None
-                st["cnt"] += 1
-                st["k_last"].fill(k)
-            ratio = yc / st["yf"]
+                st["n_cnt"] += 1                # every run: one number until _flush_counts
+                st["k_last_all"] = k
+            ratio = np.divide(yc, st["yf"], out=st["w_ratio"])
             if not st["all90"]:
                 st["any90"] |= ratio >= 0.9
                 if k % 64 == 0 and st["any90"][st["valid"]].all():
@@ -1167,16 +1457,23 @@ class _Engine:
             if not st["done_rise"]:
                 for name, lim in (("k_lo", st["lo"]), ("k_hi", st["hi"])):
                     kk = st[name]
-                    hit = st["sgn"] * (yc - lim) >= 0
-                    hit &= kk < 0
-                    kk += hit * (k + 1)             # -1 -> k at the first hit
+                    dy = np.subtract(yc, lim, out=st["w_ratio2"])
+                    if not st["sgn_pos"]:
+                        dy *= st["sgn"]
+                    hit = np.greater_equal(dy, 0, out=st["w_hit"])
+                    hit &= np.less(kk, 0, out=st["w_back"])
+                    np.copyto(kk, k, where=hit)     # -1 -> k at the first hit
                 if k % 64 == 0 and (st["k_lo"][st["valid"]] >= 0).all() and (st["k_hi"][st["valid"]] >= 0).all():
                     st["done_rise"] = True
             ratio -= 1
-            out = np.abs(ratio, out=ratio) >= 0.02
-            if out.any():                       # after settling, almost never
-                st["k_out"][out] = k
-            ys = st["sgn"] * yc
+            out = np.greater_equal(np.abs(ratio, out=ratio), 0.02, out=st["w_out"])
+            # k_out, the last row outside the 2 % band, is written when a run comes back into the band
+            # (and, for the runs still outside, by _flush_counts): the same value as writing it every row
+            back = np.greater(st["out_prev"], out, out=st["w_back"])
+            if back.any():
+                st["k_out"][np.flatnonzero(back)] = st["k_prev"]
+            st["w_out"], st["out_prev"], st["k_prev"] = st["out_prev"], out, k
+            ys = yc if st["sgn_pos"] else np.multiply(st["sgn"], yc, out=st["w_ratio"])    # (1 y = y exactly)
             if fin is not None:
                 np.fmax(st["y_os"], ys, out=st["y_os"])
             else:
@@ -1222,16 +1519,17 @@ class _Engine:
 
     # ------------------------------------------------------------ stops
     def _bad_runs(self):
-        """Runs with a command or an output that is not finite or out of its bound, with the first offender."""
+        """Runs with a command or an output that is not finite or out of its bound, with the first offender.
+
+        Called inside the loop's ``np.errstate`` (invalid comparisons ignored).
+        """
         U, Y = self.U, self.Y
         if self.common_bounds:
             bc, bo = self.max_cmd[0], self.max_out[0]
-            with np.errstate(invalid="ignore"):
-                if U.max() <= bc and -U.min() <= bc and Y.max() <= bo and -Y.min() <= bo:
-                    return None
-        with np.errstate(invalid="ignore"):
-            bad_u = ~(np.abs(U) <= self.max_cmd)
-            bad_y = ~(np.abs(Y) <= self.max_out)
+            if _max(U, None) <= bc and -_min(U, None) <= bc and _max(Y, None) <= bo and -_min(Y, None) <= bo:
+                return None
+        bad_u = ~(np.abs(U) <= self.max_cmd)
+        bad_y = ~(np.abs(Y) <= self.max_out)
         bad = bad_u.any(axis=0) | bad_y.any(axis=0)
         if not bad.any():
             return None
@@ -1240,9 +1538,10 @@ class _Engine:
     def _stop(self, mask, k, reasons, rows):
         """Finish the runs of ``mask``: they stopped at step ``k`` with ``reasons``; ``rows`` rows were logged."""
         self._flush_counts()
+        v = self._summary_values(False)
         for p in np.nonzero(mask)[0]:
             r = int(self.ids[p])
-            self.results[r] = self._summary(p, "stopped", reasons[p], k * self.dt, rows)
+            self.results[r] = self._summary(p, "stopped", reasons[p], k * self.dt, rows, v)
             self._finish_history(r, p)
         keep = ~mask
         self._compress(keep)
@@ -1291,10 +1590,11 @@ class _Engine:
             return
         for name in ("X", "Xn", "Dp", "U", "Y", "alpha", "max_step", "pos_lim", "b_true", "u_ch", "ok", "inside",
                      "magnitude"):
-            setattr(self, name, getattr(self, name)[..., keep])
+            v = getattr(self, name)
+            if v.shape[-1] == keep.shape[0]:    # (one column when equal in every run)
+                setattr(self, name, v[..., keep])
         self.tmp = self.tmp[keep]
-        self.okb = self.okb[..., keep]
-        self.inb = self.inb[..., keep]
+        self.c_ok, self.c_in, self.c_ok_in = self.c_ok[..., keep], self.c_in[..., keep], self.c_ok_in[..., keep]
         self.max_out, self.max_cmd = self.max_out[keep], self.max_cmd[keep]
         self.ids = self.ids[keep]
         for name in [a for a in vars(self) if a.startswith("m_")]:
@@ -1320,51 +1620,79 @@ class _Engine:
         self.N = int(np.count_nonzero(keep))
         pos = {int(r): p for p, r in enumerate(self.ids)}
         self.kpos = {r: pos[r] for r in self.kpos if r in pos}
+        self._scratch()
 
     # ------------------------------------------------------------ summaries
-    def _summary(self, p, status, reason, t_stop, rows):
-        """The summary dict of the run at position ``p`` with ``rows`` logged rows."""
+    _SUMMARY_ARRAYS = ("magnitude", "m_maxe", "m_tv", "m_tv_after", "m_sum_e2", "m_cnt_e", "m_maxu", "m_tv_lp",
+                       "m_tv_lpa", "m_ufinite", "m_ufinite_after", "m_n_ok", "m_n_in", "m_n_ok_in", "m_phimin",
+                       "m_phimax", "m_du_finite", "m_du2", "m_maxdu_late", "b_true", "m_rate_on", "m_pos_on",
+                       "m_rate_hit", "m_rate_hit_after", "m_pos_hit", "m_pos_hit_after")
+    _STEP_ARRAYS = ("valid", "cnt", "yf", "any90", "k_lo", "k_hi", "k_out", "k_last", "y_os")
+
+    def _summary_values(self, as_lists):
+        """The per-run values :meth:`_summary` reads, each indexed ``[c][p]`` (steps: ``[c][name][p]``).
+
+        ``as_lists``: converted to python numbers once (``tolist``, exact) for summarizing many runs,
+        else the arrays themselves (a few stopped runs).
+        """
+        conv = (lambda a: a.tolist()) if as_lists else (lambda a: a)
+        v = {name: conv(getattr(self, name)) for name in self._SUMMARY_ARRAYS}
+        v["max_du"] = conv(np.maximum(self.m_maxdu, self.m_maxdu_late))     # before and after the transient
+        b_hat = np.empty((self.C, self.N))
+        for c in range(self.C):
+            g = self._group_of(c)
+            b_hat[c] = g["b_hat"][g["idx"].index(c)]      # (a broadcast column when equal in every run)
+        v["b_hat"] = conv(b_hat)
+        v["steps"] = {c: {k: conv(st[k]) for k in self._STEP_ARRAYS} for c, st in self.steps.items()}
+        return v
+
+    def _summary(self, p, status, reason, t_stop, rows, v=None):
+        """The summary dict of the run at position ``p`` with ``rows`` logged rows (``v``: :meth:`_summary_values`)."""
         spec = self.specs[int(self.ids[p])]
         if rows == 0:
             return {"status": "error", "reason": EMPTY_LOG_REASON, "t_stop_s": t_stop, "t_final_s": spec.t_final_s,
                     "channels": {}}
+        if v is None:
+            v = self._summary_values(False)
         dt = self.dt
         n_after = max(0, rows - self.k_after)
+        n_du = self._n_du(rows)
         chans = {}
         for c, ch in enumerate(spec.channels):
-            mag = float(self.magnitude[c, p])
-            maxe = self.m_maxe[c, p]
-            tv = float(self.m_tv[c, p] + self.m_tv_after[c, p])
+            mag = float(v["magnitude"][c][p])
+            maxe = v["m_maxe"][c][p]
+            tv_after = v["m_tv_after"][c][p]
+            tv = float(v["m_tv"][c][p] + tv_after)
+            cnt_e = v["m_cnt_e"][c][p]
             out = {
                 "max_error_pct": _f(maxe / mag * 100.0) if n_after and mag > 0 else None,
                 "max_abs_error": _f(maxe) if n_after else None,
-                "rms_error": _f(np.sqrt(self.m_sum_e2[c, p] / self.m_cnt_e[c, p])) if self.m_cnt_e[c, p] else None,
+                "rms_error": _f(math.sqrt(v["m_sum_e2"][c][p] / cnt_e)) if cnt_e else None,
                 "command_magnitude": _f(mag),
-                "max_abs_u": _f(self.m_maxu[c, p]),
-                "max_abs_u_rate": _f(self.m_maxdu[c, p] / dt) if rows > 1 else None,
+                "max_abs_u": _f(v["m_maxu"][c][p]),
+                "max_abs_u_rate": _f(v["max_du"][c][p] / dt) if rows > 1 else None,
                 "total_variation_u": _f(tv),
-                "chatter_index": _f(_chatter(tv, float(self.m_tv_lp[c, p]))) if self.m_ufinite[c, p] else None,
+                "chatter_index": _f(_chatter(tv, float(v["m_tv_lp"][c][p]))) if v["m_ufinite"][c][p] else None,
                 "chatter_index_after_transient":
-                    _f(_chatter(float(self.m_tv_after[c, p]), float(self.m_tv_lpa[c, p])))
-                    if n_after > 1 and self.m_ufinite_after[c, p] else None,
+                    _f(_chatter(float(tv_after), float(v["m_tv_lpa"][c][p])))
+                    if n_after > 1 and v["m_ufinite_after"][c][p] else None,
             }
-            n_ok, n_in, n_ok_in = int(self.m_n_ok[c, p]), int(self.m_n_in[c, p]), int(self.m_n_ok_in[c, p])
+            n_ok, n_in, n_ok_in = int(v["m_n_ok"][c][p]), int(v["m_n_in"][c][p]), int(v["m_n_ok_in"][c][p])
             out["sliding_condition_pct"] = _f(100.0 * (n_ok / rows))
             out["sliding_condition_outside_pct"] = _f(100.0 * ((n_ok - n_ok_in) / (rows - n_in))) \
                 if rows - n_in > 0 else None
             out["sliding_condition_inside_pct"] = _f(100.0 * (n_ok_in / n_in)) if n_in > 0 else None
             out["inside_layer_pct"] = _f(100.0 * (n_in / rows))
-            out["phi_min"], out["phi_max"] = _f(self.m_phimin[c, p]), _f(self.m_phimax[c, p])
-            n_du = self._n_du(rows)
-            late_ok = n_du and self.m_du_finite[c, p]
-            out["rms_u_rate"] = _f(np.sqrt(self.m_du2[c, p] / n_du)) if late_ok else None
-            out["max_abs_u_rate_after_transient"] = _f(self.m_maxdu_late[c, p]) if late_ok else None
-            out.update(self._limits(c, p, rows))
-            g = self._group_of(c)
-            out["b_hat_final"] = _f(_at(g["b_hat"], g["idx"].index(c), p))
-            out["b_true_final"] = _f(self.b_true[c, p])
-            if c in self.steps and self.steps[c]["valid"][p]:
-                out.update(self._step_figures(c, p, rows))
+            out["phi_min"], out["phi_max"] = _f(v["m_phimin"][c][p]), _f(v["m_phimax"][c][p])
+            late_ok = n_du and v["m_du_finite"][c][p]
+            out["rms_u_rate"] = _f(math.sqrt(v["m_du2"][c][p] / n_du)) if late_ok else None
+            out["max_abs_u_rate_after_transient"] = _f(v["m_maxdu_late"][c][p] / (self.every * self.dt)) \
+                if late_ok else None
+            out.update(self._limits(c, p, rows, v))
+            out["b_hat_final"] = _f(v["b_hat"][c][p])
+            out["b_true_final"] = _f(v["b_true"][c][p])
+            if c in self.steps and v["steps"][c]["valid"][p]:
+                out.update(self._step_figures(c, p, v["steps"][c]))
             chans[ch.y] = {"channel": ch.name, "input": ch.input, **out}
         return {"status": status, "reason": reason, "t_stop_s": t_stop, "t_final_s": spec.t_final_s,
                 "channels": chans}
@@ -1375,14 +1703,14 @@ class _Engine:
         k1 = -(-max(e, self.k_after) // e) * e
         return 0 if k1 > rows - 1 else (rows - 1 - k1) // e + 1
 
-    def _limits(self, c, p, rows):
+    def _limits(self, c, p, rows, v):
         n_late = max(0, rows - self.k_from_lim)
         n_late_rate = max(0, rows - max(self.k_from_lim, 1))
-        rate_on, pos_on = bool(self.m_rate_on[c, p]), bool(self.m_pos_on[c, p])
-        rate = _f(100.0 * (int(self.m_rate_hit_after[c, p]) / n_late_rate)) if rate_on and n_late_rate else None
-        pos = _f(100.0 * (int(self.m_pos_hit_after[c, p]) / n_late)) if pos_on and n_late else None
-        rate_all = _f(100.0 * (int(self.m_rate_hit[c, p]) / (rows - 1))) if rate_on and rows > 1 else None
-        pos_all = _f(100.0 * (int(self.m_pos_hit[c, p]) / rows)) if pos_on and rows else None
+        rate_on, pos_on = bool(v["m_rate_on"][c][p]), bool(v["m_pos_on"][c][p])
+        rate = _f(100.0 * (int(v["m_rate_hit_after"][c][p]) / n_late_rate)) if rate_on and n_late_rate else None
+        pos = _f(100.0 * (int(v["m_pos_hit_after"][c][p]) / n_late)) if pos_on and n_late else None
+        rate_all = _f(100.0 * (int(v["m_rate_hit"][c][p]) / (rows - 1))) if rate_on and rows > 1 else None
+        pos_all = _f(100.0 * (int(v["m_pos_hit"][c][p]) / rows)) if pos_on and rows else None
         out = {"rate_limited_pct": rate, "position_limited_pct": pos}
         if not rate_on and not pos_on:
             out["within_limits"] = out["within_limits_whole_run"] = None
@@ -1391,15 +1719,14 @@ class _Engine:
             out["within_limits_whole_run"] = not any(v for v in (rate_all, pos_all) if v is not None)
         return out
 
-    def _step_figures(self, c, p, rows):
-        st = self.steps[c]
+    def _step_figures(self, c, p, st):
         none = {"overshoot_pct": None, "rise_time_s": None, "settling_time_s": None}
         dt = self.dt
         cnt = int(st["cnt"][p])
         yf = float(st["yf"][p])
         if cnt < 3 or yf == 0 or not st["any90"][p]:
             return none
-        k0 = st["k_first"]
+        k0 = self.steps[c]["k_first"]
         t0 = k0 * dt
         klo, khi = int(st["k_lo"][p]), int(st["k_hi"][p])
         if klo < 0 or khi < 0:
@@ -1420,6 +1747,21 @@ class _Engine:
 
     # ------------------------------------------------------------ the loop
     def run(self):
+        """Advance every run to its end or its stop; the :class:`BatchResult` of each, in the order of the specs.
+
+        The cyclic garbage collector is paused during the loop (it makes no reference cycles, and
+        a collection would traverse every object of the batch's set-up).
+        """
+        gc_was_on = gc.isenabled()
+        gc.disable()
+        try:
+            self._loop()
+        finally:
+            if gc_was_on:
+                gc.enable()
+        return self._results()
+
+    def _loop(self):
         every, n_steps = self.every, self.n_steps
         dt = self.dt
         k = 0
@@ -1450,23 +1792,30 @@ class _Engine:
                 if k == n_steps:
                     break
                 # actuators: d[k+1] from d[k] and u[k]
-                inc = self.alpha * (self.U - self.Dp)
+                inc = np.subtract(self.U, self.Dp, out=self.work["inc"])
+                inc *= self.alpha
                 if self.rate_limited:
                     np.minimum(inc, self.max_step, out=inc)
                     np.maximum(inc, -self.max_step, out=inc)
-                Dp = self.Dp + inc
+                Dp = self.Dp + inc                  # a new array: the laws' memory holds d[k]
                 if self.pos_limited:
                     np.minimum(Dp, self.pos_lim, out=Dp)
                     np.maximum(Dp, -self.pos_lim, out=Dp)
                 self.Dp = Dp
                 # plant: x[k+1] = Ad x[k] + Bd d[k+1]; y = C x + D d
-                _affine(self.step_rows, self.X, Dp, self.Xn, self.tmp)
+                _affine_run(self.step_plan, self.X, Dp, self.Xn, self.tmp_rows)
                 self.X, self.Xn = self.Xn, self.X
-                _affine(self.out_rows, self.X, Dp, self.Y, self.tmp)
+                if self.y_holds_x:
+                    self.Y, self.Y_next = self.Y_next, self.Y
+                _affine_run(self.out_plan, self.X, Dp, self.Y, self.tmp_rows)
+
+    def _results(self):
+        dt, n_steps = self.dt, self.n_steps
         self._flush_counts()
+        v = self._summary_values(True) if self.N else None
         for p in range(self.N):
             r = int(self.ids[p])
-            self.results[r] = self._summary(p, "ok", None, n_steps * dt, n_steps + 1)
+            self.results[r] = self._summary(p, "ok", None, n_steps * dt, n_steps + 1, v)
             self._finish_history(r, p)
         logs = getattr(self, "logs", {})
         out = []
@@ -1532,9 +1881,15 @@ def simulate_batched(specs, keep=(), history_every=0):
     """
     specs = list(specs)
     keep = set(int(r) for r in keep)
-    groups = {}
+    groups, sigs = {}, {}
     for i, s in enumerate(specs):
-        groups.setdefault(s.signature(), []).append(i)
+        # specs made by RunSpec.with_B share everything but B and D: one signature for them
+        key = (id(s.channels), s.dt_s, s.t_final_s, s.controller_every, s.transient_s, s.state_names,
+               s.input_names, s.output_names)
+        hit = sigs.get(key)
+        if hit is None or hit[0] is not s.channels:
+            hit = sigs[key] = (s.channels, s.signature())
+        groups.setdefault(hit[1], []).append(i)
     results = [None] * len(specs)
     for idx in groups.values():
         local_keep = [j for j, i in enumerate(idx) if i in keep]

@@ -1,0 +1,94 @@
+"""The batched engine's fast paths against the single-run loop, bit for bit.
+
+Oracle: :func:`flightmfsmc.simulation.simulate` on a ``LinearPlant`` with the same scaled input
+matrix (as ``tests/test_sweep.py``), here on runs long enough (3 s, the benchmark's per-entry
+log-uniform B factors in 0.5..2) for the paths the engine takes only late in a run: the varying
+boundary layer's branch redone by index for a few runs, the chatter filter restarted after the
+transient becoming equal to the first one, the sliding-condition counts kept in uint8 past 255 rows,
+the settling band left and re-entered.  Every logged column must be identical bit for bit (the sign
+of zero included), the summary metrics equal to 1e-10 relative (the on-the-fly sums run in another
+order than numpy's), and the summaries with and without kept histories identical.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from conftest import THESIS
+from flightmfsmc import scenario as scn
+from flightmfsmc.batched import METRICS, run_spec, scale_input_matrices, simulate_batched
+from flightmfsmc.metrics import summarize
+from flightmfsmc.plants.linear import LinearPlant
+from flightmfsmc.simulation import simulate
+
+ROLL = THESIS / "3_3_4_roll.toml"
+T_FINAL = 3.0
+RUNS = 12
+
+
+def _scales(n, seed=7):
+    rng = np.random.default_rng(seed)
+    return [np.exp(rng.uniform(np.log(0.5), np.log(2.0), (4, 2))) for _ in range(n)]
+
+
+def _single(scale):
+    cfg, path = scn.load(ROLL, [f"run.t_final_s={T_FINAL}"])
+    setup = scn.build(cfg, path)
+    p = setup.plant
+    B, D = scale_input_matrices(p.A, p.B, p.C, p.D, scale, p.state_names, p.output_names)
+    setup.plant = LinearPlant(p.A, B, p.C, D, p.dt, p.state_names, p.input_names, p.output_names, x0=p.x0)
+    run = cfg["run"]
+    res = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
+                   controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
+                   max_abs_command=run["max_abs_command"], seed=run["seed"])
+    return res, summarize(res, setup)
+
+
+def _bits(a):
+    a = np.ascontiguousarray(a, dtype=float)
+    return np.where(np.isnan(a), 0, a.view(np.int64)), np.isnan(a)
+
+
+@pytest.fixture(scope="module")
+def batch():
+    cfg, path = scn.load(ROLL, [f"run.t_final_s={T_FINAL}"])
+    scales = _scales(RUNS)
+    specs = [run_spec(cfg, path, B_scale=s) for s in scales]
+    kept = simulate_batched(specs, keep=range(RUNS))
+    plain = simulate_batched(specs)
+    return scales, kept, plain
+
+
+def test_logs_bit_identical_to_single_runs(batch):
+    scales, kept, _ = batch
+    for i, (scale, res) in enumerate(zip(scales, kept)):
+        single, summary = _single(scale)
+        assert res.summary["status"] == summary["status"] == "ok", i
+        a, b = single.log, res.log
+        assert list(a.columns) == list(b.columns) and len(a) == len(b)
+        for c in a.columns:
+            (xa, na), (xb, nb) = _bits(a[c].to_numpy(float)), _bits(b[c].to_numpy(float))
+            assert np.array_equal(na, nb) and np.array_equal(xa, xb), (i, c)
+        for y_name, m in summary["channels"].items():
+            mb = res.summary["channels"][y_name]
+            for key in set(m) & set(METRICS):
+                v, w = m[key], mb[key]
+                if isinstance(v, float) and isinstance(w, float):
+                    assert w == pytest.approx(v, rel=1e-10, abs=1e-300), (i, y_name, key)
+                else:
+                    assert v == w, (i, y_name, key, v, w)
+
+
+def test_summaries_do_not_depend_on_kept_histories(batch):
+    _, kept, plain = batch
+    for a, b in zip(kept, plain):
+        assert b.log is None
+        assert _same(a.summary, b.summary)
+
+
+def _same(x, y):
+    if isinstance(x, dict):
+        return isinstance(y, dict) and set(x) == set(y) and all(_same(x[k], y[k]) for k in x)
+    if isinstance(x, float) and isinstance(y, float):
+        return (x == y and math.copysign(1.0, x) == math.copysign(1.0, y)) or (math.isnan(x) and math.isnan(y))
+    return type(x) is type(y) and x == y
