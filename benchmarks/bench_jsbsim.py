@@ -12,18 +12,21 @@ Runs, side by side and interleaved (so machine-speed drift hits all alike):
 3. the testbed's plant layer alone: :class:`JSBSimPlant` ``reset`` and
    ``step(d)`` with the same positions (sign flips, clamps, cached-node reads,
    safety checks), no controller and no log;
-4. the testbed: ``scenarios/jsbsim/global5000_roll_step.toml`` through the one
+4. a hand-written minimal closed loop: the same laws, actuators and plant
+   with only the per-step log appends (no bound checks, no DataFrame): the
+   floor of a Python loop around these laws;
+5. the testbed: ``scenarios/jsbsim/global5000_roll_step.toml`` through the one
    simulation loop (two SISO MFSMC laws, command filters, actuators, safety
    checks, full logging), timed from ``simulate`` (the trim of the fresh
-   instance made by ``reset`` is inside, as in every run, and in 1 to 3; so
+   instance made by ``reset`` is inside, as in every run, and in 1 to 4; so
    is the teardown of one instance: ``reset`` frees the previous run's, 1 and
    2 free their own before the clock stops);
 
-and prints the CPU time of each (``time.process_time``), the ratios of 4 to 1
-and to 2, the split of the extra time into the plant layer (3 - 2) and the
-rest (4 - 3), and the real-time factors.  Target (issue 4): the testbed costs
-at most 1.5x bare JSBSim; the like-for-like ratio is 4 / 2 (the testbed's own
-cost), 4 / 1 is printed beside it.
+and prints the CPU time of each (``time.process_time``), the ratios of 5 to 1
+and to 2 (and of 4 to 2), the split of the extra time into the plant layer
+(3 - 2) and the rest (5 - 3), and the real-time factors.  Target (issue 4):
+the testbed costs at most 1.5x bare JSBSim; the like-for-like ratio is 5 / 2
+(the testbed's own cost), 5 / 1 is printed beside it.
 
 Usage: ``python benchmarks/bench_jsbsim.py [--repeats N]``
 """
@@ -84,6 +87,41 @@ def plant_only(plant, commands):
     return time.process_time() - t0
 
 
+def hand_loop(setup, n, dt):
+    """The least the closed loop can do in Python: the laws, actuators, plant and per-step log appends.
+
+    Written out by hand (no bound checks, no true-gain log, no DataFrame), to show the floor the
+    testbed's design sits on; CPU seconds.
+    """
+    import gc
+
+    t0 = time.process_time()
+    plant, ctl, acts = setup.plant, setup.controller, setup.actuators
+    y = plant.reset()
+    for a in acts:
+        a.reset()
+    ctl.reset()
+    refs = list(zip(*[ch.reference.trajectory(n + 1, dt) for ch in setup.channels]))
+    d = [a.d for a in acts]
+    meas = y + d
+    log_m, log_u, log_d = [], [], []
+    gc.disable()
+    try:
+        for k in range(n + 1):
+            u = ctl.update(meas, refs[k])
+            log_m.append(meas)
+            log_u.append(u)
+            log_d.append(ctl.diagnostics())
+            if k == n:
+                break
+            d = [a.step(v) for a, v in zip(acts, u)]
+            y = plant.step(d)
+            meas = y + d
+    finally:
+        gc.enable()
+    return time.process_time() - t0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -111,16 +149,19 @@ def main(argv=None):
     names = list(ac["inputs"])
     # the positions applied over steps 0..n-1 are logged in rows 1..n
     commands = list(zip(log[names[0]].to_numpy()[1:].tolist(), log[names[1]].to_numpy()[1:].tolist()))
-    t_bare, t_trim, t_bed, t_rep, t_plant = [], [], [], [], []
+    if cfg["run"]["controller_every"] != 1:
+        raise SystemExit("hand_loop assumes the controller runs at every plant step")
+    t_bare, t_trim, t_bed, t_rep, t_plant, t_hand = [], [], [], [], [], []
     for _ in range(args.repeats):
         tr, st = bare(ac, dt, n, tmp)
         t_trim.append(tr)
         t_bare.append(tr + st)
         t_rep.append(replay(ac, dt, commands, tmp))
         t_plant.append(plant_only(setup.plant, commands))
+        t_hand.append(hand_loop(setup, n, dt))
         t_bed.append(testbed())
     mb, mt, mtr = statistics.median(t_bare), statistics.median(t_bed), statistics.median(t_trim)
-    mr, mp = statistics.median(t_rep), statistics.median(t_plant)
+    mr, mp, mh = statistics.median(t_rep), statistics.median(t_plant), statistics.median(t_hand)
     print(f"scenario: {SCENARIO.relative_to(ROOT)} ({t_final:g} s at {1 / dt:g} Hz, {n} steps), "
           f"{args.repeats} interleaved repeats, CPU time")
     print(f"  bare JSBSim (trim + run()):  median {1e3 * mb:7.1f} ms  ({1e6 * (mb - mtr) / n:5.1f} us/step after a "
@@ -129,6 +170,9 @@ def main(argv=None):
           f"            -> {t_final / mr:6.1f}x real time")
     print(f"  testbed plant layer alone:   median {1e3 * mp:7.1f} ms  ({1e6 * (mp - mtr) / n:5.1f} us/step)"
           f"            -> {t_final / mp:6.1f}x real time  (reset + step(d), same manoeuvre, no controller/log)")
+    print(f"  hand-written minimal loop:   median {1e3 * mh:7.1f} ms  ({1e6 * (mh - mtr) / n:5.1f} us/step)"
+          f"            -> {t_final / mh:6.1f}x real time  (laws, actuators, plant, log appends; "
+          f"ratio {mh / mr:.2f} to bare same manoeuvre)")
     print(f"  testbed closed loop:         median {1e3 * mt:7.1f} ms  ({1e6 * (mt - mtr) / n:5.1f} us/step)"
           f"            -> {t_final / mt:6.1f}x real time")
     print(f"  where the testbed's extra time goes: plant layer {1e3 * (mp - mr):.1f} ms, controller + filters + "
