@@ -45,6 +45,18 @@ EMPTY_LOG_REASON = "ValueError: zero-size array to reduction operation maximum w
 AMPLITUDE_FIELDS = {"step": "amplitude", "pulse": "amplitude", "doublet": "amplitude", "ramp": "slope_ps",
                     "sine": "amplitude", "chirp": "amplitude"}
 
+def _exact_key(v):
+    """``v`` as a hashable key that tells ``0.0`` from ``-0.0`` (equal as floats, not as results: the sign of
+    a zero reaches the logs), recursing into dicts, lists and tuples."""
+    if isinstance(v, float):
+        return (v, math.copysign(1.0, v))
+    if isinstance(v, dict):
+        return tuple(sorted((k, _exact_key(x)) for k, x in v.items()))
+    if isinstance(v, (list, tuple)):
+        return tuple(_exact_key(x) for x in v)
+    return v
+
+
 # keys of a resolved scenario whose meaning the batched engine reproduces (anything else: single runs)
 KNOWN_KEYS = {
     "meta": None,  # any
@@ -439,9 +451,11 @@ def _reference(cmd, cdt, file, key):
 def _zoh_many(As, Bs, dt):
     """:func:`flightmfsmc.discretize.zoh` of many ``(A, B)`` of equal shapes, as a list of ``(Ad, Bd)``.
 
-    One call of ``scipy.linalg.expm`` on the stacked Van Loan matrices (scipy applies the 2-D
-    algorithm to each slice, so every result is the one :func:`zoh` gives -- checked on the first
-    pair; on any difference each pair goes through :func:`zoh` itself).
+    One call of ``scipy.linalg.expm`` on the stacked Van Loan matrices.  This relies on scipy
+    (>= 1.9) applying its 2-D algorithm to each slice on its own, so that every result is the one
+    :func:`zoh` gives (read in scipy's source; the parity tests compare runs with different B
+    against single runs bit for bit).  The guard here compares the first pair only: on a
+    difference every pair goes through :func:`zoh` itself.
     """
     first = zoh(As[0], Bs[0], dt)
     if len(As) == 1:
@@ -928,7 +942,7 @@ class _Engine:
             hit = by_id.get(id(kw))             # runs made by RunSpec.with_B share their channels' dicts
             if hit is not None and hit[0] is kw:
                 return hit[1]
-            key = tuple(sorted(kw.items()))
+            key = tuple(sorted((k, _exact_key(v)) for k, v in kw.items()))
             if key not in cache:
                 cache[key] = SisoMfsmcLaw(cdt, **kw)
             by_id[id(kw)] = (kw, cache[key])
@@ -998,7 +1012,7 @@ class _Engine:
         for c, ch in enumerate(specs[0].channels):
             cmds = [s.channels[c].command for s in specs]
             key = f"channels.{ch.name}.command"
-            if all(cmd == cmds[0] for cmd in cmds):
+            if all(_exact_key(cmd) == _exact_key(cmds[0]) for cmd in cmds):
                 self.refs.append(_CommonRef(cmds[0], cdt, self.n_ctrl, self.n_mag, self.file, key))
             else:
                 self.refs.append(_VectorRef(cmds, cdt, self.file, key))
@@ -1712,11 +1726,10 @@ class _Engine:
         rate_all = _f(100.0 * (int(v["m_rate_hit"][c][p]) / (rows - 1))) if rate_on and rows > 1 else None
         pos_all = _f(100.0 * (int(v["m_pos_hit"][c][p]) / rows)) if pos_on and rows else None
         out = {"rate_limited_pct": rate, "position_limited_pct": pos}
-        if not rate_on and not pos_on:
-            out["within_limits"] = out["within_limits_whole_run"] = None
-        else:
-            out["within_limits"] = not any(v for v in (rate, pos) if v is not None)
-            out["within_limits_whole_run"] = not any(v for v in (rate_all, pos_all) if v is not None)
+        # as metrics.channel_metrics: None when no finite limit or no sample to judge
+        out["within_limits"] = None if rate is None and pos is None else not any(v for v in (rate, pos) if v)
+        out["within_limits_whole_run"] = (None if rate_all is None and pos_all is None
+                                          else not any(v for v in (rate_all, pos_all) if v))
         return out
 
     def _step_figures(self, c, p, st):

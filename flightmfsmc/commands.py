@@ -101,7 +101,8 @@ class Ramp:
         return self.slope_ps * (np.clip(t, self.t_start_s, self.t_end_s) - self.t_start_s)
 
     def value_before(self, t):
-        return float(self.value(t))
+        v = self.value(t)
+        return float(v) if np.ndim(v) == 0 else v   # an array of slopes (batched runs): one value per run
 
     def d1(self, t):
         return np.where(_on(t, self.t_start_s, self.t_end_s), self.slope_ps, 0.0)

@@ -29,6 +29,7 @@ class ScenarioError(ValueError):
         self.key = key
         self.expected = expected
         self.got = got
+        self._has_got = has_got
         parts = []
         if self.file:
             parts.append(self.file)
@@ -39,6 +40,14 @@ class ScenarioError(ValueError):
         if has_got or got is not None:
             msg += f", got {got!r}"
         super().__init__(f"{where}: {msg}" if where else msg)
+
+    def __reduce__(self):
+        # rebuilt from its constructor arguments, e.g. when a sweep worker process sends it to the parent
+        return _rebuild_scenario_error, (self.file, self.key, self.expected, self.got, self._has_got)
+
+
+def _rebuild_scenario_error(file, key, expected, got, has_got):
+    return ScenarioError(file, key, expected, got, has_got=has_got)
 
 
 class PlantLimit(ArithmeticError):
@@ -60,3 +69,6 @@ class PlantLimit(ArithmeticError):
     def __init__(self, message, t_s=None):
         self.t_s = t_s
         super().__init__(message)
+
+    def __reduce__(self):
+        return PlantLimit, (self.args[0], self.t_s)

@@ -197,11 +197,11 @@ def channel_metrics(log, ch, magnitude, transient_s, dt, step=None, every=1, lim
         rate_pct, pos_pct = limit_activity(*args, t_from=transient_s)
         rate_all, pos_all = limit_activity(*args)
         out["rate_limited_pct"], out["position_limited_pct"] = rate_pct, pos_pct
-        if rate_pct is None and pos_pct is None:
-            out["within_limits"] = out["within_limits_whole_run"] = None
-        else:
-            out["within_limits"] = not any(v for v in (rate_pct, pos_pct) if v is not None)
-            out["within_limits_whole_run"] = not any(v for v in (rate_all, pos_all) if v is not None)
+        # None: no finite limit, or no sample to judge (e.g. a run that stopped inside the transient window)
+        out["within_limits"] = (None if rate_pct is None and pos_pct is None
+                                else not any(v for v in (rate_pct, pos_pct) if v is not None))
+        out["within_limits_whole_run"] = (None if rate_all is None and pos_all is None
+                                          else not any(v for v in (rate_all, pos_all) if v is not None))
     ok = _col(log, f"{ch.name}_sliding_ok_flag")
     if ok:
         flag = log[ok].to_numpy()

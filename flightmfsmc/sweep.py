@@ -622,11 +622,22 @@ def _worker_main(conn):
         try:
             out = ("done", fn(job))
         except BaseException as exc:  # noqa: BLE001  (re-raised in the parent)
-            out = ("raise", (exc, traceback.format_exc()))
+            out = ("raise", (_portable(exc), traceback.format_exc()))
         try:
             conn.send(out)
         except Exception as exc:  # noqa: BLE001  (an unpicklable result or exception)
             conn.send(("raise", (RuntimeError(f"{type(exc).__name__}: {exc}"), traceback.format_exc())))
+
+
+def _portable(exc):
+    """``exc`` if it survives a pickle round trip (the parent re-raises it), else a RuntimeError with its text."""
+    import pickle
+
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:  # noqa: BLE001  (an exception type that cannot be rebuilt from its args)
+        return RuntimeError(f"{type(exc).__name__}: {exc}")
 
 
 class _Worker:

@@ -67,6 +67,7 @@ CASES = [   # (overrides, B scale): different B, law parameters, command amplitu
     (["controller.aileron.eta=0.0"], None),                       # phi(0) = 0: division by zero at k = 0
     (["controller.rudder.boundary_layer=\"constant\"", "controller.rudder.phi_const=0.05",
       "controller.aileron.switching=\"sign\""], 1.1),
+    (["run.transient_s=50.0", "actuator.rate_limit_ps=50.0"], None),   # no row after the transient: None
 ]
 
 
@@ -127,6 +128,9 @@ def test_batched_equals_single_run_per_run():
         np.testing.assert_array_equal(d["p_radps"][:len(k)], a["p_radps"].to_numpy()[k])
         assert np.all(np.isnan(d["p_radps"][len(k):]))
     assert stops.count("stopped") == 3 and "ok" in stops
+    # the last case has no row after its transient window: nothing to judge there, the whole run is judged
+    last = out[-1].summary["channels"]["p_radps"]
+    assert last["within_limits"] is None and isinstance(last["within_limits_whole_run"], bool)
     assert "left the bound |dr_rad_cmd| <= 5" in out[4].summary["reason"]
 
 
@@ -392,3 +396,47 @@ def test_shipped_sweeps():
     engine, why = choose_engine(g)
     assert engine == "single" and "jsbsim" in why and g.total == 16
     assert {g.run(i)["params"]["plant.altitude_m"] for i in range(16)} == {7000.0, 9144.0, 11000.0, 12500.0}
+
+
+def test_batched_runs_with_different_ramp_slopes_equal_single_runs(tmp_path):
+    # a ramp's slope is its amplitude field: runs that differ only in it share a batch; oracle: single runs
+    text = ROLL.read_text().replace('aircraft = "../../aircraft/', f'aircraft = "{ROLL.parent.parent.parent}/aircraft/')
+    text = text.replace("signals = []             # yaw rate commanded to zero",
+                        'signals = [{ type = "ramp", slope_ps = 1.0, t_start_s = 0.2 }]')
+    assert "ramp" in text
+    scen = tmp_path / "roll_ramp.toml"
+    scen.write_text(text)
+    specs, singles = [], []
+    for slope in (1.0, 2.5):
+        ovr = ["run.t_final_s=0.5", f"channels.rudder.command.signals.0.slope_ps={slope}"]
+        cfg, path = scn.load(scen, ovr)
+        specs.append(run_spec(cfg, path))
+        setup = scn.build(cfg, path)
+        singles.append(simulate(setup.plant, setup.actuators, setup.controller, setup.channels, 0.5))
+    out = simulate_batched(specs, keep=range(2))
+    for res, single in zip(out, singles):
+        pd.testing.assert_frame_equal(res.log, single.log, check_exact=True)
+    assert out[0].log["r_radps_ref"].iloc[-1] != out[1].log["r_radps_ref"].iloc[-1]
+
+
+def test_batched_tells_plus_from_minus_zero_parameters():
+    # eta = 0.0 and eta = -0.0 compare equal but give logs that differ in the sign of zeros: each batched
+    # run must equal its own single run bit for bit, the sign of zero included (oracle: the single-run loop)
+    base = ["run.t_final_s=0.05", 'controller.aileron.switching="sign"']
+    specs, singles = [], []
+    for eta in ("0.0", "-0.0"):
+        ovr = base + [f"controller.aileron.eta={eta}"]
+        cfg, path = scn.load(ROLL, ovr)
+        specs.append(run_spec(cfg, path))
+        singles.append(_single(ovr)[0])
+    out = simulate_batched(specs, keep=range(2))
+    signs_differ = False
+    for res, single in zip(out, singles):
+        for c in single.log.columns:
+            x, y = single.log[c].to_numpy(float), res.log[c].to_numpy(float)
+            np.testing.assert_array_equal(x, y, err_msg=c)
+            assert np.array_equal(np.signbit(x), np.signbit(y)), c
+    for c in singles[0].log.columns:
+        signs_differ |= not np.array_equal(np.signbit(singles[0].log[c].to_numpy(float)),
+                                           np.signbit(singles[1].log[c].to_numpy(float)))
+    assert signs_differ   # the two runs really differ, so one shared law object would have failed above

@@ -449,3 +449,36 @@ def test_pool_writes_the_other_results_before_raising(tmp_path, monkeypatch):
         _pool(monkeypatch, tmp_path, [_job(0, dir=str(tmp_path)), _job(1, dir=str(tmp_path))], 2,
               run_job=_barrier_run_job, got=got)
     assert _rows(got) == [{"run": 0, "seed": 100, "status": "ok"}]
+
+
+def _scenario_error_run_job(job):
+    """``run_job`` failing as on a base scenario file deleted mid-sweep: a ScenarioError (four-argument init)."""
+    from flightmfsmc.errors import ScenarioError
+
+    raise ScenarioError("/gone/base.toml", "sweep.base", "an existing scenario file", "/gone/base.toml")
+
+
+class _Unrebuildable(Exception):
+    def __init__(self, a, b):
+        super().__init__(f"{a} and {b}")
+
+
+def _unrebuildable_run_job(job):
+    raise _Unrebuildable("one", "two")
+
+
+def test_pool_reraises_a_scenario_error_from_a_worker_as_itself(tmp_path, monkeypatch):
+    # the exception the parent raises is the worker's own (type, file and key), not a TypeError from
+    # rebuilding it: ScenarioError pickles through its constructor arguments
+    from flightmfsmc.errors import ScenarioError
+
+    with pytest.raises(ScenarioError) as err:
+        _pool(monkeypatch, tmp_path, [_job(0)], 1, run_job=_scenario_error_run_job)
+    assert err.value.file == "/gone/base.toml" and err.value.key == "sweep.base"
+    assert str(err.value) == ("/gone/base.toml: key 'sweep.base': expected an existing scenario file, "
+                              "got '/gone/base.toml'")
+
+
+def test_pool_reraises_an_exception_it_cannot_rebuild_as_its_text(tmp_path, monkeypatch):
+    with pytest.raises(RuntimeError, match=r"^_Unrebuildable: one and two$"):
+        _pool(monkeypatch, tmp_path, [_job(0)], 1, run_job=_unrebuildable_run_job)
