@@ -10,7 +10,9 @@ own log-uniform factor in 0.5..2 per run):
    the same unit, set-up (per-run ZOH, laws, references) and summaries included;
 3. the batched engine at N = 10000 split over 2 worker processes (what ``flightmfsmc sweep
    --backend processes --workers 2`` does with a batched sweep);
-4. JSBSim runs per minute (global5000 roll step, 8 s at 200 Hz, trim and linearization included)
+4. the peak memory (RSS, in a fresh process) of the shipped B sweep grown to 10,000 runs of 10 s
+   at 1 kHz, against what full time histories of those runs would hold (issue 7: bounded memory);
+5. JSBSim runs per minute (global5000 roll step, 8 s at 200 Hz, trim and linearization included)
    through :func:`flightmfsmc.sweep.run_sweep` with the ``processes`` backend and 1 and 2 workers
    (process start-up included).
 
@@ -110,6 +112,40 @@ def jsbsim_rate(workers, runs):
     return 60.0 * len(df) / wall, wall, int((df["status"] == "ok").sum())
 
 
+SWEEP_B = ROOT / "scenarios" / "sweeps" / "thesis_B_uncertainty.toml"
+
+
+def _sweep_peak_rss(runs):
+    """In a fresh process: the shipped B sweep with ``runs`` runs (10 s at 1 kHz each), in-process backend.
+
+    Returns (RSS after imports and set-up in MiB, peak RSS in MiB, wall s, rows, ok rows); the peak is
+    ``ru_maxrss`` of this process, so it covers every allocation of the sweep.
+    """
+    import resource
+
+    from flightmfsmc.sweep import run_sweep
+
+    with tempfile.TemporaryDirectory() as tmp:
+        p = Path(tmp) / "b10k.toml"
+        text = SWEEP_B.read_text().replace('base = "../thesis/3_3_4_roll.toml"', f'base = "{ROLL.as_posix()}"')
+        p.write_text(text.replace("runs = 1000", f"runs = {runs}"))
+        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        t0 = time.perf_counter()
+        df = run_sweep(p, Path(tmp) / "out", progress=False, figures=False, log=lambda m: None)
+        wall = time.perf_counter() - t0
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return rss0, peak, wall, len(df), int((df["status"] == "ok").sum())
+
+
+def full_history_mib(t_final=10.0):
+    """The memory of one run's full log (DataFrame, 10 s at 1 kHz) in MiB: what each run would hold."""
+    cfg, path = scn.load(ROLL, [f"run.t_final_s={t_final!r}"])
+    setup = scn.build(cfg, path)
+    res = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, t_final,
+                   max_abs_output=1e4, max_abs_command=1e4)
+    return res.log.memory_usage(deep=True).sum() / 2 ** 20, res.log.shape
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--horizon-10k", type=float, default=10.0, help="run length at N = 10000 (s)")
@@ -128,6 +164,15 @@ def main(argv=None):
     (r, w), lo, hi = repeated(lambda: batched_two_processes(10000, args.horizon_10k), rep)
     print(f"batched engine N = 10000 on 2 processes, {args.horizon_10k:.1f} s runs: {r:9.0f} run-s per wall-s  "
           f"({w:.2f} s wall; {lo:.0f}..{hi:.0f} over {rep} repeats)")
+    import multiprocessing
+
+    per_run, shape = full_history_mib()
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as ex:
+        rss0, peak, w, rows, ok = ex.submit(_sweep_peak_rss, 10000).result()
+    print(f"memory, sweep of 10000 runs of 10 s at 1 kHz (shipped B sweep, in-process, fresh process): peak RSS "
+          f"{peak:.0f} MiB ({rss0:.0f} MiB after imports; {w:.1f} s, {ok}/{rows} ok); full histories would "
+          f"hold {per_run:.2f} MiB per run ({shape[0]} x {shape[1]} log) = {per_run * 10000 / 1024:.1f} GiB, "
+          f"{per_run * 10000 / peak:.0f}x the peak")
     if not args.skip_jsbsim:
         for workers in (1, 2):
             r, w, ok = jsbsim_rate(workers, args.jsbsim_runs)
