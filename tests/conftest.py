@@ -1,4 +1,4 @@
-"""Shared paths for the tests."""
+"""Shared paths for the tests, and the single-run oracle of the batched engine's tests."""
 from pathlib import Path
 
 import pytest
@@ -12,3 +12,31 @@ AIRCRAFT = ROOT / "aircraft"
 @pytest.fixture
 def thesis_dir():
     return THESIS
+
+
+def single_run_scaled(scenario, overrides=(), scale=None):
+    """The single-run loop on ``scenario`` with its linear plant's B scaled elementwise by ``scale``.
+
+    The oracle of the batched engine (tests/test_sweep.py, tests/test_batched_speed_parity.py):
+    ``(RunResult, summary)``, the summary ``{"status": "error", ...}`` for a run that logged no row.
+    """
+    from flightmfsmc import scenario as scn
+    from flightmfsmc.batched import scale_input_matrices
+    from flightmfsmc.metrics import summarize
+    from flightmfsmc.plants.linear import LinearPlant
+    from flightmfsmc.simulation import simulate
+
+    cfg, path = scn.load(scenario, list(overrides))
+    setup = scn.build(cfg, path)
+    if scale is not None:
+        p = setup.plant
+        B, D = scale_input_matrices(p.A, p.B, p.C, p.D, scale, p.state_names, p.output_names)
+        setup.plant = LinearPlant(p.A, B, p.C, D, p.dt, p.state_names, p.input_names, p.output_names, x0=p.x0)
+    run = cfg["run"]
+    res = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
+                   controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
+                   max_abs_command=run["max_abs_command"], seed=run["seed"])
+    try:
+        return res, summarize(res, setup)
+    except ValueError as exc:    # summarize of a run that logged no row
+        return res, {"status": "error", "reason": f"{type(exc).__name__}: {exc}"}

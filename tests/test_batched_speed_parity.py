@@ -14,12 +14,9 @@ import math
 import numpy as np
 import pytest
 
-from conftest import THESIS
+from conftest import THESIS, single_run_scaled
 from flightmfsmc import scenario as scn
-from flightmfsmc.batched import METRICS, run_spec, scale_input_matrices, simulate_batched
-from flightmfsmc.metrics import summarize
-from flightmfsmc.plants.linear import LinearPlant
-from flightmfsmc.simulation import simulate
+from flightmfsmc.batched import METRICS, run_spec, simulate_batched
 
 ROLL = THESIS / "3_3_4_roll.toml"
 T_FINAL = 3.0
@@ -32,16 +29,7 @@ def _scales(n, seed=7):
 
 
 def _single(scale):
-    cfg, path = scn.load(ROLL, [f"run.t_final_s={T_FINAL}"])
-    setup = scn.build(cfg, path)
-    p = setup.plant
-    B, D = scale_input_matrices(p.A, p.B, p.C, p.D, scale, p.state_names, p.output_names)
-    setup.plant = LinearPlant(p.A, B, p.C, D, p.dt, p.state_names, p.input_names, p.output_names, x0=p.x0)
-    run = cfg["run"]
-    res = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
-                   controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
-                   max_abs_command=run["max_abs_command"], seed=run["seed"])
-    return res, summarize(res, setup)
+    return single_run_scaled(ROLL, [f"run.t_final_s={T_FINAL}"], scale)
 
 
 def _bits(a):

@@ -22,12 +22,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import SCENARIOS, THESIS
+from conftest import SCENARIOS, THESIS, single_run_scaled
 from flightmfsmc import scenario as scn
 from flightmfsmc.batched import EMPTY_LOG_REASON, METRICS, run_spec, scale_input_matrices, simulate_batched
 from flightmfsmc.errors import ScenarioError
-from flightmfsmc.metrics import summarize
-from flightmfsmc.plants.linear import LinearPlant
 from flightmfsmc.simulation import simulate
 from flightmfsmc.sweep import Plan, add_sweep_parser, choose_engine, load_sweep, main_sweep, run_sweep
 
@@ -37,20 +35,7 @@ T_FINAL = 1.5
 
 def _single(overrides, scale=None):
     """The single-run loop on the scenario with B scaled (the oracle)."""
-    cfg, path = scn.load(ROLL, overrides)
-    setup = scn.build(cfg, path)
-    if scale is not None:
-        p = setup.plant
-        B, D = scale_input_matrices(p.A, p.B, p.C, p.D, scale, p.state_names, p.output_names)
-        setup.plant = LinearPlant(p.A, B, p.C, D, p.dt, p.state_names, p.input_names, p.output_names, x0=p.x0)
-    run = cfg["run"]
-    res = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
-                   controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
-                   max_abs_command=run["max_abs_command"], seed=run["seed"])
-    try:
-        return res, summarize(res, setup)
-    except ValueError as exc:    # summarize of a run that logged no row
-        return res, {"status": "error", "reason": f"{type(exc).__name__}: {exc}"}
+    return single_run_scaled(ROLL, overrides, scale)
 
 
 CASES = [   # (overrides, B scale): different B, law parameters, command amplitudes, limits, stops
