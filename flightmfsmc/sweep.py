@@ -1001,9 +1001,12 @@ class Table:
         else:
             if not self.csv.exists() or self.csv.stat().st_size == 0:
                 return pd.DataFrame(columns=self.columns)
-            # only an empty cell is missing: a text parameter "nan" or "NA" stays text, as in Parquet
+            # only an empty cell is missing: a text parameter "nan" or "NA" stays text, as in Parquet, and in a
+            # text parameter's column an empty cell is the empty string (Parquet keeps "" too)
+            header = pd.read_csv(self.csv, nrows=0).columns
+            na = {c: [""] for c in header if self.kinds.get(c) != "text"}
             df = pd.read_csv(self.csv, dtype={c: _READ_TYPES[k] for c, k in self.kinds.items()},
-                             keep_default_na=False, na_values=[""])
+                             keep_default_na=False, na_values=na)
         for c, k in self.kinds.items():
             if c in df and len(df):
                 df[c] = df[c].astype(_READ_TYPES[k])

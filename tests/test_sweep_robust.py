@@ -235,6 +235,18 @@ def test_parquet_table_with_a_parameter_of_mixed_types(tmp_path):
     pd.testing.assert_frame_equal(pq, csv, check_exact=True)
 
 
+def test_an_empty_text_parameter_reads_back_as_the_empty_string(tmp_path):
+    # values = ["", "bad"]: "" is a value (not a missing cell) in the CSV table as in the Parquet one
+    pytest.importorskip("pyarrow")
+    csv = run_sweep(_sweep_file(tmp_path, runs=4, eta='["", "bad"]'), tmp_path / "csv", progress=False,
+                    figures=False)
+    (tmp_path / "pq").mkdir()
+    pq = run_sweep(_sweep_file(tmp_path / "pq", runs=4, eta='["", "bad"]', extra='format = "parquet"'),
+                   tmp_path / "pq_out", progress=False, figures=False)
+    assert list(csv["param.controller.aileron.eta"]) == ["", "bad"] * 2
+    pd.testing.assert_frame_equal(pq, csv, check_exact=True)
+
+
 def test_parquet_needs_pyarrow(tmp_path, monkeypatch):
     import builtins
 
