@@ -32,6 +32,7 @@ CASES = [
     ("../jsbsim/global5000_roll_step.toml", 5.0, "<= 5 %"),
     ("../jsbsim/global5000_yaw_step.toml", 5.0, "<= 5 %"),
     ("../jsbsim/b737_roll_step.toml", None, "no target (second aircraft, derived XML copy)"),
+    ("../jsbsim/t38_roll_step.toml", None, "no target (derived XML copy; the rudder saturates)"),
 ]
 # MIMO variants beyond the thesis's setting (no target): the model's real signs, online B_hat
 MIMO_VARIANTS = ["3_3_6_roll_true_sign.toml", "3_3_6_roll_true_sign_preserving.toml", "3_3_6_roll_online_B.toml",

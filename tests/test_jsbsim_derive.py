@@ -268,3 +268,21 @@ def test_run_meta_records_the_derived_copy(tmp_path):
     assert rec["source_sha256"] == hashlib.sha256(Path(rec["source"]).read_bytes()).hexdigest()
     assert [p["matched"] for p in rec["patches"]] == [2, 1, 1]
     assert prov["trim"]["mach"] == pytest.approx(0.74, abs=1e-3)   # the file's trim condition
+
+
+def test_t38_yaw_sas_patch_switches_only_the_yaw_rate_feedback():
+    # T38.xml: the yaw SAS adds 1 x r (rad/s) to the normalized rudder input above Mach 0.11 (its sum is
+    # clipped at +-0.1, not reached at trim). Oracle as for the 737: the switch at 1 equals the stock model,
+    # and switching it off moves only the r column of A, by the rudder column of B (JSBSim sign).
+    off = load_aircraft(AIRCRAFT / "T38.toml")
+    on = copy.deepcopy(off)
+    on["set"][0]["value"] = 1.0
+    stock = copy.deepcopy(off)
+    stock["patch"], stock["set"] = [], []
+    (lat_off, m_off), (lat_on, m_on), (lat_stock, _) = _lateral(off), _lateral(on), _lateral(stock)
+    np.testing.assert_allclose(lat_on["A"], lat_stock["A"], atol=1e-12)
+    dA = lat_on["A"] - lat_off["A"]
+    np.testing.assert_allclose(dA[:, 2], -lat_off["B"][:, 1], atol=1e-3)   # 1e-3: as the 737 test
+    np.testing.assert_allclose(np.delete(dA, 2, axis=1), 0.0, atol=1e-9)
+    # measured zeta 0.097 off, 0.155 on: the SAS must add more than 0.03 (the +-15 % spread is ~0.02 here)
+    assert m_on["dutch_roll_zeta"] - m_off["dutch_roll_zeta"] > 0.03
