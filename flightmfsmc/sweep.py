@@ -2,15 +2,16 @@
 
 Owns the sweep file format (a ``[sweep]`` table naming a base scenario, the seed, the number of
 runs, the metrics kept, and ``[[sweep.params]]`` varied as lists, grids or random distributions,
-optionally scaling the base value), the deterministic generation of every run's parameters and
-seed, the execution backends (``local``, ``processes``, ``dask``) that send scenario paths and
-``key=value`` overrides (never plants) to the workers, the choice between the batched linear engine
-(:mod:`flightmfsmc.batched`) and single runs (:func:`flightmfsmc.runner.run_scenario`), the rows of
-runs whose worker process dies (``failed``; the sweep goes on), the incremental, resumable results
-table, the decimated and kept histories, and the aggregation (percentiles, failure rate, worst
-cases with the command that re-runs them, histograms and envelopes as CSV; the figures come from
-:mod:`flightmfsmc.plotting`).  It must not change scenario files, plants or controllers, nor
-import matplotlib.
+optionally scaling the base value), the deterministic generation of every run's parameters and seed,
+the execution backends (``local``, ``processes``, ``dask``) that send scenario paths and
+``key=value`` overrides (never plants) to the workers (the ``processes`` pool itself is
+:mod:`flightmfsmc.workerpool`; what becomes of a job whose worker dies is decided here), the choice
+between the batched linear engine (:mod:`flightmfsmc.batched`) and single runs
+(:func:`flightmfsmc.runner.run_scenario`), the rows of runs whose worker process dies (``failed``;
+the sweep goes on), the incremental, resumable results table, the decimated and kept histories, and
+the aggregation (percentiles, failure rate, worst cases with the command that re-runs them,
+histograms and envelopes as CSV; the figures come from :mod:`flightmfsmc.plotting`).  It must not
+change scenario files, plants or controllers, nor import matplotlib.
 """
 from __future__ import annotations
 
@@ -19,7 +20,6 @@ import json
 import math
 import os
 import shlex
-import signal
 import sys
 import time
 from pathlib import Path
@@ -29,6 +29,7 @@ import pandas as pd
 
 from . import batched
 from . import scenario as scn
+from . import workerpool
 from .errors import ScenarioError
 from .schema import Field, ListOf, validate
 
@@ -551,26 +552,11 @@ WORKER_DIED = "worker process died"
 RUN_ATTEMPTS = 2
 """Worker deaths a one-run job may cause before its row is ``failed``: it runs once more, on another worker
 process (Dask too retries a task whose worker died, ``distributed.scheduler.allowed-failures`` times)."""
-SPARE_RESPAWNS = 2
-"""The ``processes`` backend tolerates ``workers + SPARE_RESPAWNS`` worker deaths in a row that started no job
-(before ``ready``, while idle, or between receiving a job and acknowledging it); the next one ends the sweep
-(with one worker: the fourth death in a row)."""
-
-
-def _exit_text(exitcode):
-    """``exit code -11, signal SIGSEGV``, or ``exit code 3`` for a process that exited by itself."""
-    if exitcode is not None and exitcode < 0:
-        try:
-            sig = signal.Signals(-exitcode).name
-        except ValueError:
-            sig = f"signal {-exitcode}"
-        return f"exit code {exitcode}, signal {sig}"
-    return f"exit code {exitcode}"
 
 
 def _death_reason(exitcode):
     """The ``reason`` of a run whose worker process died with ``exitcode`` (negative: killed by a signal)."""
-    return f"{WORKER_DIED} ({_exit_text(exitcode)}) while running this run"
+    return f"{WORKER_DIED} ({workerpool.exit_text(exitcode)}) while running this run"
 
 
 def _failed_result(job, reason):
@@ -591,233 +577,23 @@ def _runs_text(job):
     return f"run {idx[0]}" if len(idx) == 1 else f"{len(idx)} runs ({idx[0]}..{idx[-1]})"
 
 
-class _RemoteTraceback(Exception):
-    def __str__(self):
-        return self.args[0]
-
-
-def _worker_main(conn):
-    """A ``processes`` worker: run the ``(function, job)`` pairs received on ``conn``, one at a time, until ``None``.
-
-    Messages to the parent: ``("ready", None)`` once, then for each job ``("start", None)`` before it runs
-    (a worker that dies before it gets that far has run nothing: the parent puts its job back unblamed),
-    then ``("done", result)`` or ``("raise", (exception, traceback text))``.
-    """
-    import traceback
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)    # the parent handles Ctrl-C and ends its workers
-    conn.send(("ready", None))
-    while True:
-        try:
-            msg = conn.recv()
-        except (EOFError, OSError):
-            return
-        if msg is None:
-            return
-        fn, job = msg
-        try:
-            conn.send(("start", None))
-        except OSError:
-            return
-        try:
-            out = ("done", fn(job))
-        except BaseException as exc:  # noqa: BLE001  (re-raised in the parent)
-            out = ("raise", (_portable(exc), traceback.format_exc()))
-        try:
-            conn.send(out)
-        except Exception as exc:  # noqa: BLE001  (an unpicklable result or exception)
-            conn.send(("raise", (RuntimeError(f"{type(exc).__name__}: {exc}"), traceback.format_exc())))
-
-
-def _portable(exc):
-    """``exc`` if it survives a pickle round trip (the parent re-raises it), else a RuntimeError with its text."""
-    import pickle
-
-    try:
-        pickle.loads(pickle.dumps(exc))
-        return exc
-    except Exception:  # noqa: BLE001  (an exception type that cannot be rebuilt from its args)
-        return RuntimeError(f"{type(exc).__name__}: {exc}")
-
-
-class _Worker:
-    """One spawned worker process of the ``processes`` backend and the job it holds.
-
-    Attributes
-    ----------
-    ready : bool
-        The worker said ``ready`` (it imported what it needs and waits for jobs).
-    job : dict or None
-        The job sent to it and not finished.
-    started : bool
-        The worker acknowledged ``job`` (``start``): from then on, its death is the job's doing.
-    """
-
-    def __init__(self, ctx):
-        self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
-        self.proc.start()
-        child.close()
-        self.ready = False
-        self.job = None
-        self.started = False
-
-    def receive(self):
-        """``(messages, eof)``: the messages waiting on the pipe, and whether it is closed (the worker is gone)."""
-        msgs = []
-        try:
-            while self.conn.poll():
-                msgs.append(self.conn.recv())
-        except (EOFError, OSError):
-            return msgs, True
-        return msgs, False
-
-    def stop(self, graceful):
-        if graceful and self.proc.is_alive():
-            try:
-                self.conn.send(None)
-            except OSError:
-                pass
-            self.proc.join(5)
-        if self.proc.is_alive():
-            self.proc.terminate()
-            self.proc.join(5)
-        if self.proc.is_alive():  # pragma: no cover
-            self.proc.kill()
-            self.proc.join()
-        self.conn.close()
-
-
-class _ProcessPool:
-    """The ``processes`` backend: ``n`` spawned workers, one job each at a time (see :func:`_run_processes`)."""
-
-    def __init__(self, jobs, n, on_result, say):
-        import multiprocessing
-        from collections import deque
-
-        self.ctx = multiprocessing.get_context("spawn")
-        self.queue = deque(jobs)
-        self.n, self.on_result, self.say = n, on_result, say
-        self.workers = []
-        self.kills = {}         # run index -> worker deaths it caused as a one-run job
-        self.idle_deaths = []   # (when, exit code) of the deaths in a row that started no job
-        self.abort = None       # the RuntimeError to raise once this round's results are written
-
-    def run(self):
-        from multiprocessing.connection import wait
-
-        ok = False
-        try:
-            while self.queue or any(w.job is not None for w in self.workers):
-                busy = sum(w.job is not None for w in self.workers)
-                while len(self.workers) < min(self.n, len(self.queue) + busy):
-                    self.workers.append(_Worker(self.ctx))
-                hits = set(wait([w.conn for w in self.workers] + [w.proc.sentinel for w in self.workers]))
-                results, error = [], None
-                for w in [w for w in self.workers if w.conn in hits or w.proc.sentinel in hits]:
-                    error = self._read(w, w.proc.sentinel in hits, results) or error
-                if error is None and self.abort is None:
-                    self._dispatch(results)      # before writing the results: the workers stay busy
-                for res in results:              # also when a worker raised: the other rows are kept
-                    self.on_result(res)
-                if error is not None:
-                    exc, tb = error
-                    raise exc from _RemoteTraceback(tb)
-                if self.abort is not None:
-                    raise self.abort
-            ok = True
-        finally:
-            for w in self.workers:
-                w.stop(graceful=ok)
-
-    def _read(self, w, exited, results):
-        """Handle the messages of worker ``w`` (results into ``results``) and its death; return a ``raise`` value."""
-        msgs, eof = w.receive()
-        error = None
-        for kind, value in msgs:
-            if kind == "ready":
-                w.ready = True
-            elif kind == "start":
-                w.started = True
-                self.idle_deaths.clear()
-            else:                                # "done" or "raise": the job is over
-                w.job, w.started = None, False
-                if kind == "done":
-                    results.append(value)
-                elif error is None:
-                    error = value
-        if eof or exited:
-            self._retire(w, results)
-        return error
-
-    def _dispatch(self, results):
-        for w in list(self.workers):
-            if self.abort is not None:
-                return
-            if not (w.ready and w.job is None and self.queue):
-                continue
-            w.job = self.queue.popleft()
-            try:
-                w.conn.send((run_job, w.job))
-            except OSError as exc:               # the worker died since it was last heard from
-                self.say(f"could not send {_runs_text(w.job)} to a sweep worker process "
-                         f"({type(exc).__name__}: {exc})")
-                self._retire(w, results)
-
-    def _retire(self, w, results):
-        """Worker ``w`` is gone: replace it (the loop spawns), and requeue, split or record its job."""
-        self.workers.remove(w)
-        w.stop(graceful=False)
-        code, job = w.proc.exitcode, w.job
-        if job is not None and w.started:
-            self._blame(job, code, results)
-            return
-        when = ("before it was ready" if not w.ready else
-                "before it started its job" if job is not None else "while idle")
-        note = f"a sweep worker process died ({_exit_text(code)}) {when}"
-        if job is not None:
-            self.queue.appendleft(job)           # it ran nothing: no blame
-            note += f"; {_runs_text(job)} back in the queue"
-        self.say(note)
-        self.idle_deaths.append((when, code))
-        if len(self.idle_deaths) > self.n + SPARE_RESPAWNS and self.abort is None:
-            self.abort = RuntimeError(_respawn_error(self.idle_deaths))
-
-    def _blame(self, job, code, results):
-        """The worker died while running ``job``: split it, retry it, or record its run ``failed``."""
-        reason = _death_reason(code)
-        if len(job["runs"]) > 1:
-            self.say(f"{reason}: {_runs_text(job)}; running them again one per job to find the run")
-            self.queue.extendleft(reversed(_split_job(job)))
-            return
-        i = job["runs"][0][0]
-        self.kills[i] = self.kills.get(i, 0) + 1
-        if self.kills[i] < RUN_ATTEMPTS:
-            self.say(f"{reason}: {_runs_text(job)}; retrying it once on another worker process")
-            self.queue.appendleft(job)
-        else:
-            self.say(f"{reason}: {_runs_text(job)} recorded as failed (it took {self.kills[i]} worker processes "
-                     "with it)")
-            results.append(_failed_result(job, reason))
-
-
 def _respawn_error(deaths):
     """The message of the ``processes`` backend giving up on workers that keep dying without running a job."""
-    codes = "; ".join(f"{_exit_text(code)} {when}" for when, code in deaths)
+    codes = "; ".join(f"{workerpool.exit_text(code)} {when}" for when, code in deaths)
     text = (f"the sweep's worker processes keep dying without running a job ({len(deaths)} in a row: {codes}). ")
-    if any(when == "before it was ready" for when, _ in deaths):
+    if any(when == workerpool.BEFORE_READY for when, _ in deaths):
         text += ("A worker that dies before it is ready could not start: check its traceback on stderr, that "
                  "`python -c 'import flightmfsmc.sweep'` works with this interpreter, and that a script calling "
                  "run_sweep keeps its code under `if __name__ == '__main__':` (the workers are spawned and "
                  "import the main module). ")
-    if any(when != "before it was ready" for when, _ in deaths):
+    if any(when != workerpool.BEFORE_READY for when, _ in deaths):
         text += ("Workers killed while idle are killed from outside the sweep: check the OOM killer (dmesg), "
                  "memory and process limits (ulimit, cgroups) and other programs sending signals. ")
     return text + "The rows already written are kept: run again with --resume."
 
 
 def _run_processes(jobs, n, on_result, say):
-    """The ``processes`` backend: ``n`` spawned workers, one job each at a time.
+    """The ``processes`` backend: ``n`` spawned workers, one job each at a time (:mod:`flightmfsmc.workerpool`).
 
     A worker that dies (a segfault in JSBSim, ``os._exit``, the OOM killer) takes only its own job with
     it, and the parent knows which job and the exit code.  Each worker acknowledges a job (``start``)
@@ -827,13 +603,30 @@ def _run_processes(jobs, n, on_result, say):
     blamed; a one-run job that kills its worker runs once more on another worker process
     (:data:`RUN_ATTEMPTS`) and becomes a ``failed`` row if it kills that one too.  Every dead worker is
     replaced and the sweep goes on; only workers that keep dying without starting a job (more than ``n``
-    + :data:`SPARE_RESPAWNS` in a row, e.g. a worker that cannot import the package, or the OOM killer)
-    end it with a ``RuntimeError`` naming their exit codes and what to check.
+    + :data:`flightmfsmc.workerpool.SPARE_RESPAWNS` in a row, e.g. a worker that cannot import the
+    package, or the OOM killer) end it with a ``RuntimeError`` naming their exit codes and what to check.
 
     When a worker reports an exception (``run_job`` itself failed, not a run), the results already
     received in that round are written (``on_result``) before it is raised.
     """
-    _ProcessPool(jobs, n, on_result, say).run()
+    kills = {}      # run index -> worker deaths it caused as a one-run job
+
+    def on_death(job, code):
+        """The worker died while running ``job``: split it, retry it, or record its run ``failed``."""
+        reason = _death_reason(code)
+        if len(job["runs"]) > 1:
+            say(f"{reason}: {_runs_text(job)}; running them again one per job to find the run")
+            return _split_job(job)
+        i = job["runs"][0][0]
+        kills[i] = kills.get(i, 0) + 1
+        if kills[i] < RUN_ATTEMPTS:
+            say(f"{reason}: {_runs_text(job)}; retrying it once on another worker process")
+            return [job]
+        say(f"{reason}: {_runs_text(job)} recorded as failed (it took {kills[i]} worker processes with it)")
+        return _failed_result(job, reason)
+
+    workerpool.run_pool(jobs, run_job, n, on_result, on_death, describe=_runs_text, say=say,
+                        name="sweep worker process", give_up=lambda deaths: RuntimeError(_respawn_error(deaths)))
 
 
 def _dask_death_reason(exc):

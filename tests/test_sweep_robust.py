@@ -19,8 +19,8 @@ Tables are compared with ``check_exact=True``: the rows are bit-identical, not m
 
 The crash is injected from here only: the tests replace ``flightmfsmc.sweep.run_job`` (the function
 the backends send to their workers, pickled by reference) with :func:`_crashing_run_job`, which the
-worker processes import from this module, and ``flightmfsmc.sweep._worker_main`` (the target of the
-spawned workers) with :func:`_scripted_worker_main`; production code has no hook.
+worker processes import from this module, and ``flightmfsmc.workerpool._worker_main`` (the target of
+the spawned workers) with :func:`_scripted_worker_main`; production code has no hook.
 """
 import json
 import multiprocessing
@@ -35,7 +35,7 @@ import pandas as pd
 import pytest
 
 from conftest import THESIS
-from flightmfsmc import sweep
+from flightmfsmc import sweep, workerpool
 from flightmfsmc.errors import ScenarioError
 from flightmfsmc.sweep import run_sweep
 
@@ -290,7 +290,7 @@ def test_mixed_parameter_table_does_not_depend_on_batching_backend_or_format(tmp
 
 # ---------------------------------------------------------------- the processes pool, scripted
 WORKER_ENV = "FLIGHTMFSMC_TEST_WORKER"
-_REAL_WORKER_MAIN = sweep._worker_main
+_REAL_WORKER_MAIN = workerpool._worker_main
 
 
 def _first(flag):
@@ -368,7 +368,7 @@ def _pool(monkeypatch, tmp_path, jobs, n, run_job=_echo_run_job, mode=None, got=
     monkeypatch.setattr(sweep, "run_job", run_job)
     if mode is not None:
         monkeypatch.setenv(WORKER_ENV, f"{mode}:{tmp_path / 'worker.flag'}")
-        monkeypatch.setattr(sweep, "_worker_main", _scripted_worker_main)
+        monkeypatch.setattr(workerpool, "_worker_main", _scripted_worker_main)
     sweep._run_processes(jobs, n, got.append, notes.append)
     return got, notes
 
