@@ -9,7 +9,8 @@ requeueing, unblamed, of the jobs a dead worker never started or could not be se
 every dead worker and the cap on deaths in a row that started no job (:data:`SPARE_RESPAWNS`).  What a
 job is, what to do with a job whose worker died while running it, and how jobs are named in the notes
 belong to the caller (callbacks of :func:`run_pool`): it must not know about sweeps, rows or runs, nor
-import anything from :mod:`flightmfsmc` (the workers import only the caller's function).
+import anything from :mod:`flightmfsmc` (a worker imports the caller's function, with its module and what
+that imports, before it says ``ready``).
 """
 from __future__ import annotations
 
@@ -68,12 +69,15 @@ class _RemoteTraceback(Exception):
         return self.args[0]
 
 
-def _worker_main(conn):
-    """A worker: run the ``(function, job)`` pairs received on ``conn``, one at a time, until ``None``.
+def _worker_main(conn, fn):
+    """A worker: run ``fn(job)`` for the jobs received on ``conn``, one at a time, until ``None``.
 
-    Messages to the parent: ``("ready", None)`` once, then for each job ``("start", None)`` before it runs
-    (a worker that dies before it gets that far has run nothing: the parent puts its job back unblamed),
-    then ``("done", result)`` or ``("raise", (exception, traceback text))``.
+    ``fn`` comes with the process's arguments, so its module (and what that imports) is imported before
+    the worker says ``ready``: a worker that cannot import it dies "before it was ready".  Messages to
+    the parent: ``("ready", None)`` once, then for each job ``("start", None)`` before it runs (a worker
+    that dies before it gets that far has run nothing: the parent puts its job back unblamed), then
+    ``("done", result)`` or ``("raise", (exception, traceback text))``; a job that cannot be unpickled
+    is acknowledged and raised like an exception of ``fn``.
     """
     import traceback
 
@@ -81,17 +85,22 @@ def _worker_main(conn):
     conn.send(("ready", None))
     while True:
         try:
-            msg = conn.recv()
+            job = conn.recv()
         except (EOFError, OSError):
             return
-        if msg is None:
-            return
-        fn, job = msg
+        except Exception as exc:  # noqa: BLE001  (the job could not be unpickled here)
+            job, bad = None, exc
+        else:
+            bad = None
+            if job is None:
+                return
         try:
             conn.send(("start", None))
         except OSError:
             return
         try:
+            if bad is not None:
+                raise bad
             out = ("done", fn(job))
         except BaseException as exc:  # noqa: BLE001  (re-raised in the parent)
             out = ("raise", (_portable(exc), traceback.format_exc()))
@@ -125,9 +134,9 @@ class _Worker:
         The worker acknowledged ``job`` (``start``): from then on, its death is the job's doing.
     """
 
-    def __init__(self, ctx):
+    def __init__(self, ctx, fn):
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child,), daemon=True)
+        self.proc = ctx.Process(target=_worker_main, args=(child, fn), daemon=True)
         self.proc.start()
         child.close()
         self.ready = False
@@ -184,7 +193,7 @@ class _Pool:
             while self.queue or any(w.job is not None for w in self.workers):
                 busy = sum(w.job is not None for w in self.workers)
                 while len(self.workers) < min(self.n, len(self.queue) + busy):
-                    self.workers.append(_Worker(self.ctx))
+                    self.workers.append(_Worker(self.ctx, self.fn))
                 hits = set(wait([w.conn for w in self.workers] + [w.proc.sentinel for w in self.workers]))
                 results, error = [], None
                 for w in [w for w in self.workers if w.conn in hits or w.proc.sentinel in hits]:
@@ -231,7 +240,7 @@ class _Pool:
                 continue
             w.job = self.queue.popleft()
             try:
-                w.conn.send((self.fn, w.job))
+                w.conn.send(w.job)
             except OSError as exc:               # the worker died since it was last heard from
                 self.say(f"could not send {self.describe(w.job)} to a {self.name} ({type(exc).__name__}: {exc})")
                 self._retire(w, results)
@@ -239,6 +248,7 @@ class _Pool:
     def _retire(self, w, results):
         """Worker ``w`` is gone: replace it (the loop spawns), and requeue its job or hand it to ``on_death``."""
         self.workers.remove(w)
+        w.proc.join(0.5)      # a worker whose pipe just closed is exiting: let it give its own exit code
         w.stop(graceful=False)
         code, job = w.proc.exitcode, w.job
         if job is not None and w.started:
@@ -256,7 +266,8 @@ class _Pool:
         self.say(note)
         self.idle_deaths.append((when, code))
         if len(self.idle_deaths) > self.n + SPARE_RESPAWNS and self.abort is None:
-            self.abort = self.give_up(list(self.idle_deaths))
+            err = self.give_up(list(self.idle_deaths))
+            self.abort = err if isinstance(err, BaseException) else RuntimeError(give_up_text(self.idle_deaths))
 
 
 def run_pool(jobs, fn, n, on_result, on_death, describe=str, say=print, name="worker process", give_up=None):

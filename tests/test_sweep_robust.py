@@ -302,7 +302,7 @@ def _first(flag):
     return True
 
 
-def _scripted_worker_main(conn):
+def _scripted_worker_main(conn, fn):
     """The spawned workers' target, scripted by ``$WORKER_ENV`` = ``mode:flag``.
 
     ``exit-before-ready`` / ``exit-when-ready``: every worker exits (7) before it says ready / right after
@@ -324,7 +324,7 @@ def _scripted_worker_main(conn):
         else:
             time.sleep(1.0)
         os._exit(3)
-    return _REAL_WORKER_MAIN(conn)
+    return _REAL_WORKER_MAIN(conn, fn)
 
 
 def _job(i, **extra):
@@ -494,3 +494,27 @@ def test_pool_reraises_a_scenario_error_from_a_worker_as_itself(tmp_path, monkey
 def test_pool_reraises_an_exception_it_cannot_rebuild_as_its_text(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match=r"^_Unrebuildable: one and two$"):
         _pool(monkeypatch, tmp_path, [_job(0)], 1, run_job=_unrebuildable_run_job)
+
+
+def test_pool_worker_that_cannot_import_the_function_dies_before_ready(tmp_path, monkeypatch):
+    # the function's module fails to import in the spawned workers only: every worker must die "before it
+    # was ready" with its own exit code 1 (not be counted as killed while idle), and the pool gives up
+    # after n + SPARE_RESPAWNS + 1 such deaths with the default message (workerpool.run_pool on its own)
+    mod = tmp_path / "flaky_job_module.py"
+    mod.write_text("import os\n"
+                   "if os.environ.get('FLAKY_JOB_MODULE_FAIL', str(os.getpid())) != str(os.getpid()):\n"
+                   "    raise ImportError('flaky_job_module refuses to import in a worker')\n"
+                   "def fn(job):\n"
+                   "    return job\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setenv("FLAKY_JOB_MODULE_FAIL", str(os.getpid()))   # any other process refuses
+    import flaky_job_module
+
+    notes, got = [], []
+    with pytest.raises(RuntimeError) as err:
+        workerpool.run_pool([1, 2], flaky_job_module.fn, 1, got.append, lambda job, code: None,
+                            say=notes.append)
+    n_deaths = 1 + workerpool.SPARE_RESPAWNS + 1
+    assert got == [] and len(notes) == n_deaths
+    assert all(n == f"a worker process died (exit code 1) {workerpool.BEFORE_READY}" for n in notes), notes
+    assert f"({n_deaths} in a row" in str(err.value), str(err.value)
