@@ -65,7 +65,9 @@ KNOWN_KEYS = {
     "plant": {"type", "aircraft", "x0", "positive_B", "B_scale"},
     "actuator": {"tau_s", "rate_limit_ps", "position_limit", "per_input"},
     "channels": {"input", "y", "ydot", "yddot", "command"},
-    "command": {"filter", "gain", "tau_s", "wn_radps", "zeta", "numerator", "magnitude", "signals"},
+    # sideslip_gain_ps acts only with a coordination other than "none", which the engine refuses
+    "command": {"filter", "gain", "tau_s", "wn_radps", "zeta", "numerator", "magnitude", "signals",
+                "sideslip_gain_ps"},
     "law": {"order", "lambda", "eta", "sigma_u", "g_upp", "g_low", "b_upp0", "b_low0", "memory", "boundary_layer",
             "phi_const", "switching", "estimator"},
 }
@@ -116,6 +118,8 @@ def unsupported(cfg):
         return f"controller type {ctrl.get('type')!r} (the batched engine runs mfsmc_siso)"
     if ctrl.get("identification", {}).get("enabled"):
         return "controller.identification.enabled = true (online identification is not batched)"
+    if ctrl.get("zero_tuning", {}).get("enabled"):
+        return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not batched)"
     for top, v in cfg.items():
         if top not in TOP_KEYS and not _inactive(top, v):
             return f"scenario table [{top}] with {_short(v)} (the batched engine models no {top})"
@@ -137,7 +141,8 @@ def unsupported(cfg):
             if k not in KNOWN_KEYS["law"] and not _neutral(v):
                 return f"key controller.{name}.{k} (not known to the batched engine)"
     for k, v in ctrl.items():
-        if k not in ("type", "identification") and k not in cfg.get("channels", {}) and not _neutral(v):
+        if k not in ("type", "identification", "zero_tuning") and k not in cfg.get("channels", {}) \
+                and not _neutral(v):
             return f"key controller.{k} (not known to the batched engine)"
     return None
 

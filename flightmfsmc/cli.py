@@ -20,6 +20,8 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 2, 3
 
 def _print_summary(summary, out_dir):
     print(f"status: {summary['status']}" + (f" ({summary['reason']})" if summary["reason"] else ""))
+    if "verdict" in summary:
+        print(f"verdict: {summary['verdict']}" + "".join(f"\n  warning: {w}" for w in summary["warnings"]))
     for name, m in summary["channels"].items():
         err = m["max_error_pct"]
         print(f"  {name:>14s}: max error {'-' if err is None else f'{err:.3f}'} %, "

@@ -2,8 +2,8 @@
 
 Owns :class:`IncrementalRLS`: recursive least squares with bounded-gain
 forgetting on the incremental model ``ydot_k - ydot_{k-1} = B (d_k - d_{k-1})
-+ A (x_k - x_{k-1})`` (``../shared/spec/mfsmc.md``, "incremental effectiveness
-identification"; the thesis's future work), with a dead zone on weak
++ A (x_k - x_{k-1})`` (the thesis's future work: real-time estimation of the
+input-influence matrix), with a dead zone on weak
 excitation, elementwise bounds and optional sign constraints on ``B_hat``, a
 conditioning guard, and its diagnostics.  Both the SISO and the MIMO MFSMC
 laws use it as their ``b_hat`` / ``B_hat`` source.  It must not know about
@@ -101,7 +101,8 @@ class IncrementalRLS:
         self.min_abs = float(min_abs)
         self.cond_max = float(cond_max)
         self.square = self.m == self.m_in
-        if self.square and np.linalg.cond(self._project(B0.copy())) > cond_max:
+        # an all-zero B0 is the uninformative prior of zero tuning: the law does not use B_law before it is identified
+        if self.square and np.any(B0 != 0) and np.linalg.cond(self._project(B0.copy())) > cond_max:
             raise ValueError(f"the initial B_hat has condition number {np.linalg.cond(B0):.3g} > cond_max = "
                              f"{cond_max:g}: {B0.tolist()}")
         self.reset()
@@ -146,6 +147,7 @@ class IncrementalRLS:
             return self.B_law
         inc = (cur - prev) / self.dt
         z, phi = inc[:self.m], inc[self.m:]
+        self.z, self.phi = z, phi     # the sample of this step (target, regressor), for residual statistics
         theta = self.theta
         self.err = z - theta @ phi
         if np.max(np.abs(phi[:self.m_in])) < self.min_excitation:

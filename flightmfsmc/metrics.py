@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from .verdict import verdict
+
 CHATTER_CUTOFF_HZ = 5.0
 
 
@@ -200,6 +202,7 @@ def channel_metrics(log, ch, magnitude, transient_s, dt, step=None, every=1, lim
         # None: no finite limit, or no sample to judge (e.g. a run that stopped inside the transient window)
         out["within_limits"] = (None if rate_pct is None and pos_pct is None
                                 else not any(v for v in (rate_pct, pos_pct) if v is not None))
+        out["rate_limited_pct_whole_run"], out["position_limited_pct_whole_run"] = rate_all, pos_all
         out["within_limits_whole_run"] = (None if rate_all is None and pos_all is None
                                           else not any(v for v in (rate_all, pos_all) if v is not None))
     ok = _col(log, f"{ch.name}_sliding_ok_flag")
@@ -230,16 +233,28 @@ def single_step(signal_cfgs, filt, gain, numerator, wn):
     return signal_cfgs[0]["t_start_s"], a * dc
 
 
-def _limits(cfg, input_name):
-    """The actuator limits of one plant input from a resolved configuration (faults that change them included)."""
+def _limits(cfg, input_name, actuator=None):
+    """The actuator limits of one plant input (faults that change them included).
+
+    From the built ``actuator`` when given (its position limit may come from
+    the plant's travel), else from the resolved configuration.
+    """
     act = cfg.get("actuator")
     if not act:
         return None
     a = dict(act, **act.get("per_input", {}).get(input_name, {}))
+    if actuator is not None:
+        a["rate_limit_ps"], a["position_limit"] = actuator.rate_limit_ps, actuator.position_limit
     changes = [(f["t_s"], f["type"], f["rate_limit_ps" if f["type"] == "rate_limit" else "position_limit"])
                for f in cfg.get("faults", ()) if f["type"] in ("rate_limit", "position_limit")
                and f["input"] == input_name]
     return {"rate_limit_ps": a["rate_limit_ps"], "position_limit": a["position_limit"], "changes": changes}
+
+
+def _actuator_of(setup, input_name):
+    acts = getattr(setup, "actuators", None)
+    names = list(getattr(setup.plant, "input_names", ()))
+    return acts[names.index(input_name)] if acts and input_name in names else None
 
 
 def summarize(result, setup):
@@ -252,6 +267,15 @@ def summarize(result, setup):
         step = single_step(cmd["signals"], cmd["filter"], cmd["gain"], cmd["numerator"], cmd["wn_radps"])
         chans[ch.y] = {"channel": ch.name, "input": ch.input,
                        **channel_metrics(result.log, ch, setup.magnitudes[ch.name], cfg["run"]["transient_s"],
-                                         dt, step, cfg["run"]["controller_every"], _limits(cfg, ch.input))}
-    return {"status": result.status, "reason": result.reason, "t_stop_s": result.t_stop_s,
-            "t_final_s": cfg["run"]["t_final_s"], "channels": chans}
+                                         dt, step, cfg["run"]["controller_every"],
+                                         _limits(cfg, ch.input, _actuator_of(setup, ch.input)))}
+    out = {"status": result.status, "reason": result.reason, "t_stop_s": result.t_stop_s,
+           "t_final_s": cfg["run"]["t_final_s"], "channels": chans}
+    if "beta_rad" in result.log:
+        beta = result.log["beta_rad"].to_numpy()
+        out["beta_max_deg"] = _f(np.degrees(np.max(np.abs(beta)))) if beta.size else None
+    out["verdict"], out["warnings"] = verdict(out, cfg)
+    record = getattr(setup.controller, "zero_tuning_record", None)
+    if record is not None or getattr(setup.controller, "zt", None) is not None:
+        out["zero_tuning"] = record   # None: the run stopped before the law was engaged
+    return out

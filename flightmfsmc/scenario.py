@@ -18,7 +18,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import commands, faults, sensors, turbulence
+from . import commands, coordination, faults, sensors, turbulence
 from .actuators import Actuator
 from .controllers import CONTROLLERS
 from .errors import ScenarioError
@@ -44,6 +44,8 @@ RUN_SCHEMA = {
     "max_abs_command": Field("float", 1e6, low=0.0, low_open=True, allow_inf=True,
                              doc="the run stops when a command leaves +-this"),
     "log_format": Field("str", "csv", choices=("csv", "parquet"), doc="log file format"),
+    "target_max_error_pct": Field("float", 0.0, low=0.0, doc="largest acceptable max_error_pct of every channel "
+                                                         "(the verdict warns above it); 0 for no target"),
 }
 
 _ACT_FIELDS = {
@@ -53,7 +55,9 @@ _ACT_FIELDS = {
     "position_limit": Field("float", math.inf, low=0.0, low_open=True, allow_inf=True,
                             doc="position limit (input unit)"),
 }
-ACTUATOR_SCHEMA = dict(_ACT_FIELDS, per_input=MapOf(_ACT_FIELDS, doc="overrides per plant input name"))
+ACTUATOR_SCHEMA = dict(_ACT_FIELDS, per_input=MapOf(_ACT_FIELDS, doc="overrides per plant input name"),
+                       limit_from_plant=Field("bool", False, doc="cap each position limit at the plant's own "
+                                              "travel of that input (JSBSim: the command range from the trim point)"))
 
 
 def _signal_schema(table, file, key):
@@ -81,10 +85,15 @@ COMMAND_SCHEMA = {
                        doc="second-order numerator: K w_n^2 (unity DC gain) or the printed w_n"),
     "magnitude": Field("float", 0.0, low=0.0, doc="command magnitude for max_error_pct (0: automatic)"),
     "signals": ListOf(_signal_schema, doc="components summed into the filter input"),
+    "coordination": Field("str", "none", choices=coordination.COORDINATION_MODES,
+                          doc="yaw-rate channels: add the coordinated-turn yaw rate (g/V) sin(phi) cos(theta) "
+                              "('turn'), plus a sideslip hold k_beta beta ('sideslip'), to the reference online"),
+    "sideslip_gain_ps": Field("float", 1.0, low=0.0, doc="k_beta of the 'sideslip' coordination (1/s)"),
 }
 
 CHANNEL_SCHEMA = {
-    "input": Field("str", doc="plant input the channel drives"),
+    "input": Field("str", doc="plant input the channel drives; a name without a unit suffix ('da') matches the "
+                              "plant input of that stem ('da_nd', 'da_rad')"),
     "y": Field("str", doc="controlled output"),
     "ydot": Field("str", doc="its measured derivative"),
     "yddot": Field("str", "", doc="its measured second derivative (second-order law)"),
@@ -349,14 +358,23 @@ def build(cfg, file=None):
         if name not in plant.input_names:
             raise ScenarioError(file, f"actuator.per_input.{name}", "a plant input: " + ", ".join(plant.input_names))
     actuators = []
+    travel = plant.input_travel() if act["limit_from_plant"] and callable(getattr(plant, "input_travel", None)) \
+        else {}
     for name in plant.input_names:
         a = dict(act, **act["per_input"].get(name, {}))
-        actuators.append(Actuator(dt, a["tau_s"], a["rate_limit_ps"], a["position_limit"]))
+        lim = a["position_limit"]
+        if name in travel:
+            if not travel[name] > 0:
+                raise ScenarioError(file, "actuator.limit_from_plant", f"an input with travel left at the trim point "
+                                    f"({name} has {travel[name]:.4g})", True)
+            lim = min(lim, travel[name])
+        actuators.append(Actuator(dt, a["tau_s"], a["rate_limit_ps"], lim))
     meas_names = list(plant.output_names) + list(plant.input_names)
     cdt = dt * run["controller_every"]
     channels, used_inputs = [], set()
     for name, ch in cfg["channels"].items():
         key = f"channels.{name}"
+        ch = dict(ch, input=_input_by_stem(ch["input"], plant.input_names))
         if ch["input"] not in plant.input_names:
             raise ScenarioError(file, f"{key}.input", "a plant input: " + ", ".join(plant.input_names), ch["input"])
         if ch["input"] in used_inputs:
@@ -367,7 +385,16 @@ def build(cfg, file=None):
                 raise ScenarioError(file, f"{key}.{sig}", "a plant output: " + ", ".join(plant.output_names),
                                     ch[sig])
         ref = _build_reference(ch["command"], cdt, file, f"{key}.command")
-        channels.append(Channel(name, ref, ch["input"], ch["y"], ch["ydot"], ch["yddot"] or None))
+        try:
+            coord = coordination.build(ch["command"]["coordination"], plant, meas_names,
+                                       ch["command"]["sideslip_gain_ps"])
+        except ValueError as exc:
+            raise ScenarioError(file, f"{key}.command.coordination", f"a plant that measures what it needs ({exc})",
+                                ch["command"]["coordination"]) from None
+        channels.append(Channel(name, ref, ch["input"], ch["y"], ch["ydot"], ch["yddot"] or None, coord))
+    magnitudes = _magnitudes(cfg, channels, cdt)
+    for ch in channels:
+        ch.magnitude = magnitudes[ch.name]
     ctype = cfg["controller"]["type"]
     try:
         controller = CONTROLLERS[ctype].build(cfg["controller"], channels, meas_names, cdt, file,
@@ -376,13 +403,24 @@ def build(cfg, file=None):
         if isinstance(exc, ScenarioError):
             raise
         raise ScenarioError(file, "controller", str(exc)) from None
-    magnitudes = _magnitudes(cfg, channels, cdt)
     suite = sensors.build_suite(cfg.get("sensors"), meas_names, channels, dt, plant, file)
     fset = faults.FaultSet(cfg["faults"], plant, actuators, dt, file) if cfg.get("faults") else None
     if suite is not None or fset is not None:
         # the simulation loop picks the instrumented variant from this attribute (runs without it pay nothing)
         plant.instrumentation = Instrumentation(suite, fset)
     return Setup(Path(file) if file else None, cfg, plant, actuators, controller, channels, magnitudes, suite, fset)
+
+
+def _input_by_stem(name, input_names):
+    """``name``, or the one plant input whose name is ``name`` plus a unit suffix (``'da'`` -> ``'da_nd'``).
+
+    Lets one scenario drive plants whose inputs carry different units (a
+    linear model's ``da_rad``, a JSBSim aircraft's normalized ``da_nd``).
+    """
+    if name in input_names or "_" in name:
+        return name
+    matches = [n for n in input_names if n.split("_", 1)[0] == name]
+    return matches[0] if len(matches) == 1 else name
 
 
 def _magnitudes(cfg, channels, cdt):

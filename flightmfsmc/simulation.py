@@ -54,6 +54,29 @@ class Channel:
     y: str
     ydot: str
     yddot: str | None = None
+    coordination: object = None  # flightmfsmc.coordination.Coordination added to the reference online, or None
+    magnitude: float = 0.0       # command magnitude (for gains that scale with it and for max_error_pct)
+
+
+def _coordinated(channels, per_ref):
+    """The channels whose reference is coordinated online; their sampled references become writable lists."""
+    coord = [(i, ch.coordination) for i, ch in enumerate(channels) if getattr(ch, "coordination", None) is not None]
+    for i, _ in coord:
+        per_ref[i] = [tuple(r) for r in per_ref[i]]
+    return coord
+
+
+def _reference_now(refs_at, j, coord, per_ref, meas):
+    """The references of controller step ``j``, with the coordination terms of ``meas`` added (and logged)."""
+    rk = refs_at[j]
+    if not coord:
+        return rk
+    rk = list(rk)
+    for i, c in coord:
+        a, b = c.term(meas)
+        y0, y1, y2 = rk[i]
+        rk[i] = per_ref[i][j] = (y0 + a, y1 + b, y2)
+    return rk
 
 
 @dataclass
@@ -154,6 +177,7 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
     n_ctrl = n_steps // every + 1
     per_ref = [ref.trajectory(n_ctrl, every * dt) for ref in refs]
     refs_at = list(zip(*per_ref)) if refs else [()] * n_ctrl
+    coord = _coordinated(channels, per_ref)
     identity = in_idx == list(range(n_in))
     # one list per step and per group: appending a reference is cheaper than copying the values
     log_meas, log_u, log_gain, log_diag = [], [], [], []
@@ -167,7 +191,7 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
     try:
         for k in range(n_steps + 1):
             if k % every == 0:
-                uc = controller.update(meas, refs_at[k // every])
+                uc = controller.update(meas, _reference_now(refs_at, k // every, coord, per_ref, meas))
                 if identity:
                     u = uc if type(uc) is list else list(uc)
                 else:
@@ -287,6 +311,7 @@ def _simulate_instrumented(plant, actuators, controller, channels, t_final_s, co
     n_ctrl = n_steps // every + 1
     per_ref = [ref.trajectory(n_ctrl, every * dt) for ref in refs]
     refs_at = list(zip(*per_ref)) if refs else [()] * n_ctrl
+    coord = _coordinated(channels, per_ref)
     identity = in_idx == list(range(n_in))
     log_meas, log_u, log_gain, log_diag, log_sens, log_plant = [], [], [], [], [], []
     pick = sensors.picked if sensors is not None else None
@@ -300,7 +325,7 @@ def _simulate_instrumented(plant, actuators, controller, channels, t_final_s, co
     try:
         for k in range(n_steps + 1):
             if k % every == 0:
-                uc = controller.update(meas, refs_at[k // every])
+                uc = controller.update(meas, _reference_now(refs_at, k // every, coord, per_ref, meas))
                 if identity:
                     u = uc if type(uc) is list else list(uc)
                 else:

@@ -4,7 +4,7 @@ Owns :class:`SisoMfsmcLaw` (one channel: first-order rate law or second-order
 law, the four readings of the memory term, varying or constant boundary layer,
 sat or sign switching, and the thesis's "sliding-condition RLS" estimator of
 the input-influence gain) and :class:`MfsmcSiso`, the controller that runs one
-such law per channel.  Equations are those of ``../shared/spec/mfsmc.md``; the
+such law per channel.  Equations are those the project derived (README, "The method"); the
 thesis's equation numbers are quoted where a line implements one.  It must not
 know about plants, actuators or scenario files.
 
@@ -248,9 +248,13 @@ class MfsmcSiso:
         Names of the measurement vector passed to :meth:`update`.
     """
 
-    def __init__(self, dt, channels, measurement_names, identifier=None, id_states=(), dither=None):
+    def __init__(self, dt, channels, measurement_names, identifier=None, id_states=(), dither=None, zero_tuning=None):
         self.dt = float(dt)
         names = list(measurement_names)
+        self.params = [dict(ch["params"]) for ch in channels]
+        self.zt = zero_tuning
+        if zero_tuning is not None and identifier is None:
+            raise ValueError("zero tuning needs the online identification (an identifier)")
         self.channel_names = tuple(ch["name"] for ch in channels)
         self.laws, self.index, diag = [], [], []
         for ch in channels:
@@ -271,10 +275,7 @@ class MfsmcSiso:
             self.index.append(tuple(idx))
             diag += law.diagnostic_names(ch["name"], ch["y"], ch["ydot"], ch.get("yddot") or ch["ydot"],
                                          ch["input"])
-        # bound update and measurement indices per law; a first-order law ignores yddot, so any
-        # valid index stands in for a missing one
-        self._plan = [(law.update, iy, iyd, iyd if iydd is None else iydd, iu)
-                      for law, (iy, iyd, iydd, iu) in zip(self.laws, self.index)]
+        self._make_plan()
         self.identifier, self.dither = identifier, dither
         if identifier is not None:
             if any(law.estimator for law in self.laws):
@@ -289,17 +290,53 @@ class MfsmcSiso:
             deriv = [ch["ydot"] if law.order == 1 else ch["yddot"] for ch, law in zip(channels, self.laws)]
             self.iyd = [names.index(sig) for sig in deriv]
             diag += identifier.diagnostic_names(deriv, [ch["input"] for ch in channels])
+        if zero_tuning is not None:
+            diag.append("zt_excitation_flag")
         self.diagnostic_names = tuple(diag)
         self.reset()
 
+    def _make_plan(self):
+        # bound update and measurement indices per law; a first-order law ignores yddot, so any
+        # valid index stands in for a missing one
+        self._plan = [(law.update, iy, iyd, iyd if iydd is None else iydd, iu)
+                      for law, (iy, iyd, iydd, iu) in zip(self.laws, self.index)]
+
     def reset(self, seed=None):
+        if self.zt is not None:
+            # back to the placeholder laws: the engaged ones are rebuilt from the new identification
+            self.laws = [SisoMfsmcLaw(self.dt, **p) for p in self.params]
+            self._make_plan()
+            self.zt.reset()
+            self.zero_tuning_record = None
+        self._exc = 0.0
         for law in self.laws:
             law.reset()
         if self.identifier is not None:
             self.identifier.reset()
-            self._use_identified(self.identifier.B_law)
+            if self.zt is None:
+                self._use_identified(self.identifier.B_law)
         if self.dither is not None:
             self.dither.reset(seed)
+
+    def _engage(self):
+        """End of the zero-tuning excitation: bounds and gains from the identification, laws rebuilt."""
+        zt, idt = self.zt, self.identifier
+        B, G, sigma = zt.uncertainty(idt)
+        record = {"t_engaged_s": zt.k * self.dt, "channels": {}}
+        for i, law in enumerate(self.laws):
+            b, g = float(B[i, i]), float(G[i, i])
+            lam, eta = zt.law_params(i, g)
+            p = dict(self.params[i], lam=lam, eta=eta, g_upp=g, g_low=g, b_upp0=b * (1.0 + g),
+                     b_low0=b * (1.0 - g), estimator=False)
+            self.laws[i] = SisoMfsmcLaw(self.dt, **p)
+            record["channels"][self.channel_names[i]] = {
+                "b_identified": b, "b_sigma": float(sigma[i, i]), "uncertainty": g, "beta": self.laws[i].beta,
+                "lambda": lam, "eta": eta, "phi_steady": zt.phi[i]}
+        self._make_plan()
+        idt.min_excitation = zt.min_excitation
+        idt.B_law = B.copy()
+        self._use_identified(B)
+        self.zero_tuning_record = record
 
     def _use_identified(self, B):
         # each SISO law takes its own diagonal entry as b_hat = g_hat c_b
@@ -308,7 +345,18 @@ class MfsmcSiso:
 
     def update(self, y, r):
         idt = self.identifier
-        if idt is not None:
+        zt = self.zt
+        if zt is not None and zt.exciting:
+            out = zt.excitation()
+            idt.min_excitation = 0.0     # every sample of the excitation counts, the quiet ones too
+            idt.update([y[i] for i in self.iyd], [y[i] for i in self.iu], [y[i] for i in self.ix])
+            zt.observe(idt)
+            self._exc = 1.0
+            if not zt.exciting:
+                self._engage()
+            return out
+        self._exc = 0.0
+        if idt is not None and (zt is None or zt.cfg["adapt"]):
             self._use_identified(idt.update([y[i] for i in self.iyd], [y[i] for i in self.iu],
                                             [y[i] for i in self.ix]))
         out = []
@@ -326,6 +374,8 @@ class MfsmcSiso:
             out += law.diag
         if self.identifier is not None:
             out += self.identifier.diagnostics()
+        if self.zt is not None:
+            out.append(self._exc)
         return out
 
     def b_hat_columns(self):
@@ -334,7 +384,7 @@ class MfsmcSiso:
 
 
 # ---------------------------------------------------------------- scenario hook
-from .. import identification  # noqa: E402
+from .. import identification, zero_tuning  # noqa: E402
 from ..errors import ScenarioError  # noqa: E402
 from ..schema import Field  # noqa: E402
 
@@ -355,8 +405,9 @@ CHANNEL_SCHEMA = {
     "sigma_u": Field("float", 0.2, low=0.0, doc="memory-term error bound (3.100)"),
     "g_upp": Field("float", 0.1, low=0.0, doc="upper bound fraction, appendix g_upp_percent"),
     "g_low": Field("float", 0.1, low=0.0, high=0.999, doc="lower bound fraction, appendix g_low_percent"),
-    "b_upp0": Field("float", doc="initial upper bound of b (units of e2 per input unit)"),
-    "b_low0": Field("float", doc="initial lower bound of b"),
+    "b_upp0": Field("float", None, doc="initial upper bound of b (units of e2 per input unit); required unless "
+                                       "controller.zero_tuning.enabled"),
+    "b_low0": Field("float", None, doc="initial lower bound of b; required unless controller.zero_tuning.enabled"),
     "memory": Field("str", "actuator1", choices=MEMORY_READINGS, doc="reading of the memory term"),
     "boundary_layer": Field("str", "varying", choices=("varying", "constant")),
     "phi_const": Field("float", 0.1, low=0.0, low_open=True, doc="constant boundary layer (units of s)"),
@@ -376,7 +427,28 @@ def law_kwargs(cfg):
                 forgetting=est["forgetting"])
 
 
-SCHEMA = {"identification": identification.ID_SCHEMA}
+SCHEMA = {"identification": identification.ID_SCHEMA, "zero_tuning": zero_tuning.ZT_SCHEMA}
+
+
+def check_sign(plant, deriv, input_name, b_hat, file, key):
+    """Refuse a fixed ``b_hat`` whose sign is opposite to the plant's effectiveness at ``t = 0``.
+
+    The plant's ``input_gain`` is read only for this check (a linear model's
+    B, a JSBSim aircraft's trim linearization); a plant that cannot say
+    (``nan``, 0, no such method) is not checked.
+    """
+    gain = getattr(plant, "input_gain", None)
+    if gain is None:
+        return
+    try:
+        b = float(gain(deriv, input_name, 0.0))
+    except (KeyError, ValueError, TypeError, IndexError):
+        return
+    if math.isfinite(b) and b != 0.0 and b * b_hat < 0:
+        raise ScenarioError(file, key, f"bounds of the sign of the plant's effectiveness: d {deriv} / d {input_name} "
+                            f"= {b:.4g} at t = 0, but the law assumes b_hat = {b_hat:.4g} (a law of the wrong sign "
+                            "diverges; give bounds of the other sign, or set controller.zero_tuning.enabled = true "
+                            "to identify it)", b_hat)
 
 
 def from_config(channel_cfgs, channels, measurement_names, dt, file=None, plant=None, actuators=None):
@@ -385,29 +457,63 @@ def from_config(channel_cfgs, channels, measurement_names, dt, file=None, plant=
     Parameters
     ----------
     channel_cfgs : dict
-        ``identification`` (:data:`SCHEMA`) and channel name -> validated
-        :data:`CHANNEL_SCHEMA` table.
+        ``identification`` and ``zero_tuning`` (:data:`SCHEMA`) and channel
+        name -> validated :data:`CHANNEL_SCHEMA` table.
     channels : sequence of flightmfsmc.simulation.Channel
     measurement_names : sequence of str
     dt : float
         Controller step (s).
+    plant, actuators : optional
+        Read for the sign check of fixed bounds and, with zero tuning, the
+        inputs' travel (the actuators' position limits).
     """
-    specs = [dict(name=ch.name, y=ch.y, ydot=ch.ydot, yddot=ch.yddot, input=ch.input,
-                  params=law_kwargs(channel_cfgs[ch.name])) for ch in channels]
+    ztc = channel_cfgs.get("zero_tuning", {"enabled": False})
     idc = channel_cfgs.get("identification", {"enabled": False})
-    identifier, dither = None, None
-    if idc["enabled"]:
+    zt_on = ztc["enabled"]
+    specs = []
+    for ch in channels:
+        c = channel_cfgs[ch.name]
+        if zt_on:
+            if c["estimator"]["enabled"]:
+                raise ScenarioError(file, f"controller.{ch.name}.estimator.enabled", "false with zero tuning (the "
+                                    "identification sets b_hat)", True)
+            c = dict(c, b_upp0=1.0, b_low0=1.0)    # placeholders until the identification has spoken
+        else:
+            for k in ("b_upp0", "b_low0"):
+                if c[k] is None:
+                    raise ScenarioError(file, f"controller.{ch.name}.{k}", "a number (required unless "
+                                        "controller.zero_tuning.enabled = true)")
+        p = law_kwargs(c)
+        specs.append(dict(name=ch.name, y=ch.y, ydot=ch.ydot, yddot=ch.yddot, input=ch.input, params=p))
+        if not zt_on and not idc["enabled"] and plant is not None:
+            g = math.copysign(math.sqrt(p["b_upp0"] * p["b_low0"]), p["b_upp0"]) if p["b_upp0"] * p["b_low0"] > 0 \
+                else 0.0
+            deriv = ch.ydot if p["order"] == 1 else ch.yddot
+            if g and deriv:
+                check_sign(plant, deriv, ch.input, g, file, f"controller.{ch.name}.b_upp0")
+    identifier, dither, zt, states = None, None, None, idc.get("states", ())
+    if zt_on:
+        if idc["enabled"]:
+            raise ScenarioError(file, "controller.identification.enabled", "false with zero tuning (zero tuning runs "
+                                "its own identification, from an uninformative prior)", True)
+        derivs = [ch.ydot if sp["params"]["order"] == 1 else ch.yddot for ch, sp in zip(channels, specs)]
+        try:
+            identifier, zt, states = zero_tuning.build(ztc, channels, measurement_names, dt, derivs, actuators,
+                                                       getattr(plant, "input_names", ()))
+        except ValueError as exc:
+            raise ScenarioError(file, "controller.zero_tuning", str(exc)) from None
+    elif idc["enabled"]:
         # the initial guess: each law's b_hat on the diagonal, no cross-coupling
         import numpy as np
         b0 = []
-        for ch in channels:
-            p = law_kwargs(channel_cfgs[ch.name])
+        for sp in specs:
+            p = sp["params"]
             g = math.copysign(math.sqrt(p["b_upp0"] * p["b_low0"]), p["b_upp0"])
             b0.append(g * math.sqrt((1.0 + p["g_upp"]) * (1.0 - p["g_low"])))
         identifier = identification.from_config(idc, np.diag(b0), dt, file)
         if idc["dither_amplitude"] > 0:
             dither = identification.Dither(idc["dither_amplitude"], idc["dither_hold_steps"], len(channels))
     try:
-        return MfsmcSiso(dt, specs, measurement_names, identifier, idc.get("states", ()), dither)
+        return MfsmcSiso(dt, specs, measurement_names, identifier, states, dither, zt)
     except ValueError as exc:
         raise ScenarioError(file, "controller", str(exc)) from None

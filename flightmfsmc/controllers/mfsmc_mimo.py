@@ -7,7 +7,7 @@ and per-channel readings of ``beta``; the memory readings of the SISO law;
 per-channel boundary layers with the derived branch test) and
 :class:`MfsmcMimo`, the controller around it, which can take ``B_hat`` from an
 online :class:`~flightmfsmc.identification.IncrementalRLS`.  Equations are
-those of ``../shared/spec/mfsmc.md`` (MIMO section).  It must not know about
+those the project derived (README, "The method"; MIMO section).  It must not know about
 plants, actuators or scenario files beyond its own parameters.
 """
 from __future__ import annotations
@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .. import identification
+from .. import identification, zero_tuning
 from .mfsmc import MEMORY_READINGS, _unit
 
 
@@ -158,7 +158,7 @@ class MimoMfsmcLaw:
         # 3.210: phi(0) = diag(beta_ii / lambda_i) K_d(0), K_d(0) = beta eta
         self.phi = ([self.beta_ii[i] * self.beta_eta[i] / self.lam[i] for i in range(m)] if self.varying_bl
                     else list(self.phi_const))
-        self.diag = [0.0] * (10 * m)
+        self.diag = [0.0] * (11 * m)   # 11 diagnostics per channel, as update() writes them
 
     def set_B_hat(self, B):
         """Use ``B`` (m x m) as ``B_hat`` from now on (for an online source)."""
@@ -270,10 +270,14 @@ class MfsmcMimo:
     dither : flightmfsmc.identification.Dither, optional
     """
 
-    def __init__(self, dt, channels, measurement_names, law, identifier=None, id_states=(), dither=None):
+    def __init__(self, dt, channels, measurement_names, law, identifier=None, id_states=(), dither=None,
+                 zero_tuning=None, law_kwargs=None):
         names = list(measurement_names)
         self.dt = float(dt)
-        self.law = law
+        self.law = self.law0 = law
+        self.zt, self.law_kwargs = zero_tuning, dict(law_kwargs or {})
+        if zero_tuning is not None and identifier is None:
+            raise ValueError("zero tuning needs the online identification (an identifier)")
         if law.m != len(channels):
             raise ValueError(f"the law has {law.m} channels, the scenario {len(channels)}")
         self.channel_names = tuple(ch["name"] for ch in channels)
@@ -308,24 +312,63 @@ class MfsmcMimo:
         diag += self.B_names
         if identifier is not None:
             diag += identifier.diagnostic_names(deriv, ins)[identifier.m * identifier.m_in:]
+        if zero_tuning is not None:
+            diag.append("zt_excitation_flag")
         self.diagnostic_names = tuple(diag)
         self.reset()
 
     def reset(self, seed=None):
+        if self.zt is not None:
+            self.law = self.law0      # the placeholder law; the engaged one is rebuilt from the identification
+            self.zt.reset()
+            self.zero_tuning_record = None
+        self._exc = 0.0
         self.law.reset()
         if self.identifier is not None:
             self.identifier.reset()
-            self.law.set_B_hat(self.identifier.B_law)
+            if self.zt is None:
+                self.law.set_B_hat(self.identifier.B_law)
         if self.dither is not None:
             self.dither.reset(seed)
         self._diag = []
+
+    def _engage(self):
+        """End of the zero-tuning excitation: the law rebuilt with bounds and gains from the identification."""
+        zt, idt = self.zt, self.identifier
+        B, G, sigma = zt.uncertainty(idt)
+        m = B.shape[0]
+        scale = float(np.max(np.abs(B)))
+        Bs = np.where(B == 0.0, 1e-9 * scale, B)       # an entry identified as exactly 0 keeps a tiny bound pair
+        lam, eta = zip(*(zt.law_params(i, float(G[i, i])) for i in range(m)))
+        kw = dict(self.law_kwargs, lam=list(lam), eta=list(eta), sign_preserving=True)
+        self.law = MimoMfsmcLaw(self.dt, Bs * (1.0 + G), Bs * (1.0 - G), **kw)
+        self.law.set_B_hat(B)
+        idt.min_excitation = zt.min_excitation
+        idt.B_law = B.copy()
+        self.zero_tuning_record = {
+            "t_engaged_s": zt.k * self.dt, "B_identified": B.tolist(), "B_sigma": sigma.tolist(),
+            "uncertainty": G.tolist(), "beta": self.law.beta.tolist(), "lambda": list(lam), "eta": list(eta),
+            "phi_steady": list(zt.phi)}
 
     def update(self, y, r):
         d = [y[i] for i in self.iu]
         ydot = [y[i] for i in self.iyd]
         yddot = [y[i] for i in self.iydd]
         idt = self.identifier
-        if idt is not None:
+        zt = self.zt
+        if zt is not None and zt.exciting:
+            u = zt.excitation()
+            idt.min_excitation = 0.0     # every sample of the excitation counts, the quiet ones too
+            idt.update(yddot if self.law.order == 2 else ydot, d, [y[i] for i in self.ix])
+            zt.observe(idt)
+            self._exc = 1.0
+            B = self.law.B_hat
+            self._diag = self.law.diag + [v for row in B for v in row] + idt.diagnostics()[idt.m * idt.m_in:] + [1.0]
+            if not zt.exciting:
+                self._engage()
+            return u
+        self._exc = 0.0
+        if idt is not None and (zt is None or zt.cfg["adapt"]):
             # the identified derivative is the one the law acts on: ydot (rate law) or yddot
             B = idt.update(yddot if self.law.order == 2 else ydot, d, [y[i] for i in self.ix])
             self.law.set_B_hat(B)
@@ -338,6 +381,8 @@ class MfsmcMimo:
         self._diag = self.law.diag + [v for row in B for v in row]
         if idt is not None:
             self._diag += idt.diagnostics()[idt.m * idt.m_in:]
+        if zt is not None:
+            self._diag.append(0.0)
         return u
 
     def diagnostics(self):
@@ -353,9 +398,10 @@ SCHEMA = {
     "lambda": Field("floats", [5.0], doc="sliding-surface slope per channel, or one for all (rad/s)"),
     "eta": Field("floats", [0.1], doc="reaching gain per channel, or one for all"),
     "sigma_u": Field("float", 0.2, low=0.0, doc="memory-term error bound (3.100)"),
-    "B_upp": Field("matrix", doc="elementwise upper bounds of B (m x m; rows: channel outputs, columns: "
-                                 "channel inputs, in the order of the [channels] tables)"),
-    "B_low": Field("matrix", doc="elementwise lower bounds of B (m x m)"),
+    "B_upp": Field("matrix", None, doc="elementwise upper bounds of B (m x m; rows: channel outputs, columns: "
+                                       "channel inputs, in the order of the [channels] tables); required unless "
+                                       "zero_tuning.enabled"),
+    "B_low": Field("matrix", None, doc="elementwise lower bounds of B (m x m); required unless zero_tuning.enabled"),
     "sign_preserving": Field("bool", False, doc="keep the signs of B_upp in B_hat (the appendix loses them)"),
     "beta_mode": Field("str", "matrix", choices=("matrix", "per_channel"), doc="cross sums or beta_i = max_j beta_ij"),
     "memory": Field("str", "actuator1", choices=MEMORY_READINGS, doc="reading of the memory term"),
@@ -364,6 +410,7 @@ SCHEMA = {
     "switching": Field("str", "sat", choices=("sat", "sign")),
     "cond_max": Field("float", 1e8, low=1.0, doc="largest accepted condition number of B_hat"),
     "identification": identification.ID_SCHEMA,
+    "zero_tuning": zero_tuning.ZT_SCHEMA,
 }
 
 
@@ -378,31 +425,49 @@ def _one_or_m(vals, m, file, key):
 def from_config(cfg, channels, measurement_names, dt, file=None, plant=None, actuators=None):
     """Build :class:`MfsmcMimo` from the validated ``[controller]`` table."""
     m = len(channels)
+    ztc = cfg["zero_tuning"]
+    if ztc["enabled"]:
+        if cfg["identification"]["enabled"]:
+            raise ScenarioError(file, "controller.identification.enabled", "false with zero tuning (zero tuning runs "
+                                "its own identification, from an uninformative prior)", True)
+        # placeholders until the identification has spoken: a diagonal-dominant positive pair
+        off = 0.01 * (np.ones((m, m)) - np.eye(m))
+        cfg = dict(cfg, B_upp=(1.2 * (np.eye(m) + off)).tolist(), B_low=(0.8 * (np.eye(m) + off)).tolist())
     for key in ("B_upp", "B_low"):
+        if cfg[key] is None:
+            raise ScenarioError(file, f"controller.{key}", f"a {m} x {m} matrix (required unless "
+                                "controller.zero_tuning.enabled = true)")
         if np.asarray(cfg[key]).shape != (m, m):
             raise ScenarioError(file, f"controller.{key}", f"a {m} x {m} matrix (one row and column per channel)",
                                 cfg[key])
+    kw = dict(order=cfg["order"], sigma_u=cfg["sigma_u"], memory=cfg["memory"], beta_mode=cfg["beta_mode"],
+              boundary_layer=cfg["boundary_layer"],
+              phi_const=_one_or_m(cfg["phi_const"], m, file, "controller.phi_const"),
+              switching=cfg["switching"], cond_max=cfg["cond_max"])
     try:
-        law = MimoMfsmcLaw(dt, cfg["B_upp"], cfg["B_low"], order=cfg["order"],
-                           lam=_one_or_m(cfg["lambda"], m, file, "controller.lambda"),
-                           eta=_one_or_m(cfg["eta"], m, file, "controller.eta"), sigma_u=cfg["sigma_u"],
-                           memory=cfg["memory"], sign_preserving=cfg["sign_preserving"],
-                           beta_mode=cfg["beta_mode"], boundary_layer=cfg["boundary_layer"],
-                           phi_const=_one_or_m(cfg["phi_const"], m, file, "controller.phi_const"),
-                           switching=cfg["switching"], cond_max=cfg["cond_max"])
+        law = MimoMfsmcLaw(dt, cfg["B_upp"], cfg["B_low"], lam=_one_or_m(cfg["lambda"], m, file, "controller.lambda"),
+                           eta=_one_or_m(cfg["eta"], m, file, "controller.eta"),
+                           sign_preserving=cfg["sign_preserving"], **kw)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
             raise
         raise ScenarioError(file, "controller", str(exc)) from None
     idc = cfg["identification"]
-    identifier, dither = None, None
-    if idc["enabled"]:
+    identifier, dither, zt, states = None, None, None, idc["states"]
+    if ztc["enabled"]:
+        derivs = [ch.ydot if cfg["order"] == 1 else ch.yddot for ch in channels]
+        try:
+            identifier, zt, states = zero_tuning.build(ztc, channels, measurement_names, dt, derivs, actuators,
+                                                       getattr(plant, "input_names", ()))
+        except ValueError as exc:
+            raise ScenarioError(file, "controller.zero_tuning", str(exc)) from None
+    elif idc["enabled"]:
         identifier = identification.from_config(idc, law.B_hat0, dt, file)
         identifier.cond_max = min(identifier.cond_max, law.cond_max)
         if idc["dither_amplitude"] > 0:
             dither = identification.Dither(idc["dither_amplitude"], idc["dither_hold_steps"], m)
     specs = [dict(name=ch.name, y=ch.y, ydot=ch.ydot, yddot=ch.yddot, input=ch.input) for ch in channels]
     try:
-        return MfsmcMimo(dt, specs, measurement_names, law, identifier, idc["states"], dither)
+        return MfsmcMimo(dt, specs, measurement_names, law, identifier, states, dither, zt, kw)
     except ValueError as exc:
         raise ScenarioError(file, "controller", str(exc)) from None

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from . import example_mimo, examples, jsbsim_plant, linear
+from . import aircraft, example_mimo, examples, jsbsim_plant, linear
 
 
 def _entry(module, doc):
@@ -23,4 +23,6 @@ PLANTS = {
     "example_3_3_3": _entry(examples, "thesis 3.3.3: xdot + 7 x + 5 x^3 = b u"),
     "jsbsim": _entry(jsbsim_plant, "JSBSim nonlinear aircraft from a [jsbsim] aircraft file, trimmed"),
     "example_3_3_5": _entry(example_mimo, "thesis 3.3.5: two coupled second-order systems, coupled B(t)"),
+    "aircraft": _entry(aircraft, "any aircraft by name: a linear-model file, a JSBSim aircraft file or a model of "
+                                 "the installed jsbsim package; the type follows from what it names"),
 }

@@ -181,8 +181,19 @@ def load_aircraft(path):
         raise ScenarioError(path, None, f"valid TOML ({exc})") from None
     if set(doc) != {"jsbsim"}:
         raise ScenarioError(path, None, "exactly one table [jsbsim] (a JSBSim aircraft file)", sorted(doc))
-    ac = validate(doc["jsbsim"], AIRCRAFT_SCHEMA, path, "jsbsim")
-    ac["path"] = str(path)
+    return aircraft_from_table(doc["jsbsim"], path)
+
+
+def aircraft_from_table(table, path=None):
+    """Validate a ``[jsbsim]`` table (from a file, or built in memory); ``path`` names it in errors.
+
+    Returns
+    -------
+    dict
+        As :func:`load_aircraft`; ``path`` is ``None`` for a table with no file.
+    """
+    ac = validate(table, AIRCRAFT_SCHEMA, path, "jsbsim")
+    ac["path"] = str(path) if path is not None else None
     _check_aircraft(ac, path)
     return ac
 
@@ -461,7 +472,7 @@ def derive_model(ac, work_dir):
 def new_trimmed_fdm(ac, dt, output_dir, jsbsim_output=False):
     """Build a fresh ``FGFDMExec`` for aircraft ``ac``, set up and trimmed.
 
-    The recipe of ``shared/spec/jsbsim.md``: debug off, ``set_dt`` before
+    The recipe measured on jsbsim 1.3.3: debug off, ``set_dt`` before
     ``load_model``, output directed to ``output_dir`` (and disabled unless
     ``jsbsim_output``), the model loaded from its derived copy in
     ``output_dir`` when the aircraft has ``[[jsbsim.patch]]`` edits
@@ -897,6 +908,16 @@ class JSBSimPlant:
                              f"{when}", t)
         # otherwise only the sum of the outputs overflowed: no limit is crossed
 
+    def input_travel(self):
+        """Travel of each input from the trim point: ``min(cmd_max - trim, trim - cmd_min)`` (normalized).
+
+        The symmetric range of increments that JSBSim accepts without
+        clipping at this trim point (the surface limits of the aircraft, in
+        the plant's input units).
+        """
+        return {name: float(min(hi - trim, trim - lo))
+                for name, trim, lo, hi in zip(self.input_names, self._in_trim, self._in_lo, self._in_hi)}
+
     def provenance(self):
         """What this plant was built from, for a run's ``meta.json``.
 
@@ -958,7 +979,11 @@ SCHEMA = {
 def from_config(cfg, dt, ctx):
     """Build a :class:`JSBSimPlant` from a validated ``[plant]`` table."""
     path = ctx.resolve_aircraft(cfg["aircraft"], "plant.aircraft")
-    ac = load_aircraft(path)
+    return plant_for(load_aircraft(path), cfg, dt, ctx)
+
+
+def plant_for(ac, cfg, dt, ctx):
+    """A :class:`JSBSimPlant` of the validated aircraft ``ac`` with the ``[plant]`` table's overrides applied."""
     speeds = [k for k in ("mach", "vcas_mps", "vtas_mps") if cfg[k] is not None]
     if len(speeds) > 1:
         raise ScenarioError(ctx.file, f"plant.{speeds[1]}", "at most one airspeed override", speeds)

@@ -1,0 +1,58 @@
+"""The verdict of a run: ``"clean"`` or ``"warnings"``, with a sentence per warning.
+
+Owns the rules that say a run that completed still flew badly, so that an
+``ok`` status never hides it: a chattering command (chatter index after the
+transient window above :data:`CHATTER_MAX`), a surface at its position or
+rate limit for more than :data:`LIMIT_PCT_MAX` percent of the run, a
+sideslip above :data:`BETA_MAX_DEG` on a coordinated manoeuvre, a channel's
+error above the scenario's ``run.target_max_error_pct``, and a run that
+stopped early.  It reads only a summary dictionary (:mod:`flightmfsmc.metrics`)
+and the resolved scenario; it must not compute metrics or run anything.
+"""
+from __future__ import annotations
+
+__all__ = ["BETA_MAX_DEG", "CHATTER_MAX", "LIMIT_PCT_MAX", "verdict"]
+
+CHATTER_MAX = 1.5
+LIMIT_PCT_MAX = 5.0
+BETA_MAX_DEG = 5.0
+
+
+def verdict(summary, cfg):
+    """``(verdict, warnings)`` of a run.
+
+    Parameters
+    ----------
+    summary : dict
+        The ``summary.json`` dictionary (``status``, ``reason``, ``channels``, ``beta_max_deg``).
+    cfg : dict
+        The resolved scenario (for the target and which channels are coordinated).
+
+    Returns
+    -------
+    (str, list of str)
+        ``"clean"`` and ``[]``, or ``"warnings"`` and one sentence per finding.
+    """
+    out = []
+    if summary["status"] != "ok":
+        out.append(f"the run did not complete: {summary['reason']}")
+    target = cfg["run"].get("target_max_error_pct", 0.0)
+    for y, m in summary["channels"].items():
+        ci = m.get("chatter_index_after_transient")
+        if ci is None:
+            ci = m.get("chatter_index")
+        if ci is not None and ci > CHATTER_MAX:
+            out.append(f"{y}: the command {m['input']}_cmd chatters (chatter index {ci:.2f} > {CHATTER_MAX:g} after "
+                       "the transient window)")
+        for kind in ("position", "rate"):
+            pct = m.get(f"{kind}_limited_pct_whole_run")
+            if pct is not None and pct > LIMIT_PCT_MAX:
+                out.append(f"{m['input']} is at its {kind} limit {pct:.1f} % of the run (> {LIMIT_PCT_MAX:g} %)")
+        err = m.get("max_error_pct")
+        if target > 0 and err is not None and err > target:
+            out.append(f"{y}: max error {err:.2f} % of the command above the target {target:g} %")
+    coordinated = any(ch["command"].get("coordination", "none") != "none" for ch in cfg["channels"].values())
+    beta = summary.get("beta_max_deg")
+    if coordinated and beta is not None and beta > BETA_MAX_DEG:
+        out.append(f"sideslip reached {beta:.1f} deg on a coordinated manoeuvre (> {BETA_MAX_DEG:g} deg)")
+    return ("warnings" if out else "clean"), out
