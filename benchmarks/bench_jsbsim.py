@@ -24,7 +24,7 @@ Runs, side by side and interleaved (so machine-speed drift hits all alike):
 
 and prints the CPU time of each (``time.process_time``), the ratios of 5 to 1
 and to 2 (and of 4 to 2), the split of the extra time into the plant layer
-(3 - 2) and the rest (5 - 3), and the real-time factors.  Target (issue 4):
+(3 - 2) and the rest (5 - 3), and the real-time factors.  Target:
 the testbed costs at most 1.5x bare JSBSim; the like-for-like ratio is 5 / 2
 (the testbed's own cost), 5 / 1 is printed beside it.
 

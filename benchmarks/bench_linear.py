@@ -10,7 +10,7 @@ Runs, side by side and interleaved (so machine-speed drift hits both alike):
 
 and prints each one's real-time factor (simulated seconds per CPU second, from
 ``time.process_time``), their ratio, and the controller's cost per step.
-Target (issue 2): at least 100x real time for (1).
+Target: at least 100x real time for (1).
 
 Usage: ``python benchmarks/bench_linear.py [--repeats N]``
 """

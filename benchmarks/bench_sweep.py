@@ -11,12 +11,12 @@ own log-uniform factor in 0.5..2 per run):
 3. the batched engine at N = 10000 split over 2 worker processes (what ``flightmfsmc sweep
    --backend processes --workers 2`` does with a batched sweep);
 4. the peak memory (RSS, in a fresh process) of the shipped B sweep grown to 10,000 runs of 10 s
-   at 1 kHz, against what full time histories of those runs would hold (issue 7: bounded memory);
+   at 1 kHz, against what full time histories of those runs would hold (bounded memory);
 5. JSBSim runs per minute (global5000 roll step, 8 s at 200 Hz, trim and linearization included)
    through :func:`flightmfsmc.sweep.run_sweep` with the ``processes`` backend and 1 and 2 workers
    (process start-up included).
 
-Target (issue 7): the batched engine sustains at least 10,000 simulated run-seconds per
+Target: the batched engine sustains at least 10,000 simulated run-seconds per
 wall-second at N = 10000.  The machine is shared (2 cores): numbers vary by about +-30 %, so each
 batched row is timed ``--repeats`` times (fresh specs each time) and reported as the median, with
 the slowest and fastest repeat; the single-run row is the fastest of 3 runs, as before.

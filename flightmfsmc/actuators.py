@@ -3,7 +3,7 @@
 Owns the first-order-lag actuator with position and rate limits, clocked at
 the plant step: ``d[k+1]`` is computed from ``d[k]`` and the command ``u[k]``,
 and the plant holds ``d[k+1]`` over ``[t_k, t_{k+1}]`` (so with no lag
-``d[k+1] = u[k]``, the convention of ``../shared/spec/mfsmc.md``).  The applied
+``d[k+1] = u[k]``, the convention of the MFSMC memory term).  The applied
 position is what the controller may measure.  It must not know about plants or
 control laws.
 """

@@ -18,7 +18,7 @@ from .errors import ScenarioError
 EXIT_OK, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 2, 3
 
 
-def _print_summary(summary, out_dir):
+def _print_summary(summary, out_dir, figures=True):
     print(f"status: {summary['status']}" + (f" ({summary['reason']})" if summary["reason"] else ""))
     if "verdict" in summary:
         print(f"verdict: {summary['verdict']}" + "".join(f"\n  warning: {w}" for w in summary["warnings"]))
@@ -29,7 +29,7 @@ def _print_summary(summary, out_dir):
               f"max |u| {m['max_abs_u'] if m['max_abs_u'] is None else round(m['max_abs_u'], 4)}, "
               f"chatter {m['chatter_index'] if m['chatter_index'] is None else round(m['chatter_index'], 3)}")
     if out_dir:
-        print(f"wrote {out_dir}/ (log, meta.json, summary.json, figures)")
+        print(f"wrote {out_dir}/ (log, meta.json, summary.json" + (", figures)" if figures else ")"))
 
 
 def cmd_run(args):
@@ -37,7 +37,7 @@ def cmd_run(args):
 
     out_dir = args.out or str(Path("runs") / Path(args.scenario).stem)
     out = run_scenario(args.scenario, args.set or (), out_dir=out_dir, figures=not args.no_figures)
-    _print_summary(out.summary, out_dir)
+    _print_summary(out.summary, out_dir, figures=not args.no_figures)
     return EXIT_OK if out.summary["status"] == "ok" else EXIT_STOPPED
 
 
@@ -246,9 +246,11 @@ def build_parser():
     ln.add_argument("aircraft", help="JSBSim aircraft file or shipped name, e.g. global5000")
     ln.add_argument("--out", help="write the model as a linear-model aircraft TOML file")
     ln.set_defaults(func=cmd_linearize)
+    from .fleet import add_fleet_parser
     from .sweep import add_sweep_parser
 
     add_sweep_parser(sub)
+    add_fleet_parser(sub)
     hq = sub.add_parser("hq", help="handling-quality Levels (MIL-F-8785C) of a linear model, JSBSim aircraft or "
                                    "scenario (closed-loop LOES from frequency sweeps)")
     hq.add_argument("target", help="linear aircraft file, JSBSim aircraft file or shipped name, or a scenario")

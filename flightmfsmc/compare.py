@@ -80,7 +80,7 @@ def _check_runs(cfg, path):
 PRESET_PATTERN = "baselines/3_3_4_roll_{}.toml"
 
 
-def _preset(name, file):
+def preset_controller(name, file):
     """The ``[controller]`` table of a controller preset: a shipped name or a TOML file.
 
     A shipped name ``X`` is the ``[controller]`` table of
@@ -117,7 +117,7 @@ def scenario_comparison(scenario, controllers, mismatch=(1.0,), hq=False):
         Scenario file (same plant, actuators, commands for every variant).
     controllers : sequence of str
         ``"scenario"`` (its own controller), a shipped preset (``indi``, ``lqr``,
-        ``pid``, ``smc``; see :func:`_preset`) or a TOML file with a
+        ``pid``, ``smc``; see :func:`preset_controller`) or a TOML file with a
         ``[controller]`` table.  Mismatch factors scale the presets'
         ``controller.model_scale``; the scenario's own controller is run at
         factor 1 only (write a comparison file with ``scale`` keys to vary it).
@@ -128,7 +128,7 @@ def scenario_comparison(scenario, controllers, mismatch=(1.0,), hq=False):
         entry = {"label": name, "scenario": str(scenario), "set": [], "scale": []}
         entry.update({k: None for k in REPLACEABLE})
         if name != "scenario":
-            entry["controller"] = _preset(name, scenario)
+            entry["controller"] = preset_controller(name, scenario)
             if "model_scale" in entry["controller"]:
                 entry["scale"] = ["controller.model_scale"]
         runs.append(entry)

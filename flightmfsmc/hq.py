@@ -1,6 +1,6 @@
 """Handling-quality scoring against the MIL-F-8785C lateral-directional criteria.
 
-Owns the Level tables of ``shared/spec/handling_qualities.md`` (roll-mode time
+Owns the Level tables of MIL-F-8785C (roll-mode time
 constant, Dutch roll minimums with the ``w_nd^2 |phi/beta|_d > 20`` raise,
 spiral time to double, time to bank, equivalent time delay) and the functions
 that put numbers through them: the open-loop modes of a lateral linear model
@@ -41,7 +41,7 @@ CATEGORIES = ("A", "B", "C")
 LEVEL_WORSE_THAN_3 = 4
 
 # --------------------------------------------------------------------------------------------
-# The tables of shared/spec/handling_qualities.md (MIL-F-8785C), Levels 1 / 2 / 3
+# The tables of MIL-F-8785C, Levels 1 / 2 / 3
 # --------------------------------------------------------------------------------------------
 # Roll-mode time constant tau_R, maximum (s)
 ROLL_TAU_MAX_S = {
@@ -87,7 +87,7 @@ PHASE_WEIGHT = 0.0175
 LOES_BAND_RADPS = (0.1, 10.0)
 LOES_COST_GOOD, LOES_COST_ACCEPTABLE = 10.0, 100.0
 
-SPEC = "shared/spec/handling_qualities.md (MIL-F-8785C)"
+SPEC = "MIL-F-8785C (Flying qualities of piloted airplanes), sections 3.3.1 and 3.3.4"
 
 
 # --------------------------------------------------------------------------------------------

@@ -26,7 +26,17 @@ def _col(log, prefix):
 
 def _mark_stop(ax, summary):
     if summary and summary.get("status") == "stopped":
-        ax.axvline(summary["t_stop_s"], color="tab:red", ls=":", lw=1)
+        ax.axvline(summary["t_stop_s"], color="tab:red", ls=":", lw=1, label=f"stopped ({summary['t_stop_s']:.3f} s)")
+
+
+def _mark_excitation(ax, log):
+    """Shade the zero-tuning identification excitation (the law not yet engaged)."""
+    if "zt_excitation_flag" not in log:
+        return
+    on = log["t_s"][log["zt_excitation_flag"] > 0.5]
+    if len(on):
+        ax.axvspan(0.0, float(on.iloc[-1]) + float(log["t_s"].iloc[1] - log["t_s"].iloc[0]) if len(log) > 1 else 0.0,
+                   color="tab:olive", alpha=0.15, lw=0, label="identification excitation")
 
 
 def _label(name):
@@ -45,6 +55,7 @@ def tracking_figure(log, channels, summary=None, title=""):
             ax.plot(t, log[sig], color="tab:blue", lw=1.0, label="actual")
             ax.set_ylabel(_label(sig))
             _mark_stop(ax, summary)
+            _mark_excitation(ax, log)
             if i == 0:
                 ax.set_title(f"{ch['name']}: {ch['y']}")
                 ax.legend(loc="best")
@@ -60,8 +71,9 @@ def control_figure(log, inputs, summary=None):
         ax.plot(log["t_s"], log[f"{name}_cmd"], color="tab:orange", lw=1.0, label="command u")
         ax.plot(log["t_s"], log[name], color="tab:blue", lw=1.0, label="applied position d")
         ax.set_ylabel(_label(name))
-        ax.legend(loc="best")
         _mark_stop(ax, summary)
+        _mark_excitation(ax, log)
+        ax.legend(loc="best")
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle("Control inputs")
     fig.tight_layout()

@@ -16,7 +16,8 @@ from .resources import resource_dir
 from .runner import run_scenario
 from .tables import fmt_cell
 
-# (scenario relative to scenarios/thesis, max_error_pct target or None, what the target says)
+# (scenario relative to scenarios/thesis, max_error_pct target (one for every output, or per output) or
+# None, what the target says)
 CASES = [
     ("3_3_1_b3.toml", 1.0, "<= 1 %"),
     ("3_3_1_b1.toml", 1.0, "<= 1 %"),
@@ -32,7 +33,12 @@ CASES = [
     ("../jsbsim/global5000_roll_step.toml", 5.0, "<= 5 %"),
     ("../jsbsim/global5000_yaw_step.toml", 5.0, "<= 5 %"),
     ("../jsbsim/b737_roll_step.toml", None, "no target (second aircraft, derived XML copy)"),
-    ("../jsbsim/t38_roll_step.toml", None, "no target (derived XML copy; the rudder saturates)"),
+    ("../jsbsim/t38_roll_step.toml", None, "no target (derived XML copy)"),
+    # zero tuning on the thesis model: within 2x of the tuned 3.3.4 errors (targets per output)
+    ("ablation/3_3_4_roll_zero_tuning.toml", {"p_radps": 1.02, "r_radps": 0.70},
+     "<= 2x tuned 3_3_4_roll (p 1.02 %, r 0.70 %)"),
+    ("ablation/3_3_4_yaw_zero_tuning.toml", {"p_radps": 5.4, "r_radps": 2.7},
+     "<= 2x tuned 3_3_4_yaw (p 5.4 %, r 2.7 %)"),
 ]
 # MIMO variants beyond the thesis's setting (no target): the model's real signs, online B_hat
 MIMO_VARIANTS = ["3_3_6_roll_true_sign.toml", "3_3_6_roll_true_sign_preserving.toml", "3_3_6_roll_online_B.toml",
@@ -67,6 +73,8 @@ def _readings(out):
 def _estimator(out):
     """'online RLS' when B_hat is identified, else the thesis estimator's switch per channel."""
     ctrl = out.setup.config["controller"]
+    if ctrl.get("zero_tuning", {}).get("enabled"):
+        return "zero tuning (online RLS from B = 0)"
     if ctrl.get("identification", {}).get("enabled"):
         return "online RLS"
     if "estimator" not in ctrl.get(out.setup.channels[0].name, {}):
@@ -98,7 +106,7 @@ def run_report(out_dir, scenarios_dir=None, figures=False, progress=print):
                    "b_hat_final": m.get("b_hat_final"), "b_true_final": m["b_true_final"],
                    "target": target_text, "wall_s": out.wall_s, "t_final_s": s["t_final_s"]}
             row.update(_b_matrix_error(out.log))
-            row["verdict"] = _verdict(row, target)
+            row["verdict"] = _verdict(row, target.get(name) if isinstance(target, dict) else target)
             rows.append(row)
         progress(f"{rel}: {s['status']}" + (f" ({s['reason']})" if s["reason"] else ""))
     return rows

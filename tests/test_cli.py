@@ -69,5 +69,5 @@ def test_linearize_writes_a_model_that_reads_back(tmp_path):
     out = tmp_path / "g5k.toml"
     assert main(["linearize", "global5000", "--out", str(out)]) == 0
     m = load_linear_model(out)
-    # the spec's measured effectiveness dpdot/dda = 3.7471 per unit command (jsbsim.md), 0.1 %
+    # the measured effectiveness (jsbsim 1.3.3) dpdot/dda = 3.7471 per unit command, 0.1 %
     assert m["B"][1, 0] == pytest.approx(3.7471, rel=1e-3)

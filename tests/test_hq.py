@@ -1,6 +1,6 @@
 """Handling-quality scoring (flightmfsmc.hq) against independent oracles.
 
-Oracles: the tables of shared/spec/handling_qualities.md re-typed here (not
+Oracles: the tables of MIL-F-8785C re-typed here (not
 imported from the module), exact frequency responses of known transfer
 functions, scipy.signal.lsim and scipy.signal.chirp for the time histories,
 python-control's damp and frequency_response for the linear model, and a

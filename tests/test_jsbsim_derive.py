@@ -3,7 +3,7 @@
 Oracles, each independent of the code under test: the operating system (which sockets this
 process holds, whether the port can be bound), the installed 737.xml (its yaw damper is a gain of
 1 rudder command per rad/s of r, so switching it off must move the r column of A by exactly the
-rudder column of B), the spec's measured 737 effectiveness (shared/spec/jsbsim.md), a listing of
+rudder column of B), the 737 effectiveness measured on jsbsim 1.3.3, a listing of
 the installed package before and after, and git's list of tracked files.
 """
 import copy
@@ -57,7 +57,7 @@ def _lateral(ac):
 
 
 def test_derived_737_loads_trims_and_holds(b737):
-    # the spec's trim condition (M0.74 at 30 kft, gear up) and its measured effectiveness of the 737
+    # the measured trim condition (M0.74 at 30 kft, gear up) and its measured effectiveness of the 737
     # (1.19, 0.189, -0.945 rad/s^2 per unit command, +-15 % run to run): 5 % here
     assert b737.trim["mach"] == pytest.approx(0.74, abs=1e-6)
     assert b737.trim["altitude_m"] == pytest.approx(9144.0, abs=0.01)
@@ -163,11 +163,11 @@ def test_yaw_damper_patch_changes_the_dutch_roll():
     np.testing.assert_allclose(lat_on["A"], lat_bare["A"], atol=1e-12)
     # 737.xml: rudder command += 1 * r above Mach 0.11. So A_on = A_off + B_dr(JSBSim sign) * 1 in the
     # column of r, and nothing else moves; B_dr(JSBSim) = -B_dr(plant, sign -1). 1e-3: the linearization's
-    # finite-difference error (the spec: 5e-4 against central differences)
+    # finite-difference error (measured: 5e-4 against central differences)
     dA = lat_on["A"] - lat_off["A"]
     np.testing.assert_allclose(dA[:, 2], -lat_off["B"][:, 1], atol=1e-3)
     np.testing.assert_allclose(np.delete(dA, 2, axis=1), 0.0, atol=1e-9)
-    # measured zeta 0.110 off, 0.329 on. The spec's run-to-run variation is +-15 %, i.e. at most 0.05
+    # measured zeta 0.110 off, 0.329 on. The measured run-to-run variation is +-15 %, i.e. at most 0.05
     # in zeta here; the damper must change zeta by more than 0.1 (twice that, half the measured 0.22)
     assert m_on["dutch_roll_zeta"] - m_off["dutch_roll_zeta"] > 0.1
     assert m_off["dutch_roll_zeta"] < 0.2

@@ -1,7 +1,7 @@
 """The JSBSim plant, its linearization and its safety stops.
 
 Oracles, each independent of the code under test: the measured facts of
-``shared/spec/jsbsim.md`` (trim, signs, the integration invariant, the
+measured on jsbsim 1.3.3 (trim, signs, the integration invariant, the
 global5000 lateral matrices), physics (a trimmed aircraft stays put; the
 same inputs give the same bits), finite differences on the nonlinear plant
 against JSBSim's own linearization, matrices built from chosen eigenvalues,
@@ -31,7 +31,7 @@ DT = 1.0 / 120.0
 ROLL = SCENARIOS / "jsbsim" / "global5000_roll_step.toml"
 YAW = SCENARIOS / "jsbsim" / "global5000_yaw_step.toml"
 
-# shared/spec/jsbsim.md: global5000 at M0.78 / 30 kft, yaw damper off, x = [beta, p, r, phi],
+# measured on jsbsim 1.3.3: global5000 at M0.78 / 30 kft, yaw damper off, x = [beta, p, r, phi],
 # u = [da, dr] in JSBSim's command units and signs (+rudder gives -r)
 SPEC_A = np.array([[-0.1468, 0.0687, -0.9976, 0.0412], [-13.5933, -2.5662, 0.9624, 0.0],
                    [3.6640, 0.0, -0.2745, 0.0], [0.0, 1.0, 0.0689, 0.0]])
@@ -64,8 +64,8 @@ def test_trim_holds_hands_off_for_2_s(path):
 
     Bounds: the trim residuals are about 1e-10 rad/s^2 (global5000) and 1e-7 (c172p), which over
     2 s moves p and r by less than 1e-6 rad/s; 1e-4 rad/s and 1e-3 rad of bank change are 100x
-    that, and 100x below what an untrimmed lateral axis does (the spec's c172x spirals to 57 deg
-    in 20 s). The altitude held within 6 ft over 20 s in the spec's measurement: 0.5 m over 2 s.
+    that, and 100x below what an untrimmed lateral axis does (the c172x was measured to spiral to 57 deg
+    in 20 s). The altitude held within 6 ft over 20 s in an earlier measurement: 0.5 m over 2 s.
     """
     plant = JSBSimPlant(path, DT)
     Y = _run(plant, [[0.0, 0.0]] * 240)
@@ -145,10 +145,10 @@ def test_effectiveness_by_finite_differences_matches_the_linearization(g5k, g5k_
 
 
 def test_linearization_of_global5000_matches_the_spec(g5k_lin):
-    """A and B against the spec's printed matrices (4 decimals): 1e-3 absolute plus 1 %.
+    """A and B against the matrices measured on jsbsim 1.3.3 (4 decimals): 1e-3 absolute plus 1 %.
 
-    The spec's B is in JSBSim's rudder sign; the model is in the plant's, so its dr column is
-    the spec's times -1.
+    That B is in JSBSim's rudder sign; the model is in the plant's, so its dr column is
+    those times -1.
     """
     m = g5k_lin
     assert m["states"] == ["beta_rad", "p_radps", "r_radps", "phi_rad"] and m["inputs"] == ["da_nd", "dr_nd"]

@@ -1,11 +1,11 @@
-"""The SISO MFSMC law against a hand-built linear closed loop, and the spec's stability finding.
+"""The SISO MFSMC law against a hand-built linear closed loop, and the stability finding of the memory readings.
 
 Inside a constant boundary layer, with beta = 1 (g_upp = g_low = 0) and
 sigma_u = 0, the second-order law is linear:
 u = (-e2 - lambda e1 - (eta/phi) s)/b_hat + memory.  On the plant xddot = b d
 with a first-order actuator and exact ZOH, one step is z[k+1] = T z[k] with
 z = [x, v, d, u[k-1], u[k-2], d[k-1]].  T is written out here by hand from the
-equations of ../shared/spec/mfsmc.md, independently of the package.
+equations as the project implements them (README, "The method"), independently of the package.
 """
 import math
 

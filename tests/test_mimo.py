@@ -58,7 +58,7 @@ def _siso_vs_mimo(order, memory, boundary_layer):
 def test_mimo_with_one_channel_reproduces_the_siso_law(order, memory, boundary_layer):
     siso, mimo = _siso_vs_mimo(order, memory, boundary_layer)
     # same length: both complete, or both stop at the same step (command1 with a constant layer diverges
-    # here, as the spec finds for command1 with an actuator lag)
+    # here, as found for command1 with an actuator lag)
     assert len(siso) == len(mimo) > 900
     # compare while the loop is bounded (|u| < 1e3): the same equations summed in another order differ
     # by round-off only, 1e-12 of the largest value
@@ -130,7 +130,7 @@ def test_printed_mimo_memory_term_diverges(name):
 
 
 def _oracle(Bu, Bl, lam, eta, sigma, order, memory, beta_mode, samples, dt=DT):
-    """The spec's MIMO law in numpy matrix form (3.205-3.210), written here independently."""
+    """The MIMO law in numpy matrix form (3.205-3.210), written here independently."""
     Bu, Bl, lam, eta = (np.asarray(v, float) for v in (Bu, Bl, lam, eta))
     Bhat, beta = np.sqrt(Bu * Bl), np.sqrt(Bu / Bl)
     if beta_mode == "per_channel":

@@ -8,7 +8,7 @@ such law per channel.  Equations are those the project derived (README, "The met
 thesis's equation numbers are quoted where a line implements one.  It must not
 know about plants, actuators or scenario files.
 
-Memory readings (the term added to the equivalent control, see the spec):
+Memory readings (the term added to the equivalent control):
 
 ========== ========================= ================================
 reading    memory                    pair ``(m1, m2)`` used in eps_hat

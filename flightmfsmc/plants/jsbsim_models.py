@@ -74,6 +74,10 @@ def _mass_kg(el):
     return v if (el.get("unit") or "LBS").upper() == "KG" else v * LB_TO_KG
 
 
+#: models that are spacecraft, known by name (their XML looks like an aircraft's)
+SPACECRAFT = {"Shuttle": "a spacecraft (the Space Shuttle orbiter): re-entry glider with no cruise condition"}
+
+
 @dataclass
 class ModelFacts:
     """What a model's XML says about it (SI units)."""
@@ -99,6 +103,8 @@ class ModelFacts:
 
     def flyable(self):
         """``(True, "")`` for a fixed-wing aircraft the testbed can trim and fly, else ``(False, reason)``."""
+        if self.name in SPACECRAFT:
+            return False, SPACECRAFT[self.name]
         if self.buoyant:
             return False, "lighter-than-air (buoyant forces): not a fixed-wing aircraft"
         if not self.has_roll_axis:

@@ -646,6 +646,72 @@ def jsbsim_linearization(ac, dt=1.0 / 120.0):
     return out
 
 
+#: seconds a linearization may take in its child process before it is given up (FGLinearization can hang,
+#: e.g. at a trim point that is not an equilibrium, and it holds the GIL, so it cannot be interrupted in-process)
+LINEARIZATION_TIMEOUT_S = 30.0
+_LINEARIZATIONS = {}     # (aircraft, dt) -> linearization dict, per process
+
+
+def _linearization_key(ac, dt):
+    import json
+
+    return json.dumps({k: v for k, v in ac.items() if k != "derived"}, sort_keys=True, default=str), float(dt)
+
+
+def guarded_linearization(ac, dt=1.0 / 120.0, timeout_s=None):
+    """:func:`jsbsim_linearization` in a child process with a time limit, cached per process.
+
+    Raises
+    ------
+    ValueError
+        The linearization failed or did not finish in ``timeout_s`` (default
+        :data:`LINEARIZATION_TIMEOUT_S`); the message says which.
+    """
+    import json
+    import subprocess
+    import sys
+
+    key = _linearization_key(ac, dt)
+    if key in _LINEARIZATIONS:
+        hit = _LINEARIZATIONS[key]
+        if isinstance(hit, ValueError):
+            raise ValueError(str(hit))    # a failure is remembered too: it would take as long again
+        return hit
+    timeout = LINEARIZATION_TIMEOUT_S if timeout_s is None else timeout_s
+    job = json.dumps({"aircraft": {k: v for k, v in ac.items() if k != "derived"}, "dt": float(dt)}, default=str)
+    code = "from flightmfsmc.plants.jsbsim_plant import linearization_worker_main as m; m()"
+    try:
+        r = subprocess.run([sys.executable, "-c", code], input=job, capture_output=True, text=True, timeout=timeout,
+                           env=dict(os.environ, JSBSIM_DEBUG="0"))
+    except subprocess.TimeoutExpired:
+        err = ValueError(f"JSBSim's linearization of {ac['model']} did not finish in {timeout:g} s (FGLinearization "
+                         "can hang at a trim point that is not an equilibrium)")
+        _LINEARIZATIONS[key] = err
+        raise err from None
+    if r.returncode != 0 or not r.stdout.strip():
+        last = (r.stderr.strip().splitlines() or ["no message"])[-1]
+        err = ValueError(f"JSBSim's linearization of {ac['model']} failed (exit code {r.returncode}): {last}")
+        _LINEARIZATIONS[key] = err
+        raise err
+    d = json.loads(r.stdout)
+    for k in ("A", "B", "C", "D", "x0", "u0"):
+        d[k] = np.array(d[k], dtype=float)
+    d["aircraft"] = ac
+    _LINEARIZATIONS[key] = d
+    return d
+
+
+def linearization_worker_main():
+    """Child-process side of :func:`guarded_linearization`: a JSON job on stdin, the matrices on stdout."""
+    import json
+    import sys
+
+    job = json.loads(sys.stdin.read())
+    d = jsbsim_linearization(job["aircraft"], job["dt"])
+    out = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in d.items() if k not in ("aircraft",)}
+    sys.stdout.write(json.dumps(out, default=str))
+
+
 def lateral_model(lin, ac=None):
     """Lateral-directional model (beta, p, r, phi; the aircraft's lateral inputs) from :func:`jsbsim_linearization`.
 
@@ -931,12 +997,13 @@ class JSBSimPlant:
         """
         ac = self.aircraft
         return {"model": ac["model"], "aircraft_file": ac.get("path"), "source": ac["source"],
-                "condition": self.condition, "trim": self.trim, "derived": ac.get("derived")}
+                "condition": self.condition, "trim": self.trim, "derived": ac.get("derived"),
+                "linearization_error": getattr(self, "linearization_error", None)}
 
     def linear_model(self):
         """The lateral linearization at the trim point in the plant's conventions (:func:`lateral_model`), cached."""
         if self._gains is None:
-            self._gains = lateral_model(jsbsim_linearization(self.aircraft, self.jsbsim_dt), self.aircraft)
+            self._gains = lateral_model(guarded_linearization(self.aircraft, self.jsbsim_dt), self.aircraft)
         return self._gains
 
     def input_gain(self, output, input, t=0.0):
@@ -953,7 +1020,10 @@ class JSBSimPlant:
         state = _LIN_RATE_OF.get(out["property"])
         if state is None:
             return 0.0
-        lat = self.linear_model()
+        try:
+            lat = self.linear_model()
+        except ValueError:
+            return math.nan      # no linearization (it failed or hung): the true gain is unknown
         if input not in lat["inputs"]:
             return math.nan
         row = {"P": 1, "R": 2}[state]
@@ -996,5 +1066,8 @@ def plant_for(ac, cfg, dt, ctx):
             ac["trim"][k] = cfg[k]
     out_dir = ctx.resolve(cfg["jsbsim_output_dir"]) if cfg["jsbsim_output_dir"] else None
     plant = JSBSimPlant(ac, dt, substeps=cfg["substeps"], output_dir=out_dir)
-    plant.linear_model()  # the effectiveness for b_true, computed now rather than inside the timed run
+    try:
+        plant.linear_model()  # the effectiveness for b_true, computed now rather than inside the timed run
+    except ValueError as exc:
+        plant.linearization_error = str(exc)   # b_true is logged as nan; model-based controllers refuse the plant
     return plant

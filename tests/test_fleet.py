@@ -1,0 +1,63 @@
+"""The fleet on three aircraft (short manoeuvres): rows, reasons, the adoptable aircraft files, resume.
+
+Oracles: what each model is (a balloon is left out, two aircraft trim), JSBSim re-trimming the
+aircraft file the fleet wrote, and the table's own row count before and after a resume.
+"""
+import pandas as pd
+import pytest
+
+from flightmfsmc.cli import main
+from flightmfsmc.fleet import COLUMNS, CONTROLLERS, summarize_fleet
+from flightmfsmc.plants.jsbsim_plant import load_aircraft, new_trimmed_fdm
+
+AIRCRAFT = ["c172p", "global5000", "weather-balloon"]
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fleet")
+    code = main(["fleet", "--aircraft", ",".join(AIRCRAFT), "--out", str(out), "--workers", "2",
+                 "--set", "run.t_final_s=3.5"])
+    return code, out, pd.read_csv(out / "fleet.csv")
+
+
+def test_rows_per_aircraft_scenario_and_controller(fleet):
+    code, out, t = fleet
+    assert code == 0
+    assert list(t.columns) == COLUMNS
+    flown = t[t["trimmed"] == True]          # noqa: E712
+    assert sorted(set(flown["aircraft"])) == ["c172p", "global5000"]
+    assert len(flown) == 2 * 3 * len(CONTROLLERS)            # 3 scenarios of scenarios/any, 4 controllers
+    assert set(flown["scenario"]) == {"roll_step", "roll_doublet", "yaw_step"}
+    assert set(flown["model_based"]) == {True, False}
+    assert (flown["status"] == "ok").all(), flown[flown["status"] != "ok"][["aircraft", "controller", "warnings"]]
+    balloon = t[t["aircraft"] == "weather-balloon"]
+    assert len(balloon) == 1 and not balloon["trimmed"].iloc[0] and "lighter-than-air" in balloon["reason"].iloc[0]
+    for f in ("fleet.md", "fleet.png"):
+        assert (out / f).is_file()
+
+
+def test_the_written_aircraft_file_trims_again(fleet, tmp_path):
+    _, out, _ = fleet
+    ac = load_aircraft(out / "aircraft" / "c172p.toml")
+    fdm = new_trimmed_fdm(ac, 0.01, tmp_path)
+    assert abs(fdm["position/h-sl-meters"] - ac["trim"]["altitude_m"]) < 5.0
+
+
+def test_zero_tuning_identifies_on_every_flown_aircraft(fleet):
+    _, _, t = fleet
+    zt = t[(t["trimmed"] == True) & t["controller"].isin(["mfsmc_siso", "mfsmc_mimo"])]   # noqa: E712
+    assert (zt["b_p_identified"] > 0).all() and zt["b_r_identified"].notna().all()
+    s = summarize_fleet(t)
+    assert s["trimmed"] == 2 and s["aircraft"] == 3
+
+
+def test_resume_keeps_the_table(fleet, capsys):
+    _, out, t = fleet
+    assert main(["fleet", "--aircraft", ",".join(AIRCRAFT), "--out", str(out), "--resume"]) == 0
+    assert pd.read_csv(out / "fleet.csv").equals(t)
+
+
+def test_unknown_aircraft_is_exit_2(tmp_path, capsys):
+    assert main(["fleet", "--aircraft", "no_such", "--out", str(tmp_path)]) == 2
+    assert "--aircraft" in capsys.readouterr().err

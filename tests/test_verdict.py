@@ -1,0 +1,81 @@
+"""The verdict rules on constructed summaries: each warning when its rule is broken, and its absence.
+
+The oracle is the rule set as documented (chatter 1.5, 5 % of the run at a limit, 5 deg of sideslip
+on a coordinated manoeuvre, the scenario's target), applied to numbers chosen on either side.
+"""
+import copy
+
+import pytest
+
+from flightmfsmc.verdict import verdict
+
+CFG = {"run": {"target_max_error_pct": 5.0},
+       "channels": {"aileron": {"command": {"coordination": "none"}},
+                    "rudder": {"command": {"coordination": "turn"}}}}
+
+
+def _summary(**over):
+    ch = {"input": "da_nd", "max_error_pct": 1.0, "chatter_index": 1.1, "chatter_index_after_transient": 1.1,
+          "position_limited_pct_whole_run": 0.0, "rate_limited_pct_whole_run": None}
+    ch.update(over)
+    return {"status": "ok", "reason": None, "beta_max_deg": 1.0,
+            "channels": {"p_radps": ch, "r_radps": dict(ch, input="dr_nd")}}
+
+
+def test_clean_run():
+    assert verdict(_summary(), CFG) == ("clean", [])
+
+
+@pytest.mark.parametrize("over,needle", [
+    ({"chatter_index_after_transient": 1.51}, "chatters"),
+    ({"position_limited_pct_whole_run": 5.1}, "position limit"),
+    ({"rate_limited_pct_whole_run": 12.0}, "rate limit"),
+    ({"max_error_pct": 5.01}, "above the target 5 %"),
+])
+def test_each_rule_warns(over, needle):
+    v, w = verdict(_summary(**over), CFG)
+    assert v == "warnings"
+    assert len(w) == 2 and all(needle in x for x in w)      # both channels broke it
+
+
+@pytest.mark.parametrize("over", [{"chatter_index_after_transient": 1.5}, {"position_limited_pct_whole_run": 5.0},
+                                  {"max_error_pct": 5.0}])
+def test_at_the_threshold_is_still_clean(over):
+    assert verdict(_summary(**over), CFG)[0] == "clean"
+
+
+def test_transient_chatter_is_not_judged_when_the_later_index_exists():
+    assert verdict(_summary(chatter_index=3.0, chatter_index_after_transient=1.2), CFG)[0] == "clean"
+    assert verdict(_summary(chatter_index=3.0, chatter_index_after_transient=None), CFG)[0] == "warnings"
+
+
+def test_sideslip_only_on_coordinated_manoeuvres():
+    s = _summary()
+    s["beta_max_deg"] = 6.0
+    v, w = verdict(s, CFG)
+    assert v == "warnings" and "sideslip reached 6.0 deg" in w[0]
+    flat = copy.deepcopy(CFG)
+    flat["channels"]["rudder"]["command"]["coordination"] = "none"
+    assert verdict(s, flat) == ("clean", [])
+
+
+def test_no_target_no_error_warning_and_a_stopped_run_warns():
+    cfg = copy.deepcopy(CFG)
+    cfg["run"]["target_max_error_pct"] = 0.0
+    assert verdict(_summary(max_error_pct=80.0), cfg)[0] == "clean"
+    s = _summary()
+    s["status"], s["reason"] = "stopped", "p_radps = inf is not finite at t = 1.0000 s"
+    v, w = verdict(s, cfg)
+    assert v == "warnings" and "did not complete" in w[0] and "t = 1.0000 s" in w[0]
+
+
+def test_verdict_reaches_the_summary_and_the_cli(capsys, tmp_path):
+    from conftest import THESIS
+    from flightmfsmc.cli import main
+
+    # the 3.3.4 roll step with the aileron position limited to 1 rad: at the limit for most of the run
+    code = main(["run", str(THESIS / "3_3_4_roll.toml"), "--set", "actuator.position_limit=1.0", "--set",
+                 "run.t_final_s=2", "--no-figures", "--out", str(tmp_path / "r")])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "verdict: warnings" in out and "da_rad is at its position limit" in out
