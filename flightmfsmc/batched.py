@@ -38,8 +38,10 @@ def _zero_division_reason():
 
 
 ZERO_DIVISION = _zero_division_reason()
-# what summarize() raises on a run that left no row (a law that divided by zero at k = 0)
-EMPTY_LOG_REASON = "ValueError: zero-size array to reduction operation maximum which has no identity"
+# what metrics.channel_metrics gives for a run that left no row (a law that divided by zero at k = 0)
+EMPTY_LOG_METRICS = ("max_error_pct", "max_abs_error", "rms_error", "max_abs_u", "max_abs_u_rate",
+                     "total_variation_u", "chatter_index", "chatter_index_after_transient", "rms_u_rate",
+                     "max_abs_u_rate_after_transient", "b_true_final")
 
 # signal fields that may differ from run to run inside one batch (everything else is lock-step structure)
 AMPLITUDE_FIELDS = {"step": "amplitude", "pulse": "amplitude", "doublet": "amplitude", "ramp": "slope_ps",
@@ -798,8 +800,8 @@ class BatchResult:
     ----------
     summary : dict
         As ``summary.json`` of :func:`flightmfsmc.runner.run_scenario` (``status``, ``reason``,
-        ``t_stop_s``, ``t_final_s``, ``channels``); ``status`` is ``"error"`` for a run whose
-        summary the single-run code cannot compute (no logged row).
+        ``t_stop_s``, ``t_final_s``, ``channels``); a run that logged no row has every
+        channel metric ``None``, as in a single run.
     log : pandas.DataFrame or None
         The full log (the single-run columns) when this run's history was asked for.
     decimated : dict or None
@@ -1668,11 +1670,14 @@ class _Engine:
     def _summary(self, p, status, reason, t_stop, rows, v=None):
         """The summary dict of the run at position ``p`` with ``rows`` logged rows (``v``: :meth:`_summary_values`)."""
         spec = self.specs[int(self.ids[p])]
-        if rows == 0:
-            return {"status": "error", "reason": EMPTY_LOG_REASON, "t_stop_s": t_stop, "t_final_s": spec.t_final_s,
-                    "channels": {}}
         if v is None:
             v = self._summary_values(False)
+        if rows == 0:     # as metrics.channel_metrics: nothing to measure
+            chans = {ch.y: {"channel": ch.name, "input": ch.input, **dict.fromkeys(EMPTY_LOG_METRICS),
+                            "command_magnitude": _f(float(v["magnitude"][c][p]))}
+                     for c, ch in enumerate(spec.channels)}
+            return {"status": status, "reason": reason, "t_stop_s": t_stop, "t_final_s": spec.t_final_s,
+                    "channels": chans}
         dt = self.dt
         n_after = max(0, rows - self.k_after)
         n_du = self._n_du(rows)

@@ -1,7 +1,7 @@
 """The ``flightmfsmc`` command line.
 
 Owns argument parsing, exit codes (0 run completed, 3 run stopped early, 2 bad
-input) and the console output of ``run``, ``list``, ``plot`` and ``report``.
+input, 130 interrupted by Ctrl-C or SIGTERM) and the console output of ``run``, ``list``, ``plot`` and ``report``.
 Bad input is reported as one line naming the file, the key and what was
 expected, without a traceback.  It must not hold simulation logic.
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .errors import ScenarioError
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 2, 3
+EXIT_OK, EXIT_BAD_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
 def _print_summary(summary, out_dir, figures=True):
@@ -38,7 +38,7 @@ def cmd_run(args):
     out_dir = args.out or str(Path("runs") / Path(args.scenario).stem)
     out = run_scenario(args.scenario, args.set or (), out_dir=out_dir, figures=not args.no_figures)
     _print_summary(out.summary, out_dir, figures=not args.no_figures)
-    return EXIT_OK if out.summary["status"] == "ok" else EXIT_STOPPED
+    return {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(out.summary["status"], EXIT_STOPPED)
 
 
 def cmd_list(args):
@@ -110,7 +110,13 @@ def cmd_plot(args):
 
 def cmd_report(args):
     from .report import run_comparisons, run_report, write_report
+    from .tables import check_block
 
+    if args.readme:
+        try:
+            check_block(args.readme, "report")     # before the runs, not after them
+        except ValueError as exc:
+            raise ScenarioError(args.readme, "--readme", f"a file with the report markers ({exc})") from None
     rows = run_report(args.out, figures=args.figures)
     md = write_report(rows, args.out, readme=args.readme, comparisons=run_comparisons(args.out))
     print(md)
@@ -262,16 +268,33 @@ def build_parser():
     return p
 
 
+def _sigterm_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)   # SIGTERM stops a run like Ctrl-C
+    else:
+        previous = None
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        print("flightmfsmc: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except ScenarioError as exc:
         print(f"flightmfsmc: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except (OSError, json.JSONDecodeError) as exc:
         print(f"flightmfsmc: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

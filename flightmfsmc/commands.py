@@ -348,15 +348,23 @@ class Reference:
     def __init__(self, signal, filt):
         self.signal = signal
         self.filter = filt
+        self._cached = None     # (n, dt, trajectory): the scenario's magnitudes and the run sample the same grid
 
     def trajectory(self, n, dt):
         """``[(y_d, ydot_d, yddot_d)]`` at ``t = 0, dt, ..., (n-1) dt``, the filter started at steady state.
 
         The signal is held over each step (ZOH), so a step on the grid is exact.
+        The last trajectory is kept: a second call with the same ``n`` and
+        ``dt`` returns a new list of the same samples without recomputing them.
         """
+        if self._cached is not None and self._cached[0] == n and self._cached[1] == dt:
+            return list(self._cached[2])
         t = np.arange(n) * dt
         s = self.signal
         if self.filter.order == 0:
-            return list(zip(s.value(t).tolist(), s.d1(t).tolist(), s.d2(t).tolist()))
-        self.filter.reset(s.value_before(0.0))
-        return self.filter.run(s.value(t).tolist(), s.d1(t).tolist())
+            out = list(zip(s.value(t).tolist(), s.d1(t).tolist(), s.d2(t).tolist()))
+        else:
+            self.filter.reset(s.value_before(0.0))
+            out = self.filter.run(s.value(t).tolist(), s.d1(t).tolist())
+        self._cached = (n, dt, out)
+        return list(out)

@@ -34,7 +34,8 @@ import pandas as pd
 from . import workerpool
 from .errors import ScenarioError
 
-__all__ = ["COLUMNS", "CONTROLLERS", "fleet_job", "main_fleet", "add_fleet_parser", "run_fleet", "summarize_fleet"]
+__all__ = ["COLUMNS", "CONTROLLERS", "add_fleet_parser", "fleet_job", "fleet_markdown", "fleet_summary_markdown",
+           "main_fleet", "run_fleet", "summarize_fleet"]
 
 #: the controllers every aircraft is flown with: the scenario's own zero-tuning SISO pair, the zero-tuning
 #: MIMO law, and the model-based baselines (the shipped presets, whose B_hat / linear model come from the plant)
@@ -231,7 +232,7 @@ def run_fleet(out_dir, aircraft=None, backend="processes", workers=None, resume=
     """
     from .plants import jsbsim_models as jm
 
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()     # aircraft files are named to scenarios elsewhere: absolute
     out.mkdir(parents=True, exist_ok=True)
     say = say or (lambda msg: print(msg, file=sys.stderr))
     names = list(aircraft) if aircraft else jm.installed_models()
@@ -304,7 +305,8 @@ def summarize_fleet(table, scenario="roll_step", p_target=5.0, chatter_target=1.
     t = table.copy()
     trimmed = sorted(set(t.loc[t["trimmed"] == True, "aircraft"].astype(str)))   # noqa: E712
     out = {"aircraft": int(t["aircraft"].nunique()), "trimmed": len(trimmed), "controllers": {}}
-    for ctrl in sorted(set(t["controller"].dropna())):
+    present = set(t["controller"].dropna())
+    for ctrl in [c for c in CONTROLLERS if c in present]:
         r = t[(t["scenario"] == scenario) & (t["controller"] == ctrl) & (t["aircraft"].astype(str).isin(trimmed))]
         ok = r[(r["status"] == "ok") & (r["p_max_error_pct"] <= p_target) & (r["chatter_max"] <= chatter_target)
                & (r["verdict"] == "clean")]
@@ -350,6 +352,45 @@ def fleet_markdown(table):
                          f"{_cell(r['p_max_error_pct'])} | {_cell(r['r_max_error_pct'])} | {_cell(r['beta_max_deg'], 1)} | "
                          f"{_cell(r['chatter_max'])} | {_cell(r['limit_time_pct'], 1)} | {r['verdict']} | "
                          f"{str(r['warnings']).replace('|', '/') if isinstance(r['warnings'], str) else ''} |")
+    return "\n".join(lines) + "\n"
+
+
+def fleet_summary_markdown(table, wall_s=None):
+    """The README's fleet block: the headline numbers and one line per trimmed aircraft on ``roll_step``."""
+    s = summarize_fleet(table)
+    head = (f"{s['aircraft']} models in the jsbsim package, {s['trimmed']} trimmed at a cruise condition derived from "
+            "their own data" + (f"; the whole fleet took {wall_s:.0f} s" if wall_s else "") + ". `roll_step` passes "
+            "when the run completed with p max error <= 5 %, chatter <= 1.5 and a clean verdict:")
+    lines = [head, "", "| controller | roll_step pass | roll_doublet clean | yaw_step clean |", "|---|---|---|---|"]
+    t = table[table["trimmed"] == True]   # noqa: E712
+    for c, v in s["controllers"].items():
+        label = c + (" (model-based)" if c in MODEL_BASED else " (zero tuning)")
+        clean = {sc: int(((t["scenario"] == sc) & (t["controller"] == c) & (t["verdict"] == "clean")).sum())
+                 for sc in ("roll_doublet", "yaw_step")}
+        lines.append(f"| {label} | {v['pass']}/{v['flown']} ({_cell(v['pass_pct'], 0)} %) | "
+                     f"{clean['roll_doublet']}/{v['flown']} | {clean['yaw_step']}/{v['flown']} |")
+    lines += ["", "| aircraft | open-loop HQ Levels (roll, Dutch roll, spiral) | " + " | ".join(
+        f"{c} p err % / verdict" for c in s["controllers"]) + " |", "|---|---|" + "---|" * len(s["controllers"])]
+    r = t[t["scenario"] == "roll_step"]
+    for name in sorted(set(r["aircraft"].astype(str))):
+        a = r[r["aircraft"] == name]
+        first = a.iloc[0]
+        lv = "/".join("-" if (isinstance(first[k], float) and math.isnan(first[k])) else str(int(first[k]))
+                      for k in ("hq_level_roll", "hq_level_dutch_roll", "hq_level_spiral"))
+        cells = []
+        for c in s["controllers"]:
+            x = a[a["controller"] == c]
+            cells.append("-" if not len(x) else f"{_cell(x['p_max_error_pct'].iloc[0])} / {x['verdict'].iloc[0]}"
+                         + ("" if x["status"].iloc[0] == "ok" else f" ({x['status'].iloc[0]})"))
+        lines.append(f"| {name} | {lv} | " + " | ".join(cells) + " |")
+    skipped = table[table["trimmed"] != True].drop_duplicates("aircraft")   # noqa: E712
+    left_out = skipped[skipped["reason"].astype(str).str.startswith("left out")]
+    untrimmed = skipped[~skipped["aircraft"].isin(left_out["aircraft"])]
+    if len(skipped):
+        lines += ["", f"Not flown: {len(left_out)} models left out as not fixed-wing aircraft (spacecraft, "
+                  "balloons, airships, rockets, no roll axis), and "
+                  f"{len(untrimmed)} that trimmed at none of their derived conditions: "
+                  + (", ".join(sorted(untrimmed["aircraft"].astype(str))) or "none") + " (reasons in `fleet.md`)."]
     return "\n".join(lines) + "\n"
 
 
@@ -401,22 +442,42 @@ def add_fleet_parser(subparsers):
     f.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated: " + ", ".join(CONTROLLERS))
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override for every run, e.g. run.t_final_s=3")
+    f.add_argument("--readme", help="also rewrite the block between <!-- fleet:begin --> and <!-- fleet:end --> "
+                                    "of this file")
     f.set_defaults(func=main_fleet)
     return f
 
 
 def main_fleet(args):
-    """``flightmfsmc fleet``: run the fleet, print ``fleet.md``'s headline, return 0."""
+    """``flightmfsmc fleet``: run the fleet, print ``fleet.md``'s headline and any run that raised, return 0."""
     if args.workers is not None and args.workers < 1:
         raise ScenarioError(None, "--workers", "an integer >= 1", args.workers)
     names = [a.strip() for a in args.aircraft.split(",") if a.strip()] if args.aircraft else None
     ctrls = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    readme = getattr(args, "readme", None)
+    if readme:
+        from .tables import check_block
+
+        try:
+            check_block(readme, "fleet")            # before the fleet flies, not after
+        except ValueError as exc:
+            raise ScenarioError(readme, "--readme", f"a file with the fleet markers ({exc})") from None
     t0 = time.perf_counter()
     table = run_fleet(args.out, names, args.backend, args.workers, args.resume, args.set, controllers=ctrls,
                       progress=sys.stderr.isatty())
+    if readme:
+        from .tables import replace_block
+
+        replace_block(readme, "fleet", fleet_summary_markdown(table, time.perf_counter() - t0 if not args.resume
+                                                              else None), "flightmfsmc fleet --readme README.md")
     s = summarize_fleet(table)
     print(f"{s['aircraft']} aircraft, {s['trimmed']} trimmed; roll_step pass (p <= 5 %, chatter <= 1.5, clean):")
     for c, v in s["controllers"].items():
         print(f"  {c}: {v['pass']}/{v['flown']}" + (f" ({v['pass_pct']:.0f} %)" if v["pass_pct"] is not None else ""))
+    errors = table[table["status"].astype(str) == "error"]
+    if len(errors):     # a run that raised is not a flight result: say so, with the first reason
+        print(f"warning: {len(errors)} of {len(table[table['trimmed'] == True])} runs failed with an error, "   # noqa: E712
+              f"e.g. {errors['aircraft'].iloc[0]} {errors['scenario'].iloc[0]} {errors['controller'].iloc[0]}: "
+              f"{errors['warnings'].iloc[0]}")
     print(f"wrote {args.out}/fleet.csv, fleet.md, fleet.png, aircraft/ ({time.perf_counter() - t0:.0f} s)")
     return 0

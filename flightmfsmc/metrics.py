@@ -170,6 +170,11 @@ def channel_metrics(log, ch, magnitude, transient_s, dt, step=None, every=1, lim
     ``position_limited_pct`` are the shares of those samples at a limit.
     """
     t = log["t_s"].to_numpy()
+    if t.size == 0:      # a run stopped (or interrupted) before its first row: nothing to measure
+        return {**dict.fromkeys(("max_error_pct", "max_abs_error", "rms_error", "max_abs_u", "max_abs_u_rate",
+                                 "total_variation_u", "chatter_index", "chatter_index_after_transient",
+                                 "rms_u_rate", "max_abs_u_rate_after_transient", "b_true_final")),
+                "command_magnitude": _f(magnitude)}
     y = log[ch.y].to_numpy()
     e = y - log[f"{ch.y}_ref"].to_numpy()
     u = log[f"{ch.input}_cmd"].to_numpy()

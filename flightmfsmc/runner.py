@@ -18,6 +18,8 @@ from pathlib import Path
 import pandas as pd
 
 from . import scenario as scn
+from .interrupts import deferred_interrupts
+from .logio import read_log, write_log
 from .metrics import summarize
 from .simulation import simulate
 
@@ -82,7 +84,22 @@ def run_scenario(scenario, overrides=(), out_dir=None, figures=True, source=None
     ------
     flightmfsmc.errors.ScenarioError
         Bad scenario input.
+    KeyboardInterrupt
+        A Ctrl-C or SIGTERM that arrived while building or writing (after the
+        files are complete).
+
+    Notes
+    -----
+    In the main thread, Ctrl-C and SIGTERM are held back for the whole call:
+    the simulation loop takes them at the next multiple of 1024 steps and ends
+    the run with status ``"interrupted"``, whose log, summary and figures are
+    then written like those of any stopped run.
     """
+    with deferred_interrupts():      # Ctrl-C stops the loop at a step; never half a log on disk
+        return _run_scenario(scenario, overrides, out_dir, figures, source)
+
+
+def _run_scenario(scenario, overrides, out_dir, figures, source):
     if isinstance(scenario, dict):
         path = Path(source) if source else None
         cfg = scn.resolve(scn.apply_overrides(scenario, overrides, path), path)
@@ -107,12 +124,7 @@ def write_run(out, overrides=(), figures=True):
     d = out.out_dir
     d.mkdir(parents=True, exist_ok=True)
     cfg = out.setup.config
-    if cfg["run"]["log_format"] == "parquet":
-        log_path = d / "log.parquet"
-        out.log.to_parquet(log_path, index=False)
-    else:
-        log_path = d / "log.csv"
-        out.log.to_csv(log_path, index=False, float_format="%.17g")
+    log_path = write_log(out.log, d / ("log.parquet" if cfg["run"]["log_format"] == "parquet" else "log.csv"))
     meta = {"scenario_file": str(out.setup.path) if out.setup.path else None, "overrides": list(overrides),
             "scenario_resolved": _jsonable(cfg), "seed": cfg["run"]["seed"], "versions": versions(),
             "plant": getattr(out.setup.plant, "name", type(out.setup.plant).__name__),
@@ -137,5 +149,5 @@ def read_run(run_dir):
     meta = json.loads((d / "meta.json").read_text())
     summary = json.loads((d / "summary.json").read_text())
     p = d / meta["log_file"]
-    log = pd.read_parquet(p) if p.suffix == ".parquet" else pd.read_csv(p)
+    log = read_log(p)
     return log, meta, summary

@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from .interrupts import take_interrupt
+
 
 def _unit(name):
     return name.split("_", 1)[1] if "_" in name else "nd"
@@ -56,6 +58,17 @@ class Channel:
     yddot: str | None = None
     coordination: object = None  # flightmfsmc.coordination.Coordination added to the reference online, or None
     magnitude: float = 0.0       # command magnitude (for gains that scale with it and for max_error_pct)
+
+
+def _stop_reason(exc, t):
+    """``(status, reason, t_stop)`` of a run ended at plant time ``t`` by ``exc``.
+
+    An interrupt (Ctrl-C, or SIGTERM turned into one by the command line) is
+    ``"interrupted"``; anything else the loop catches is ``"stopped"``.
+    """
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted", f"interrupted by the user (SIGINT or SIGTERM) at t = {t:.4f} s", t
+    return "stopped", f"{type(exc).__name__}: {exc} at t = {t:.4f} s", t
 
 
 def _coordinated(channels, per_ref):
@@ -100,7 +113,7 @@ class RunResult:
     """What :func:`simulate` returns."""
 
     log: pd.DataFrame
-    status: str                  # "ok" or "stopped"
+    status: str                  # "ok", "stopped" or "interrupted"
     reason: str | None
     t_stop_s: float
     meta: dict = field(default_factory=dict)
@@ -190,6 +203,8 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
     gc.disable()
     try:
         for k in range(n_steps + 1):
+            if not k & 1023 and take_interrupt():     # a deferred Ctrl-C / SIGTERM, polled every 1024 steps
+                raise KeyboardInterrupt
             if k % every == 0:
                 uc = controller.update(meas, _reference_now(refs_at, k // every, coord, per_ref, meas))
                 if identity:
@@ -218,9 +233,9 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
             d = [a.step(v) for a, v in zip(actuators, u)]
             y = plant.step(d)
             meas = y + d
-    except (ArithmeticError, ValueError) as exc:  # e.g. a division by a b_hat that reached zero
+    except (ArithmeticError, ValueError, KeyboardInterrupt) as exc:  # e.g. a division by a b_hat that reached zero
         t = k * dt
-        status, reason, t_stop = "stopped", f"{type(exc).__name__}: {exc} at t = {t:.4f} s", t
+        status, reason, t_stop = _stop_reason(exc, t)
         # rows are appended together, so every logged row is complete: a controller that raised at
         # step k left no row k; a plant that raised while advancing from k kept row k
         n_ok = min(map(len, (log_meas, log_u, log_gain, log_diag)))
@@ -324,6 +339,8 @@ def _simulate_instrumented(plant, actuators, controller, channels, t_final_s, co
     gc.disable()
     try:
         for k in range(n_steps + 1):
+            if not k & 1023 and take_interrupt():     # a deferred Ctrl-C / SIGTERM, polled every 1024 steps
+                raise KeyboardInterrupt
             if k % every == 0:
                 uc = controller.update(meas, _reference_now(refs_at, k // every, coord, per_ref, meas))
                 if identity:
@@ -364,9 +381,9 @@ def _simulate_instrumented(plant, actuators, controller, channels, t_final_s, co
             y = plant.step(d_plant)
             true = y + d
             meas = sensors.measure(true) if sensors is not None else true
-    except (ArithmeticError, ValueError) as exc:
+    except (ArithmeticError, ValueError, KeyboardInterrupt) as exc:
         t = k * dt
-        status, reason, t_stop = "stopped", f"{type(exc).__name__}: {exc} at t = {t:.4f} s", t
+        status, reason, t_stop = _stop_reason(exc, t)
         groups = [log_meas, log_u, log_gain, log_diag] + ([log_sens] if pick is not None else []) \
             + ([log_plant] if faults is not None else [])
         n_ok = min(map(len, groups))

@@ -31,6 +31,7 @@ from . import batched
 from . import scenario as scn
 from . import workerpool
 from .errors import ScenarioError
+from .logio import write_log
 from .schema import Field, ListOf, validate
 
 DISTRIBUTIONS = ("uniform", "normal", "loguniform")
@@ -953,7 +954,7 @@ def run_sweep(path, out_dir, backend="local", workers=None, scheduler=None, resu
             first = ids[0]
             np.savez(dec_dir / f"part-{first:08d}-{time.time_ns()}.npz", runs=np.array(ids), **arrays)
         for i, lg in res["logs"].items():
-            lg.to_csv(hist_dir / f"run_{i:06d}.csv", index=False, float_format="%.17g")
+            write_log(lg, hist_dir / f"run_{i:06d}.csv")
         table.append(rows)
         walls.append(res["wall_s"])
         n_done[0] += len(rows)

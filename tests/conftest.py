@@ -18,7 +18,7 @@ def single_run_scaled(scenario, overrides=(), scale=None):
     """The single-run loop on ``scenario`` with its linear plant's B scaled elementwise by ``scale``.
 
     The oracle of the batched engine (tests/test_sweep.py, tests/test_batched_speed_parity.py):
-    ``(RunResult, summary)``, the summary ``{"status": "error", ...}`` for a run that logged no row.
+    ``(RunResult, summary)``.
     """
     from flightmfsmc import scenario as scn
     from flightmfsmc.batched import scale_input_matrices
@@ -36,7 +36,4 @@ def single_run_scaled(scenario, overrides=(), scale=None):
     res = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
                    controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
                    max_abs_command=run["max_abs_command"], seed=run["seed"])
-    try:
-        return res, summarize(res, setup)
-    except ValueError as exc:    # summarize of a run that logged no row
-        return res, {"status": "error", "reason": f"{type(exc).__name__}: {exc}"}
+    return res, summarize(res, setup)

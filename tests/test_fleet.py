@@ -3,6 +3,8 @@
 Oracles: what each model is (a balloon is left out, two aircraft trim), JSBSim re-trimming the
 aircraft file the fleet wrote, and the table's own row count before and after a resume.
 """
+import os
+
 import pandas as pd
 import pytest
 
@@ -15,9 +17,15 @@ AIRCRAFT = ["c172p", "global5000", "weather-balloon"]
 
 @pytest.fixture(scope="module")
 def fleet(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fleet")
-    code = main(["fleet", "--aircraft", ",".join(AIRCRAFT), "--out", str(out), "--workers", "2",
-                 "--set", "run.t_final_s=3.5"])
+    base = tmp_path_factory.mktemp("fleet")
+    here = os.getcwd()
+    os.chdir(base)     # a relative --out, as a user types it: the aircraft files must still be found
+    try:
+        code = main(["fleet", "--aircraft", ",".join(AIRCRAFT), "--out", "out", "--workers", "2",
+                     "--set", "run.t_final_s=3.5"])
+    finally:
+        os.chdir(here)
+    out = base / "out"
     return code, out, pd.read_csv(out / "fleet.csv")
 
 
@@ -61,3 +69,14 @@ def test_resume_keeps_the_table(fleet, capsys):
 def test_unknown_aircraft_is_exit_2(tmp_path, capsys):
     assert main(["fleet", "--aircraft", "no_such", "--out", str(tmp_path)]) == 2
     assert "--aircraft" in capsys.readouterr().err
+
+
+def test_readme_block_counts_what_was_not_flown(fleet):
+    """The README block's tallies equal the table's own: the balloon is left out, both aircraft flown."""
+    from flightmfsmc.fleet import fleet_summary_markdown
+
+    _, _, t = fleet
+    md = fleet_summary_markdown(t)
+    assert "Not flown: 1 models left out" in md and "and 0 that trimmed at none" in md
+    rows = [ln for ln in md.splitlines() if ln.startswith(("| c172p |", "| global5000 |"))]
+    assert len(rows) == 2

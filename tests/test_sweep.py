@@ -24,7 +24,7 @@ import pytest
 
 from conftest import SCENARIOS, THESIS, single_run_scaled
 from flightmfsmc import scenario as scn
-from flightmfsmc.batched import EMPTY_LOG_REASON, METRICS, run_spec, scale_input_matrices, simulate_batched
+from flightmfsmc.batched import METRICS, run_spec, scale_input_matrices, simulate_batched
 from flightmfsmc.errors import ScenarioError
 from flightmfsmc.simulation import simulate
 from flightmfsmc.sweep import Plan, add_sweep_parser, choose_engine, load_sweep, main_sweep, run_sweep
@@ -85,9 +85,12 @@ def test_batched_equals_single_run_per_run():
         got = res.summary
         assert got["status"] == summary["status"], i
         assert got["reason"] == summary["reason"], i
-        if summary["status"] == "error":
-            assert got["reason"] == EMPTY_LOG_REASON
-            assert len(single.log) == 0 and len(res.log) == 0
+        if len(single.log) == 0:     # the law divided by zero at k = 0: no row, nothing measured
+            assert len(res.log) == 0 and got["status"] == "stopped" and "ZeroDivisionError" in got["reason"]
+            assert got["channels"] == {y: {k: v for k, v in m.items() if k in got["channels"][y]}
+                                       for y, m in summary["channels"].items()}
+            assert all(v is None for m in got["channels"].values() for k, v in m.items()
+                       if k not in ("channel", "input", "command_magnitude"))
             continue
         assert got["t_stop_s"] == single.t_stop_s
         stops.append(single.status)

@@ -1,0 +1,76 @@
+"""Ctrl-C and SIGTERM stop a run cleanly: log and summary up to that step, status "interrupted", exit 130.
+
+Oracle: the process's own exit code and files, and the invariant that the log ends at the
+interrupted time (one row per plant step up to t_stop_s).
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+from conftest import THESIS
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_the_run_and_keeps_its_log(tmp_path, sig):
+    out = tmp_path / "r"
+    p = subprocess.Popen([sys.executable, "-m", "flightmfsmc", "run", str(THESIS / "3_3_4_roll.toml"), "--set",
+                          "run.t_final_s=400", "--set", "run.max_abs_output=1e12",
+                          "--set", "run.max_abs_command=1e12", "--no-figures", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    # measured on 2 cores: imports about 1 s, building 1 s, the loop about 4 s: the signal lands
+    # while building or in the loop, where it is taken at the next multiple of 1024 steps
+    time.sleep(3.0)
+    p.send_signal(sig)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, (stdout, stderr)
+    assert "Traceback" not in stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "interrupted" and "interrupted" in s["reason"]
+    assert 0.0 < s["t_stop_s"] < 400.0 and s["verdict"] == "warnings"
+    log = pd.read_csv(out / "log.csv", usecols=["t_s"])
+    # every logged row is complete: the step the interrupt cut short left no row (controller) or kept
+    # its own (plant), so the log ends at t_stop or one step before it, with no gap
+    dt = 0.001
+    assert s["t_stop_s"] - dt - 1e-9 <= log["t_s"].iloc[-1] <= s["t_stop_s"] + 1e-9
+    assert len(log) == round(log["t_s"].iloc[-1] / dt) + 1
+    assert "status: interrupted" in stdout
+
+
+def test_a_signal_while_building_stops_the_run_at_its_first_step(tmp_path):
+    """In-process: a SIGINT that arrives before the loop is held back, then taken at step 0.
+
+    Oracle: the run's own status and log length (one row per step before the stop: none).
+    """
+    from flightmfsmc.interrupts import deferred_interrupts
+    from flightmfsmc.runner import run_scenario
+
+    with deferred_interrupts():
+        os.kill(os.getpid(), signal.SIGINT)       # recorded, not raised: we are still here
+        out = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.5"], out_dir=tmp_path / "r")
+    assert out.summary["status"] == "interrupted" and out.summary["t_stop_s"] == 0.0
+    assert len(out.log) == 0
+    # the run directory is whole even so: an empty log with its header, and the summary
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["status"] == "interrupted"
+    assert list(pd.read_csv(tmp_path / "r" / "log.csv").columns) == list(out.log.columns)
+
+
+def test_a_signal_the_loop_did_not_take_is_raised_when_the_block_ends():
+    """A SIGTERM inside a deferred block that no loop polls comes out as KeyboardInterrupt at its end,
+    and the handlers in force before the block are back afterwards."""
+    from flightmfsmc.interrupts import deferred_interrupts
+
+    before = signal.getsignal(signal.SIGTERM)
+    reached = []
+    with pytest.raises(KeyboardInterrupt):
+        with deferred_interrupts():
+            with deferred_interrupts():           # re-entrant: only the outer block raises
+                os.kill(os.getpid(), signal.SIGTERM)
+            reached.append("inner block ended without raising")
+    assert reached and signal.getsignal(signal.SIGTERM) is before
