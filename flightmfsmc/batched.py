@@ -226,7 +226,8 @@ def scale_input_matrices(A, B, C, D, scale, state_names=None, output_names=None)
         raise ValueError(f"B_scale must be a number, {m} numbers or a {n} x {m} matrix, got shape {S.shape}")
     if not np.all(np.isfinite(S)):
         raise ValueError(f"B_scale must be finite, got {scale!r}")
-    Bs = B * S
+    with np.errstate(over="ignore", invalid="ignore"):     # an overflow is refused by the plant, by name
+        Bs = B * S
     Ds = D.copy()
     for r, i in enumerate(_output_derivative_rows(A, B, C, D, state_names, output_names)):
         if i >= 0:

@@ -35,9 +35,12 @@ def _print_summary(summary, out_dir, figures=True):
 def cmd_run(args):
     from .runner import run_scenario
 
+    from .interrupts import deferred_interrupts
+
     out_dir = args.out or str(Path("runs") / Path(args.scenario).stem)
-    out = run_scenario(args.scenario, args.set or (), out_dir=out_dir, figures=not args.no_figures)
-    _print_summary(out.summary, out_dir, figures=not args.no_figures)
+    with deferred_interrupts():      # the outer block: an interrupted run's summary is printed before exit 130
+        out = run_scenario(args.scenario, args.set or (), out_dir=out_dir, figures=not args.no_figures)
+        _print_summary(out.summary, out_dir, figures=not args.no_figures)
     return {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(out.summary["status"], EXIT_STOPPED)
 
 
@@ -94,16 +97,27 @@ def cmd_list(args):
 
 def cmd_plot(args):
     from .plotting import write_run_figures
-    from .runner import read_run
+    from .runner import log_completeness, read_run
 
     d = Path(args.run_dir)
     if not (d / "meta.json").is_file():
         raise ScenarioError(d, None, "a run directory with meta.json (written by 'flightmfsmc run')")
     log, meta, summary = read_run(d)
+    short = log_completeness(log, meta, summary)
+    if short:
+        print(f"flightmfsmc: warning: {d / meta['log_file']}: {short}; drawing what it holds", file=sys.stderr)
+    if len(log) == 0:
+        raise ScenarioError(d / meta["log_file"], None, "a log with at least one row to draw")
     cfg = meta["scenario_resolved"]
-    chans = [{"name": n, "y": c["y"], "ydot": c["ydot"]} for n, c in cfg["channels"].items()]
+    try:
+        chans = [{"name": n, "y": c["y"], "ydot": c["ydot"]} for n, c in cfg["channels"].items()]
+    except (TypeError, KeyError, AttributeError):
+        raise ScenarioError(d / "meta.json", "scenario_resolved.channels", "channels with y and ydot") from None
+    missing = [c[k] for c in chans for k in ("y", "ydot") if c[k] and c[k] not in log]
+    if missing:
+        raise ScenarioError(d / meta["log_file"], None, f"the channels' signals {missing} (named in meta.json)")
     inputs = [c[:-4] for c in log.columns if c.endswith("_cmd")]
-    for p in write_run_figures(log, chans, inputs, d, summary, cfg["meta"]["title"]):
+    for p in write_run_figures(log, chans, inputs, d, summary, (cfg.get("meta") or {}).get("title", "")):
         print(f"wrote {p}")
     return EXIT_OK
 

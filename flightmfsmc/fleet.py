@@ -74,14 +74,19 @@ def _run_row(doc, path, aircraft_file, controller, overrides):
     from .runner import run_scenario
 
     doc = copy.deepcopy(doc)
-    table = _controller_table(controller, path)
-    if table is not None:
-        doc["controller"] = table
     t0 = time.perf_counter()
     try:
+        table = _controller_table(controller, path)
+        if table is not None:
+            doc["controller"] = table
         out = run_scenario(doc, [f"plant.aircraft={aircraft_file}", *overrides], source=path, figures=False)
     except ScenarioError as exc:
         return {"status": "error", "verdict": "warnings", "warnings": str(exc), "wall_s": time.perf_counter() - t0}, None
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:     # noqa: BLE001 - one aircraft's failure is a row, never the end of the fleet
+        return {"status": "error", "verdict": "warnings", "warnings": f"{type(exc).__name__}: {exc}",
+                "wall_s": time.perf_counter() - t0}, None
     s = out.summary
     ch = s["channels"]
     chat = [m.get("chatter_index_after_transient") for m in ch.values()]
@@ -254,8 +259,11 @@ def run_fleet(out_dir, aircraft=None, backend="processes", workers=None, resume=
             raise ScenarioError(csv, None, f"a fleet table written by 'flightmfsmc fleet' ({exc}); remove it or run "
                                 "without --resume", None) from None
         done = set(prev["aircraft"].astype(str))
-    elif csv.exists():
-        csv.unlink()
+    else:
+        if csv.exists():
+            csv.unlink()
+        for p in (out / "traces").glob("*.json"):     # a new fleet: no panel of an earlier one in fleet.png
+            p.unlink()
     jobs = [{"aircraft": n, "out_dir": str(out), "scenarios": files, "controllers": list(controllers),
              "overrides": list(overrides)} for n in names if n not in done]
     (out / "traces").mkdir(exist_ok=True)

@@ -49,4 +49,8 @@ def read_log(path):
     path = Path(path)
     if path.suffix == ".parquet":
         return papq.read_table(path).to_pandas()
-    return pacsv.read_csv(path).to_pandas()
+    table = pacsv.read_csv(path)
+    # a column with no value written (all nan: e.g. an effectiveness the plant could not say) is read as
+    # pyarrow's null type; it was a float column
+    fields = [pa.field(f.name, pa.float64()) if pa.types.is_null(f.type) else f for f in table.schema]
+    return table.cast(pa.schema(fields)).to_pandas()

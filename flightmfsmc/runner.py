@@ -18,8 +18,10 @@ from pathlib import Path
 import pandas as pd
 
 from . import scenario as scn
+from .errors import ScenarioError
 from .interrupts import deferred_interrupts
 from .logio import read_log, write_log
+from .textfiles import read_utf8
 from .metrics import summarize
 from .simulation import simulate
 
@@ -107,6 +109,7 @@ def _run_scenario(scenario, overrides, out_dir, figures, source):
         cfg, path = scn.load(scenario, overrides)
     setup = scn.build(cfg, path)
     run = cfg["run"]
+    _check_fits(setup, run, out_dir, path)
     t0 = time.perf_counter()
     result = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
                       controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
@@ -117,6 +120,40 @@ def _run_scenario(scenario, overrides, out_dir, figures, source):
     if out_dir:
         write_run(out, overrides, figures)
     return out
+
+
+# measured on the 3.3.4 roll case: 17-20 bytes per value in the CSV; the estimates round it up
+BYTES_PER_VALUE_CSV, BYTES_PER_VALUE_PARQUET = 24, 10
+
+
+def _log_columns(setup):
+    """About how many columns the run's log will have (see :func:`flightmfsmc.simulation.simulate`)."""
+    plant, chans = setup.plant, setup.channels
+    diag = len(getattr(setup.controller, "diagnostic_names", ()) or ())
+    return len(plant.output_names) + 2 * len(plant.input_names) + 4 * len(chans) + len(chans) ** 2 + diag + 2
+
+
+def _check_fits(setup, run, out_dir, file):
+    """Refuse, before it starts, a run whose log would not fit this machine's memory or the output disk."""
+    import shutil
+
+    n = int(round(run["t_final_s"] / run["dt_s"])) + 1
+    cols = _log_columns(setup)
+    scn.check_log_fits(n, cols, run["t_final_s"], file)
+    if out_dir:
+        d = Path(out_dir).resolve()
+        while not d.exists() and d != d.parent:
+            d = d.parent
+        per = BYTES_PER_VALUE_PARQUET if run["log_format"] == "parquet" else BYTES_PER_VALUE_CSV
+        disk = n * cols * per
+        try:
+            free = shutil.disk_usage(d).free
+        except OSError:
+            free = None
+        if free is not None and disk > free:
+            raise ScenarioError(file, "run.t_final_s", f"a log that fits the disk of {d}: about "
+                                    f"{disk / 2**20:.0f} MiB for {n} steps, {free / 2**20:.0f} MiB free",
+                                    run["t_final_s"])
 
 
 def write_run(out, overrides=(), figures=True):
@@ -143,11 +180,62 @@ def write_run(out, overrides=(), figures=True):
     return d
 
 
+def _read_json(path, keys):
+    try:
+        doc = json.loads(read_utf8(path, "JSON file"))
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(path, None, f"valid JSON ({exc})") from None
+    if not isinstance(doc, dict):
+        raise ScenarioError(path, None, "a JSON object", type(doc).__name__)
+    for k in keys:
+        if k not in doc:
+            raise ScenarioError(path, k, "present (the file was written by 'flightmfsmc run')")
+    return doc
+
+
 def read_run(run_dir):
-    """Read a run directory back: ``(log DataFrame, meta dict, summary dict)``."""
+    """Read a run directory back: ``(log DataFrame, meta dict, summary dict)``.
+
+    Raises
+    ------
+    flightmfsmc.errors.ScenarioError
+        A missing, damaged or inconsistent file, named with what was expected:
+        ``meta.json`` or ``summary.json`` that is not JSON or lacks its keys, a
+        log that is empty, has no header, cannot be parsed, or whose columns
+        are not those ``meta.json`` lists.  A log shorter than its summary says
+        is read; :func:`log_completeness` says so.
+    """
     d = Path(run_dir)
-    meta = json.loads((d / "meta.json").read_text())
-    summary = json.loads((d / "summary.json").read_text())
-    p = d / meta["log_file"]
-    log = read_log(p)
+    meta = _read_json(d / "meta.json", ("log_file", "scenario_resolved", "columns"))
+    cfg = meta["scenario_resolved"]
+    if not (isinstance(cfg, dict) and isinstance(cfg.get("channels"), dict) and isinstance(cfg.get("run"), dict)):
+        raise ScenarioError(d / "meta.json", "scenario_resolved", "the resolved scenario, with its run and channels")
+    summary = _read_json(d / "summary.json", ("status", "t_stop_s", "channels"))
+    p = d / str(meta["log_file"])
+    if not p.is_file():
+        raise ScenarioError(p, None, "the run's log file (named by meta.json's log_file)")
+    try:
+        log = read_log(p)
+    except (ValueError, OSError) as exc:      # pyarrow's ArrowInvalid is a ValueError
+        why = "".join(ch if " " <= ch <= "~" else "?" for ch in str(exc).splitlines()[0])[:160]
+        raise ScenarioError(p, None, f"a log written by 'flightmfsmc run' ({why})") from None
+    if list(log.columns) != list(meta["columns"]):
+        raise ScenarioError(p, None, f"the columns meta.json lists ({len(meta['columns'])} columns)",
+                            f"{len(log.columns)} columns" + (f", first {list(log.columns)[:3]}" if len(log.columns) else ""))
     return log, meta, summary
+
+
+def log_completeness(log, meta, summary):
+    """``None`` when the log holds every row its summary implies, else a sentence saying what is missing."""
+    try:
+        dt = float(meta["scenario_resolved"]["run"]["dt_s"])
+        t_stop = float(summary["t_stop_s"])
+    except (KeyError, TypeError, ValueError):
+        return "the run's dt_s or t_stop_s is not recorded: the log's length cannot be checked"
+    want = int(round(t_stop / dt))          # rows 0..want; a stop inside step want may leave it out
+    have = len(log)
+    if have < want:
+        last = float(log["t_s"].iloc[-1]) if have and "t_s" in log else None
+        return (f"the log holds {have} rows, the run logged {want} or {want + 1} (t_stop_s = {t_stop:g} s at "
+                f"dt_s = {dt:g} s): it is truncated" + (f" after t = {last:g} s" if last is not None else ""))
+    return None

@@ -22,6 +22,7 @@ from . import commands, coordination, faults, sensors, turbulence
 from .actuators import Actuator
 from .controllers import CONTROLLERS
 from .errors import ScenarioError
+from .textfiles import read_toml_file
 from .plants import PLANTS
 from .resources import resource_dir
 from .schema import Field, ListOf, MapOf, validate
@@ -160,6 +161,9 @@ def parse_override(text):
 
 def apply_overrides(doc, overrides, file=None):
     """Return a copy of ``doc`` with each ``key.path=value`` override set."""
+    if isinstance(overrides, (str, bytes)):
+        raise ScenarioError(file, "overrides", "a list of 'key.path=value' strings (one string was given: wrap it "
+                            "in a list)", overrides)
     doc = copy.deepcopy(doc)
     for text in overrides:
         path, value = parse_override(text)
@@ -185,13 +189,7 @@ def apply_overrides(doc, overrides, file=None):
 
 def read_toml(path):
     """Parse a TOML file; a missing file or syntax error becomes a :class:`ScenarioError`."""
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(path, None, "an existing scenario file")
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(path, None, f"valid TOML ({exc})") from None
+    return read_toml_file(path, "scenario file")
 
 
 REPLACE_KEY = "replace"
@@ -268,8 +266,11 @@ def resolve(doc, file=None):
     for key in ("plant", "channels", "controller"):
         if key not in doc:
             raise ScenarioError(file, key, f"a [{key}] table (required)")
+        if not isinstance(doc[key], dict):
+            raise ScenarioError(file, key, f"a [{key}] table", doc[key], has_got=True)
     cfg = {"meta": validate(doc.get("meta", {}), META_SCHEMA, file, "meta"),
            "run": validate(doc.get("run", {}), RUN_SCHEMA, file, "run")}
+    _check_run(cfg["run"], file)
     plant = doc["plant"]
     ptype = plant.get("type") if isinstance(plant, dict) else None
     if ptype not in PLANTS:
@@ -283,6 +284,9 @@ def resolve(doc, file=None):
     if not channels:
         raise ScenarioError(file, "channels", "at least one [channels.<name>] table")
     cfg["channels"] = channels
+    m = len(channels)    # a lower bound of the log's width, so that nothing run-length is built first
+    check_log_fits(int(round(cfg["run"]["t_final_s"] / cfg["run"]["dt_s"])) + 1, 12 + 4 * m + m * m,
+                   cfg["run"]["t_final_s"], file)
     ctrl = doc["controller"]
     ctype = ctrl.get("type") if isinstance(ctrl, dict) else None
     if ctype not in CONTROLLERS:
@@ -311,6 +315,48 @@ def resolve(doc, file=None):
     cfg["faults"] = validate({"faults": doc.get("faults", [])}, {"faults": ListOf(faults.fault_schema)}, file)["faults"]
     cfg["turbulence"] = validate(doc.get("turbulence", {}), turbulence.SCHEMA, file, "turbulence")
     return cfg
+
+
+# measured on the 3.3.4 roll case (48 log columns): 2.0 kB of memory per plant step while the run holds its
+# log; the estimate rounds it up
+BYTES_PER_VALUE_MEMORY = 48
+
+
+def check_log_fits(n_rows, n_cols, t_final_s, file):
+    """Refuse a run whose in-memory log (``n_rows`` x ``n_cols`` values) would not fit 80 % of this machine's RAM."""
+    import os
+
+    need = n_rows * n_cols * BYTES_PER_VALUE_MEMORY
+    try:
+        have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return
+    if need > 0.8 * have:
+        raise ScenarioError(file, "run.t_final_s", f"a run whose log fits in memory: {n_rows} steps x about {n_cols} "
+                            f"columns needs about {need / 2**30:.1f} GiB, this machine has {have / 2**30:.1f} GiB "
+                            "(shorten the run or raise run.dt_s)", t_final_s)
+
+
+MAX_STEPS = 500_000_000     # a run of more plant steps is refused at load (memory and time, before any work)
+
+
+def _check_run(run, file):
+    """Relations between the ``[run]`` keys, checked before any work.
+
+    A transient window as long as the run, or a fault after its end, is
+    legal (a shortened run of a longer scenario) and named in the verdict.
+    """
+    n = run["t_final_s"] / run["dt_s"]
+    if not n <= MAX_STEPS:
+        raise ScenarioError(file, "run.t_final_s", f"at most {MAX_STEPS:.0e} plant steps (t_final_s / dt_s with "
+                            f"dt_s = {run['dt_s']:g} s)", f"{n:.3g} steps")
+    n = int(round(n))
+    if n < 1:
+        raise ScenarioError(file, "run.t_final_s", f"at least one plant step of dt_s = {run['dt_s']:g} s",
+                            run["t_final_s"])
+    if run["controller_every"] > n:
+        raise ScenarioError(file, "run.controller_every", f"at most the run's {n} plant steps (t_final_s / dt_s)",
+                            run["controller_every"])
 
 
 def load(path, overrides=()):
@@ -385,6 +431,13 @@ def build(cfg, file=None):
                 raise ScenarioError(file, f"{key}.{sig}", "a plant output: " + ", ".join(plant.output_names),
                                     ch[sig])
         ref = _build_reference(ch["command"], cdt, file, f"{key}.command")
+        mode = ch["command"]["coordination"]
+        if mode != "none" and ch["y"].split("_", 1)[0] != "r":
+            raise ScenarioError(file, f"{key}.command.coordination", "'none' on a channel that does not control "
+                                f"the yaw rate r (this one controls {ch['y']})", mode)
+        if mode != "sideslip" and ch["command"]["sideslip_gain_ps"] != 1.0:
+            raise ScenarioError(file, f"{key}.command.sideslip_gain_ps", "its default 1.0 unless coordination = "
+                                f"'sideslip' (here {mode!r}: it would be ignored)", ch["command"]["sideslip_gain_ps"])
         try:
             coord = coordination.build(ch["command"]["coordination"], plant, meas_names,
                                        ch["command"]["sideslip_gain_ps"])

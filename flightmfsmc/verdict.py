@@ -5,8 +5,10 @@ Owns the rules that say a run that completed still flew badly, so that an
 transient window above :data:`CHATTER_MAX`), a surface at its position or
 rate limit for more than :data:`LIMIT_PCT_MAX` percent of the run, a
 sideslip above :data:`BETA_MAX_DEG` on a coordinated manoeuvre, a channel's
-error above the scenario's ``run.target_max_error_pct``, and a run that
-stopped early.  It reads only a summary dictionary (:mod:`flightmfsmc.metrics`)
+error above the scenario's ``run.target_max_error_pct``, a run that
+stopped early, a transient window as long as the run (nothing measured) and a
+fault that starts after the run's end, and MFSMC bounds given the wrong way
+round (lower above upper, as the 3.3.3 appendix has them).  It reads only a summary dictionary (:mod:`flightmfsmc.metrics`)
 and the resolved scenario; it must not compute metrics or run anything.
 """
 from __future__ import annotations
@@ -51,8 +53,41 @@ def verdict(summary, cfg):
         err = m.get("max_error_pct")
         if target > 0 and err is not None and err > target:
             out.append(f"{y}: max error {err:.2f} % of the command above the target {target:g} %")
+    run = cfg["run"]
+    if run["transient_s"] >= run["t_final_s"]:
+        out.append(f"nothing was measured: the transient window run.transient_s = {run['transient_s']:g} s is not "
+                   f"shorter than the run ({run['t_final_s']:g} s), so no max error exists")
+    for i, f in enumerate(cfg.get("faults", ())):
+        if f["t_s"] > run["t_final_s"]:
+            out.append(f"faults.{i} ({f['type']}) starts at t = {f['t_s']:g} s, after the end of the run "
+                       f"({run['t_final_s']:g} s): it never acted")
+    out += _swapped_bounds(cfg.get("controller", {}))
     coordinated = any(ch["command"].get("coordination", "none") != "none" for ch in cfg["channels"].values())
     beta = summary.get("beta_max_deg")
     if coordinated and beta is not None and beta > BETA_MAX_DEG:
         out.append(f"sideslip reached {beta:.1f} deg on a coordinated manoeuvre (> {BETA_MAX_DEG:g} deg)")
     return ("warnings" if out else "clean"), out
+
+
+def _swapped_bounds(ctrl):
+    """Sentences for MFSMC bounds whose lower one exceeds the upper one (beta < 1, as the 3.3.3 appendix has)."""
+    out = []
+    if ctrl.get("zero_tuning", {}).get("enabled"):
+        return out
+    if ctrl.get("type") == "mfsmc_siso":
+        for name, c in ctrl.items():
+            if isinstance(c, dict) and isinstance(c.get("b_upp0"), (int, float)) and isinstance(c.get("b_low0"), (int, float)) \
+                    and abs(c["b_low0"]) > abs(c["b_upp0"]):
+                out.append(f"controller.{name}: b_low0 = {c['b_low0']:g} exceeds b_upp0 = {c['b_upp0']:g} (beta(0) = "
+                           f"{(abs(c['b_upp0']) / abs(c['b_low0'])) ** 0.5:.3g} < 1: the bounds are swapped)")
+    elif ctrl.get("type") == "mfsmc_mimo" and ctrl.get("B_upp") is not None and ctrl.get("B_low") is not None:
+        try:
+            pairs = [(i, j, u, lo) for i, (ru, rl) in enumerate(zip(ctrl["B_upp"], ctrl["B_low"]))
+                     for j, (u, lo) in enumerate(zip(ru, rl)) if abs(lo) > abs(u)]
+        except TypeError:
+            pairs = []
+        if pairs:
+            i, j, u, lo = pairs[0]
+            out.append(f"controller.B_low exceeds B_upp in magnitude at {len(pairs)} entries, first [{i}][{j}]: "
+                       f"{lo:g} against {u:g} (beta < 1 there: the bounds are swapped)")
+    return out

@@ -18,7 +18,9 @@ controllers run when ``[controller.zero_tuning] enabled = true``:
    output ``i`` over the excitation's samples with the final estimate (sum of
    squared residuals over samples minus parameters); the relative
    uncertainty ``g_ij = clip(k sigma_ij / |B_ij|, g_min, g_max)`` gives the
-   law's bounds ``B (1 -+ g)`` and so its ``beta = sqrt((1+g)/(1-g))``.  A
+   law's ``beta = sqrt((1+g)/(1-g))`` (the ratio of the bounds ``B (1 -+ g)``)
+   around ``b_hat = B``, the estimate itself, so the interval the law covers
+   is ``B/beta .. B beta``.  A
    channel whose own effectiveness is not distinguishable from zero
    (``k sigma_ii >= |B_ii|``: its sign unknown) stops the run with a message
    that names the input, the output and the numbers.  The sign of the law's
@@ -29,7 +31,8 @@ controllers run when ``[controller.zero_tuning] enabled = true``:
    second order, ``1/(10 dt)`` without a filter); the varying boundary layer
    settles at ``phi = beta^2 eta / lambda``, so ``eta_i = lambda_i phi_i /
    beta_i^2`` puts it at ``phi_i = boundary_layer_fraction`` times the
-   channel's command magnitude.
+   channel's command magnitude (for the SISO law; the MIMO law's cross terms
+   of beta settle it wider).
 
 It must not know about plants or scenario files; the controllers own the
 laws it configures.
@@ -42,7 +45,7 @@ import numpy as np
 
 from .schema import Field
 
-__all__ = ["ZT_SCHEMA", "ZeroTuning", "DEFAULT_STATES", "filter_bandwidth"]
+__all__ = ["ZT_SCHEMA", "ZeroTuning", "DEFAULT_STATES", "OVERRIDDEN", "filter_bandwidth", "refuse_overridden"]
 
 DEFAULT_STATES = ("beta_rad", "p_radps", "r_radps", "phi_rad")
 
@@ -206,6 +209,11 @@ def build(cfg, channels, measurement_names, dt, derivs, actuators=None, input_na
     from .identification import IncrementalRLS
 
     names = list(measurement_names)
+    if list(cfg["states"]) != list(DEFAULT_STATES):     # the default list takes what the plant has; a user's, all
+        unknown = [s for s in cfg["states"] if s not in names]
+        if unknown:
+            raise ValueError(f"zero_tuning.states must name measured signals ({', '.join(names)}); not measured: "
+                             f"{unknown}")
     states = [s for s in cfg["states"] if s in names]
     m = len(channels)
     amps = []
@@ -224,3 +232,23 @@ def build(cfg, channels, measurement_names, dt, derivs, actuators=None, input_na
     idt = IncrementalRLS(dt, np.zeros((m, m)), n_states=len(states), P0=cfg["P0"], lam_min=zt.forgetting(),
                          trace_max=10.0 * cfg["P0"] * n_par, min_excitation=zt.min_excitation)
     return idt, zt, states
+
+
+OVERRIDDEN = ("lambda", "eta", "g_upp", "g_low", "b_upp0", "b_low0", "B_upp", "B_low")
+
+
+def refuse_overridden(table, schema, file, key):
+    """A law setting that zero tuning derives itself, given a non-default value, is an error (it would be ignored).
+
+    Raises
+    ------
+    flightmfsmc.errors.ScenarioError
+        Naming ``key.<setting>``.
+    """
+    from .errors import ScenarioError
+
+    for k in OVERRIDDEN:
+        if k in schema and k in table and table[k] != schema[k].default:
+            raise ScenarioError(file, f"{key}.{k}", f"its default ({schema[k].default!r}): with "
+                                "controller.zero_tuning.enabled = true the law's bounds and gains come from the "
+                                "identification and the command filters", table[k])

@@ -86,3 +86,22 @@ def test_cruise_conditions_by_kind():
     for name, why in (("Shuttle", "spacecraft"), ("weather-balloon", "lighter-than-air"), ("X15", "rocket")):
         ok, reason = model_facts(name).flyable()
         assert not ok and why in reason, (name, reason)
+
+
+def test_condition_is_refused_for_an_aircraft_file():
+    """A JSBSim aircraft file trims at its own [jsbsim.trim]: plant.condition would be ignored, so it is an error."""
+    with pytest.raises(ScenarioError, match="plant.condition"):
+        _plant("plant.aircraft=global5000", "plant.condition=2")
+
+
+def test_fixed_gear_is_read_from_the_contacts_retractable_element():
+    """Oracle: the installed XML, read here independently (a contact's <retractable> text is 1 or 0)."""
+    import xml.etree.ElementTree as ET
+
+    from flightmfsmc.plants.jsbsim_models import model_xml
+
+    for name in ("c172p", "J3Cub", "737", "f16"):
+        x = ET.parse(model_xml(name)).getroot()
+        retract = any((c.findtext("retractable") or "0").strip() == "1" for c in x.iter("contact"))
+        assert model_facts(name).fixed_gear is (not retract), name
+    assert model_facts("c172p").fixed_gear and not model_facts("737").fixed_gear

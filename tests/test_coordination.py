@@ -99,3 +99,17 @@ def test_coordination_removes_the_sideslip_of_a_flat_turn(c172p_turns):
     # measured: 0.4 deg coordinated; holding r = 0 in the bank the c172p slips several degrees
     assert coord["beta_max_deg"] < 1.0
     assert flat["beta_max_deg"] > 3.0 * coord["beta_max_deg"]
+
+
+def test_coordination_only_on_the_yaw_rate_and_its_gain_only_with_sideslip_hold():
+    from flightmfsmc.errors import ScenarioError
+    from flightmfsmc.scenario import build, load
+
+    roll = SCENARIOS / "any/roll_step.toml"
+    base = ["plant.aircraft=thesis_lateral", "run.t_final_s=0.1"]
+    with pytest.raises(ScenarioError, match=r"channels\.aileron\.command\.coordination"):
+        build(*load(roll, base + ['channels.aileron.command.coordination="turn"']))
+    with pytest.raises(ScenarioError, match=r"channels\.rudder\.command\.sideslip_gain_ps"):
+        build(*load(roll, base + ["channels.rudder.command.sideslip_gain_ps=7.0"]))
+    build(*load(roll, base + ['channels.rudder.command.coordination="sideslip"',
+                              "channels.rudder.command.sideslip_gain_ps=7.0"]))

@@ -44,21 +44,64 @@ def test_signal_stops_the_run_and_keeps_its_log(tmp_path, sig):
 
 
 def test_a_signal_while_building_stops_the_run_at_its_first_step(tmp_path):
-    """In-process: a SIGINT that arrives before the loop is held back, then taken at step 0.
+    """In-process: a SIGINT that arrives before the loop is held back, taken at step 0, the run written,
+    and then raised, so that a caller running one scenario after another stops after this one.
 
-    Oracle: the run's own status and log length (one row per step before the stop: none).
+    Oracle: the files on disk (status, an empty log with its header) and which runs exist.
     """
-    from flightmfsmc.interrupts import deferred_interrupts
     from flightmfsmc.runner import run_scenario
 
-    with deferred_interrupts():
-        os.kill(os.getpid(), signal.SIGINT)       # recorded, not raised: we are still here
-        out = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.5"], out_dir=tmp_path / "r")
-    assert out.summary["status"] == "interrupted" and out.summary["t_stop_s"] == 0.0
-    assert len(out.log) == 0
-    # the run directory is whole even so: an empty log with its header, and the summary
-    assert json.loads((tmp_path / "r" / "summary.json").read_text())["status"] == "interrupted"
-    assert list(pd.read_csv(tmp_path / "r" / "log.csv").columns) == list(out.log.columns)
+    from flightmfsmc.interrupts import deferred_interrupts
+
+    with pytest.raises(KeyboardInterrupt):
+        with deferred_interrupts():
+            for i in range(3):
+                if i == 0:
+                    os.kill(os.getpid(), signal.SIGINT)   # recorded, not raised: taken at step 0 of run 0
+                out = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.5"], out_dir=tmp_path / f"r{i}")
+                if out.summary["status"] == "interrupted":
+                    break
+    assert out.summary["status"] == "interrupted" and out.summary["t_stop_s"] == 0.0 and len(out.log) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r0"]
+    assert json.loads((tmp_path / "r0" / "summary.json").read_text())["status"] == "interrupted"
+    assert list(pd.read_csv(tmp_path / "r0" / "log.csv").columns) == list(out.log.columns)
+
+
+def test_a_loop_of_runs_stops_after_the_interrupted_one(tmp_path):
+    """Without an outer block (report, compare, fleet's local backend call run_scenario in a loop): the run
+    the signal cut short is written and the KeyboardInterrupt ends the loop there."""
+    import threading
+
+    from flightmfsmc.runner import run_scenario
+
+    done = []
+    timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            for i in range(3):
+                out = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=200", "run.max_abs_command=1e12"],
+                                   out_dir=tmp_path / f"r{i}", figures=False)
+                done.append(out.summary["status"])
+    finally:
+        timer.cancel()
+    assert done == []          # the first run raised after writing itself
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r0"]
+    s = json.loads((tmp_path / "r0" / "summary.json").read_text())
+    assert s["status"] == "interrupted" and 0.0 <= s["t_stop_s"] < 200.0
+
+
+def test_a_process_that_ignores_ctrl_c_keeps_its_handlers():
+    """A sweep's worker ignores SIGINT and is stopped by SIGTERM: the deferral must not take SIGTERM over."""
+    from flightmfsmc.interrupts import deferred_interrupts
+
+    old_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        term = signal.getsignal(signal.SIGTERM)
+        with deferred_interrupts():
+            assert signal.getsignal(signal.SIGTERM) is term and signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, old_int)
 
 
 def test_a_signal_the_loop_did_not_take_is_raised_when_the_block_ends():

@@ -15,7 +15,8 @@ def _frame():
     rng = np.random.default_rng(7)
     x = np.concatenate([rng.standard_normal(500) * 10.0 ** rng.integers(-300, 300, 500),
                         [np.inf, -np.inf, np.nan, 5e-324, -0.0, 0.1, 1.7976931348623157e308, 2.2250738585072014e-308]])
-    return pd.DataFrame({"t_s": np.arange(x.size) * 1e-3, "x_nd": x, "k": np.arange(x.size)})
+    return pd.DataFrame({"t_s": np.arange(x.size) * 1e-3, "x_nd": x, "k": np.arange(x.size),
+                         "none_nd": np.full(x.size, np.nan)})
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
@@ -29,6 +30,8 @@ def test_round_trip_is_exact(tmp_path, suffix):
         assert np.array_equal(a.view(np.int64)[~np.isnan(a)], b.view(np.int64)[~np.isnan(b)])
         assert np.array_equal(np.isnan(a), np.isnan(b))
         assert np.array_equal(back["k"].to_numpy(), df["k"].to_numpy())
+        # a column with no finite value (e.g. a gain the plant could not say) comes back as floats
+        assert back["none_nd"].dtype == np.float64 and back["none_nd"].isna().all()
 
 
 def test_csv_floats_are_written_in_their_shortest_form(tmp_path):

@@ -9,7 +9,7 @@ import pytest
 
 from flightmfsmc.verdict import verdict
 
-CFG = {"run": {"target_max_error_pct": 5.0},
+CFG = {"run": {"target_max_error_pct": 5.0, "transient_s": 1.0, "t_final_s": 8.0},
        "channels": {"aileron": {"command": {"coordination": "none"}},
                     "rudder": {"command": {"coordination": "turn"}}}}
 
@@ -79,3 +79,28 @@ def test_verdict_reaches_the_summary_and_the_cli(capsys, tmp_path):
     out = capsys.readouterr().out
     assert code == 0
     assert "verdict: warnings" in out and "da_rad is at its position limit" in out
+
+
+def test_a_window_as_long_as_the_run_and_a_fault_after_its_end_are_named():
+    """Both are legal (a shortened run of a longer scenario) but nothing was measured / the fault never acted."""
+    cfg = copy.deepcopy(CFG)
+    assert verdict(_summary(), cfg)[0] == "clean"
+    cfg["run"]["transient_s"] = 8.0                       # equal to t_final_s: no sample after it
+    v, w = verdict(_summary(), cfg)
+    assert v == "warnings" and any("nothing was measured" in x for x in w)
+    cfg = copy.deepcopy(CFG)
+    cfg["faults"] = [{"type": "stuck", "t_s": 8.0}, {"type": "reversed", "t_s": 8.5}]   # at the end acts, after not
+    v, w = verdict(_summary(), cfg)
+    assert w == ["faults.1 (reversed) starts at t = 8.5 s, after the end of the run (8 s): it never acted"]
+
+
+def test_swapped_mfsmc_bounds_are_named():
+    """beta(0) = sqrt(b_upp0 / b_low0) < 1 when the bounds are swapped (the 3.3.3 appendix): legal, named."""
+    cfg = copy.deepcopy(CFG)
+    cfg["controller"] = {"type": "mfsmc_siso", "u": {"b_upp0": 0.1, "b_low0": 1.0}, "v": {"b_upp0": 2.0, "b_low0": 1.0}}
+    v, w = verdict(_summary(), cfg)
+    assert w == ["controller.u: b_low0 = 1 exceeds b_upp0 = 0.1 (beta(0) = 0.316 < 1: the bounds are swapped)"]
+    cfg["controller"] = {"type": "mfsmc_mimo", "B_upp": [[2.0, 0.1], [0.1, 2.0]], "B_low": [[1.0, 0.2], [0.1, 1.0]]}
+    assert any("[0][1]: 0.2 against 0.1" in x for x in verdict(_summary(), cfg)[1])
+    cfg["controller"]["B_low"] = [[1.0, 0.05], [0.1, 1.0]]
+    assert verdict(_summary(), cfg)[0] == "clean"

@@ -160,3 +160,21 @@ def test_zero_tuning_refuses_the_thesis_estimator_too():
 
     with pytest.raises(ScenarioError, match="controller.aileron.estimator.enabled"):
         run_scenario(ROLL, ["plant.aircraft=thesis_lateral", "controller.aileron.estimator.enabled=true"])
+
+
+def test_settings_zero_tuning_would_ignore_are_refused():
+    """A gain or bound given with zero tuning on would be overwritten when the law engages: an error naming it,
+    as is a regressor state the plant does not measure."""
+    from flightmfsmc.errors import ScenarioError
+    from flightmfsmc.scenario import build, load
+
+    roll = SCENARIOS / "any/roll_step.toml"
+    for ovr, key in ((["controller.aileron.lambda=20.0"], "controller.aileron.lambda"),
+                     (["controller.rudder.b_upp0=2.0"], "controller.rudder.b_upp0"),
+                     (['controller.zero_tuning.states=["beta", "phi"]'], "controller.zero_tuning")):
+        cfg, path = load(roll, ["plant.aircraft=thesis_lateral", "run.t_final_s=0.1", *ovr])
+        with pytest.raises(ScenarioError, match=key.replace(".", r"\.")):
+            build(cfg, path)
+    cfg, path = load(roll, ["plant.aircraft=thesis_lateral", "run.t_final_s=0.1",
+                            'controller.zero_tuning.states=["beta_rad", "phi_rad"]'])
+    assert build(cfg, path).controller is not None        # measured names are fine

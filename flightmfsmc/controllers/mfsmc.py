@@ -477,6 +477,7 @@ def from_config(channel_cfgs, channels, measurement_names, dt, file=None, plant=
             if c["estimator"]["enabled"]:
                 raise ScenarioError(file, f"controller.{ch.name}.estimator.enabled", "false with zero tuning (the "
                                     "identification sets b_hat)", True)
+            zero_tuning.refuse_overridden(c, CHANNEL_SCHEMA, file, f"controller.{ch.name}")
             c = dict(c, b_upp0=1.0, b_low0=1.0)    # placeholders until the identification has spoken
         else:
             for k in ("b_upp0", "b_low0"):

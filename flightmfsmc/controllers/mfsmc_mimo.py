@@ -430,6 +430,7 @@ def from_config(cfg, channels, measurement_names, dt, file=None, plant=None, act
         if cfg["identification"]["enabled"]:
             raise ScenarioError(file, "controller.identification.enabled", "false with zero tuning (zero tuning runs "
                                 "its own identification, from an uninformative prior)", True)
+        zero_tuning.refuse_overridden(cfg, SCHEMA, file, "controller")
         # placeholders until the identification has spoken: a diagonal-dominant positive pair
         off = 0.01 * (np.ones((m, m)) - np.eye(m))
         cfg = dict(cfg, B_upp=(1.2 * (np.eye(m) + off)).tolist(), B_low=(0.8 * (np.eye(m) + off)).tolist())

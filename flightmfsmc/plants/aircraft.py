@@ -13,9 +13,9 @@ controllers; it builds through the linear and JSBSim plant modules.
 """
 from __future__ import annotations
 
-import tomllib
 
 from ..errors import ScenarioError
+from ..textfiles import read_toml_file
 from ..schema import Field
 from . import jsbsim_models, jsbsim_plant, linear
 
@@ -59,10 +59,7 @@ def resolve(ref, ctx, key="plant.aircraft", condition=0):
     if p is not None:
         if not p.is_file():
             raise ScenarioError(ctx.file, key, "an existing aircraft file (relative to the scenario)", ref)
-        try:
-            doc = tomllib.loads(p.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ScenarioError(p, None, f"valid TOML ({exc})") from None
+        doc = read_toml_file(p, "aircraft file")
         if set(doc) == {"model"}:
             return "linear", p
         if set(doc) == {"jsbsim"}:
@@ -94,9 +91,11 @@ def from_config(cfg, dt, ctx):
     kind, what = resolve(ref, ctx, condition=max(cfg["condition"], 0))
     given = [k for k in SCHEMA if k not in ("type", "aircraft") and cfg.get(k) is not None
              and not (k in ("substeps", "condition", "jsbsim_output_dir") and cfg[k] == SCHEMA[k].default)]
-    wrong = [k for k in given if k in (_LINEAR_ONLY if kind != "linear" else _JSBSIM_ONLY + ("condition",))]
+    wrong = [k for k in given if k in (_LINEAR_ONLY if kind != "linear" else _JSBSIM_ONLY + ("condition",))
+             or (k == "condition" and kind == "jsbsim")]      # a JSBSim file has its own [jsbsim.trim]
     if wrong:
-        what_is = "a linear model" if kind == "linear" else "a JSBSim aircraft"
+        what_is = ("a linear model" if kind == "linear" else "a bare JSBSim model name (an aircraft file "
+                   "trims at its own [jsbsim.trim])" if wrong[0] == "condition" else "a JSBSim aircraft")
         raise ScenarioError(ctx.file, f"plant.{wrong[0]}", f"a key that applies to {what_is} ({cfg['aircraft']!r} "
                             f"is one)", cfg[wrong[0]])
     if kind == "linear":

@@ -179,7 +179,7 @@ SCHEMA = {
     "b_high": Field("floats", [], doc="upper bounds of the sinusoidally varying gains"),
     "b_frequency_radps": Field("float", 1.0, doc="frequency of the gain variation (rad/s)", low=0.0),
     "x0": Field("floats", [], doc="initial state (default zeros)"),
-    "substeps": Field("int", 1, doc="RK4 steps per plant step", low=1),
+    "substeps": Field("int", 1, doc="RK4 steps per plant step", low=1, high=10000),
 }
 
 CLASSES = {"example_3_3_1": Example331, "example_3_3_2": Example332, "example_3_3_3": Example333}

@@ -164,7 +164,8 @@ def model_facts(name, root=None):
         f.engines = [_engine_kind(root, p.parent, e.get("file", "")) for e in prop.iter("engine")]
     f.has_roll_axis = any(a.get("name", "").upper() == "ROLL" for a in x.iter("axis"))
     f.buoyant = x.find("buoyant_forces") is not None
-    f.fixed_gear = not any(c.get("retractable", "0").strip() in ("1", "RETRACT") or c.find("retractable") is not None
+    f.fixed_gear = not any(c.get("retractable", "0").strip() in ("1", "RETRACT")
+                           or (c.findtext("retractable") or "0").strip() == "1"     # <retractable>0</...>: fixed
                            for c in x.iter("contact"))
     return f
 

@@ -20,12 +20,12 @@ import math
 import os
 import re
 import tempfile
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import PlantLimit, ScenarioError
+from ..textfiles import read_toml_file
 from ..schema import Field, ListOf, MapOf, validate
 
 # Units: inside, SI and radians.  JSBSim commands are normalized (-1..1), so the plant inputs
@@ -173,12 +173,7 @@ def load_aircraft(path):
         and the key.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(path, None, "an existing JSBSim aircraft file")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(path, None, f"valid TOML ({exc})") from None
+    doc = read_toml_file(path, "JSBSim aircraft file")
     if set(doc) != {"jsbsim"}:
         raise ScenarioError(path, None, "exactly one table [jsbsim] (a JSBSim aircraft file)", sorted(doc))
     return aircraft_from_table(doc["jsbsim"], path)
@@ -1035,7 +1030,8 @@ SCHEMA = {
     "type": Field("str", doc="'jsbsim'"),
     "aircraft": Field("str", doc="JSBSim aircraft file ([jsbsim] table), relative to the scenario, or a shipped "
                                  "aircraft name such as 'global5000'"),
-    "substeps": Field("int", 1, low=1, doc="JSBSim steps per plant step (JSBSim dt = run.dt_s / substeps)"),
+    "substeps": Field("int", 1, low=1, high=1000, doc="JSBSim steps per plant step (JSBSim dt = run.dt_s / "
+                                                       "substeps)"),
     "jsbsim_output_dir": Field("str", "", doc="directory for JSBSim's own output files, relative to the scenario "
                                               "(empty: output disabled)"),
     "altitude_m": Field("float", None, doc="override of the aircraft's trim altitude (m)"),

@@ -8,13 +8,13 @@ about controllers, command filters or JSBSim.
 """
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from ..discretize import zoh
 from ..errors import ScenarioError
+from ..textfiles import read_toml_file
 
 MODEL_KEYS = {
     "name": "model name (string)",
@@ -70,7 +70,7 @@ class LinearPlant:
         self.state_names, self.input_names = tuple(state_names), tuple(input_names)
         self.output_names = tuple(output_names)
         self.x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n)
-        self.Ad, self.Bd = zoh(A, B, dt)
+        self.Ad, self.Bd = _finite_zoh(A, B, C, D, dt)
         self._step_fn, self._out_fn = _compile(self.Ad, self.Bd, C, D)
         self.gains_time_varying = False
         self.reset()
@@ -108,7 +108,7 @@ class LinearPlant:
         for q, i in derivative_outputs(self.A, self.B, self.C, self.D, self.state_names, self.output_names).items():
             C[q], D[q] = A_new[i], B_new[i]
         self.A, self.B, self.C, self.D = A_new, B_new, C, D
-        self.Ad, self.Bd = zoh(A_new, B_new, self.dt)
+        self.Ad, self.Bd = _finite_zoh(A_new, B_new, C, D, self.dt)
         self._step_fn, self._out_fn = _compile(self.Ad, self.Bd, C, D)
 
     def state_space(self):
@@ -137,6 +137,19 @@ def derivative_outputs(A, B, C, D, state_names, output_names):
         if np.array_equal(C[q], A[i]) and np.array_equal(D[q], B[i]):
             out[q] = i
     return out
+
+
+def _finite_zoh(A, B, C, D, dt):
+    """:func:`~flightmfsmc.discretize.zoh` of ``A, B``; ``ValueError`` naming the matrix unless all is finite."""
+    for label, M in (("A", A), ("B", B), ("C", C), ("D", D)):
+        if not np.all(np.isfinite(M)):
+            raise ValueError(f"the model's {label} has entries that are not finite")
+    with np.errstate(all="ignore"):
+        Ad, Bd = zoh(A, B, dt)
+    if not (np.all(np.isfinite(Ad)) and np.all(np.isfinite(Bd))):
+        raise ValueError(f"the model discretized at dt = {dt:g} s overflows (largest |A| {np.max(np.abs(A)):.3g}, "
+                         f"|B| {np.max(np.abs(B)):.3g})")
+    return Ad, Bd
 
 
 def _affine_source(name, M, N):
@@ -182,6 +195,40 @@ def _matrix(data, key, file, shape=None):
     return M
 
 
+def _outputs_by_name(states, outputs, A, B, C, D, path):
+    """``C, D`` that agree with the output names.
+
+    An output named like a state is that state; ``Xdot_<unit>`` of a state
+    ``X_<unit>`` is its derivative (rows of ``A`` and ``B``).  With ``C``
+    omitted the rows are built from the names, never by position; with ``C``
+    given, a named row that says otherwise is an error naming the row.
+    """
+    n, nu = A.shape[0], B.shape[1]
+    heads = [s.split("_", 1)[0] for s in states]
+    rows = {}
+    for q, name in enumerate(outputs):
+        head = name.split("_", 1)[0]
+        if name in states:
+            rows[q] = (np.eye(n)[states.index(name)], np.zeros(nu), f"state {name}")
+        elif head.endswith("dot") and head[:-3] in heads:
+            i = heads.index(head[:-3])
+            rows[q] = (A[i], B[i], f"the derivative of state {states[i]} (row {i} of A and B)")
+    if C is None:
+        other = [o for q, o in enumerate(outputs) if q not in rows]
+        if other:
+            raise ScenarioError(path, "model.outputs", "with C omitted, each output a state name or the "
+                                f"derivative of one (Xdot_<unit> of a state X_<unit>); give C for {other}", outputs)
+        C = np.array([rows[q][0] for q in range(len(outputs))]).reshape(len(outputs), n)
+        D = np.array([rows[q][1] for q in range(len(outputs))]).reshape(len(outputs), nu) if D is None else D
+    if D is None:
+        D = np.array([rows[q][1] if q in rows else np.zeros(nu) for q in range(len(outputs))]).reshape(len(outputs), nu)
+    for q, (c, d, what) in rows.items():
+        if not (np.array_equal(C[q], c) and np.array_equal(D[q], d)):
+            raise ScenarioError(path, "model.C", f"row {q} of C and D (output {outputs[q]}) equal to {what}",
+                                f"C row {C[q].tolist()}, D row {D[q].tolist()}")
+    return C, D
+
+
 def load_linear_model(path):
     """Read a linear-model aircraft file.
 
@@ -198,12 +245,7 @@ def load_linear_model(path):
         message names the file and the key.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(path, None, "an existing aircraft file")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(path, None, f"valid TOML ({exc})") from None
+    doc = read_toml_file(path, "aircraft file")
     if set(doc) != {"model"}:
         raise ScenarioError(path, None, "exactly one table [model]", sorted(doc))
     m = doc["model"]
@@ -221,12 +263,7 @@ def load_linear_model(path):
     B = _matrix(m["B"], "model.B", path, (n, nu))
     C = _matrix(m["C"], "model.C", path, (q, n)) if "C" in m else None
     D = _matrix(m["D"], "model.D", path, (q, nu)) if "D" in m else None
-    if C is None:
-        if q != n:
-            raise ScenarioError(path, "model.C", f"a {q} x {n} matrix (required when outputs differ from states)")
-        C = np.eye(n)
-    if D is None:
-        D = np.zeros((q, nu))
+    C, D = _outputs_by_name(m["states"], m["outputs"], A, B, C, D, path)
     x0 = np.zeros(n) if "x0" not in m else _matrix([m["x0"]], "model.x0", path, (1, n))[0]
     return {"A": A, "B": B, "C": C, "D": D, "states": m["states"], "inputs": m["inputs"],
             "outputs": m["outputs"], "x0": x0, "name": m.get("name", path.stem),
@@ -268,8 +305,13 @@ def from_config(cfg, dt, ctx):
         except (TypeError, ValueError) as exc:
             raise ScenarioError(ctx.file, "plant.B_scale", f"a number, {B.shape[1]} numbers or a {B.shape[0]} x "
                                 f"{B.shape[1]} matrix ({exc})", cfg["B_scale"]) from None
-    plant = LinearPlant(model["A"], B, model["C"], D, dt, model["states"], model["inputs"],
-                        model["outputs"], x0=x0 if x0 is not None else model["x0"], name=model["name"])
+    try:
+        plant = LinearPlant(model["A"], B, model["C"], D, dt, model["states"], model["inputs"],
+                            model["outputs"], x0=x0 if x0 is not None else model["x0"], name=model["name"])
+    except ValueError as exc:
+        key, file = ("plant.B_scale", ctx.file) if cfg["B_scale"] != 1.0 else ("model", path)
+        raise ScenarioError(file, key, f"a model the testbed can step ({exc})",
+                            cfg["B_scale"] if key == "plant.B_scale" else None) from None
     plant.source = model["source"]
     plant.model_file = model["path"]
     return plant

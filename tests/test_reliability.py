@@ -1,0 +1,160 @@
+"""Bad input and damaged files end in a clear exit (2 bad input, 3 stopped), never a traceback.
+
+Each case is one reproduction of a class of failure; the oracle is the exit code, the key or file the
+message must name, and, for the linear-model trap, a second model of the same aircraft whose C and D
+are given in full (the run must be bit-identical).
+"""
+import json
+import shutil
+import tomllib
+
+import numpy as np
+import pytest
+
+from conftest import AIRCRAFT, THESIS
+from flightmfsmc.cli import main
+from flightmfsmc.errors import ScenarioError
+from flightmfsmc.runner import run_scenario
+
+ROLL = THESIS / "3_3_4_roll.toml"
+
+
+def _cli(capsys, *argv):
+    code = main([str(a) for a in argv])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return code, err
+
+
+def _model(tmp_path, name, **change):
+    """The thesis lateral model rewritten as a TOML file, C and D dropped unless given."""
+    m = tomllib.loads((AIRCRAFT / "thesis_lateral.toml").read_text())["model"]
+    m = {k: v for k, v in m.items() if k not in ("C", "D")}
+    m.update(change)
+    p = tmp_path / f"{name}.toml"
+    p.write_text("[model]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in m.items()))
+    return p
+
+
+@pytest.mark.parametrize("sets,key", [
+    (["plant.B_scale=1e308"], "plant.B_scale"),                 # overflows B: once written as 'inf' into code
+    (["run.t_final_s=1e9"], "run.t_final_s"),                   # 1e12 steps
+    (["run.dt_s=1e-300"], "run.t_final_s"),                     # 1e301 steps
+    (["run.t_final_s=1e5"], "run.t_final_s"),                   # 1e8 steps: a log of > 100 GiB in memory
+    (["controller=5"], "key 'controller'"),                     # not a table
+    (["run.controller_every=100000"], "run.controller_every"),  # longer than the run
+])
+def test_bad_sizes_and_values_exit_2_naming_the_key(capsys, tmp_path, sets, key):
+    argv = ["run", ROLL, "--out", tmp_path / "o", "--no-figures"]
+    for s in sets:
+        argv += ["--set", s]
+    code, err = _cli(capsys, *argv)
+    assert code == 2 and key in err, err
+    assert not (tmp_path / "o").exists()          # refused before any work
+
+
+def test_jsbsim_substeps_are_bounded(capsys, tmp_path):
+    from conftest import SCENARIOS
+
+    code, err = _cli(capsys, "run", SCENARIOS / "jsbsim/global5000_roll_step.toml", "--set", "plant.substeps=100000",
+                     "--out", tmp_path / "o")
+    assert code == 2 and "plant.substeps" in err
+
+
+def test_a_model_that_overflows_when_discretized_names_its_file(capsys, tmp_path):
+    m = tomllib.loads((AIRCRAFT / "thesis_lateral.toml").read_text())["model"]
+    A = [list(r) for r in m["A"]]
+    A[1][1] = 1e300
+    p = _model(tmp_path, "big", A=A)
+    code, err = _cli(capsys, "run", ROLL, "--set", f'plant.aircraft="{p}"', "--out", tmp_path / "o")
+    assert code == 2 and str(p) in err and "overflows" in err
+
+
+def test_outputs_without_c_are_taken_by_name_not_by_position(tmp_path):
+    """Outputs p, r, pdot, rdot with C omitted: p is state p (not beta, the first state), pdot the p row of
+    A and B.  Oracle: the shipped model with C and D in full flies bit-identically."""
+    p = _model(tmp_path, "by_name", outputs=["p_radps", "r_radps", "pdot_radps2", "rdot_radps2"])
+    a = run_scenario(ROLL, ["run.t_final_s=0.5", f'plant.aircraft="{p}"']).log
+    b = run_scenario(ROLL, ["run.t_final_s=0.5"]).log
+    for c in ("p_radps", "r_radps", "pdot_radps2", "rdot_radps2", "da_rad_cmd", "dr_rad_cmd"):
+        np.testing.assert_array_equal(a[c].to_numpy(), b[c].to_numpy(), err_msg=c)
+
+
+def test_outputs_that_disagree_with_their_names_are_refused(tmp_path):
+    bad = _model(tmp_path, "unknown", outputs=["p_radps", "r_radps", "pdot_radps2", "zz_nd"])
+    with pytest.raises(ScenarioError, match=r"model\.outputs") as e:
+        run_scenario(ROLL, ["run.t_final_s=0.1", f'plant.aircraft="{bad}"'])
+    assert "zz_nd" in str(e.value)
+    m = tomllib.loads((AIRCRAFT / "thesis_lateral.toml").read_text())["model"]
+    C = [list(r) for r in m["C"]]
+    C[5][3] = 0.5                       # rdot's row no longer the r row of A
+    wrong = _model(tmp_path, "wrong_c", C=C, D=m["D"])
+    with pytest.raises(ScenarioError, match=r"model\.C") as e:
+        run_scenario(ROLL, ["run.t_final_s=0.1", f'plant.aircraft="{wrong}"'])
+    assert "rdot_radps2" in str(e.value)
+
+
+def test_files_that_are_not_utf8_name_the_file_and_line(capsys, tmp_path):
+    scen = tmp_path / "latin1.toml"
+    scen.write_bytes(b"# caf\xe9\n" + ROLL.read_bytes().replace(b'"../../aircraft/', f'"{AIRCRAFT}/'.encode()))
+    code, err = _cli(capsys, "run", scen, "--out", tmp_path / "o")
+    assert code == 2 and str(scen) in err and "UTF-8" in err and "line 1" in err
+    ac = tmp_path / "latin1_aircraft.toml"
+    ac.write_bytes(b"# \xe9\n" + (AIRCRAFT / "thesis_lateral.toml").read_bytes())
+    code, err = _cli(capsys, "run", ROLL, "--set", f'plant.aircraft="{ac}"', "--out", tmp_path / "o")
+    assert code == 2 and str(ac) in err and "UTF-8" in err     # the aircraft file, not the scenario's key
+
+
+def test_python_overrides_given_as_one_string_are_refused():
+    with pytest.raises(ScenarioError, match="overrides"):
+        run_scenario(ROLL, "run.t_final_s=1")
+
+
+def test_a_plant_fault_that_makes_the_model_explode_stops_the_run_with_its_time(capsys, tmp_path):
+    from conftest import SCENARIOS
+
+    code, err = _cli(capsys, "run", SCENARIOS / "robustness/thesis_roll_plant_change.toml", "--set",
+                     "faults.1.factor=-1e6", "--out", tmp_path / "o", "--no-figures")
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert code == 3 and s["status"] == "stopped" and "overflows" in s["reason"] and "t = 2.0000 s" in s["reason"]
+
+
+@pytest.fixture(scope="module")
+def good_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("good")
+    run_scenario(ROLL, ["run.t_final_s=1.5"], out_dir=d / "run", figures=False)
+    return d / "run"
+
+
+@pytest.mark.parametrize("damage,needle", [
+    ("empty", "log.csv"), ("header", "at least one row"), ("garbage", "log.csv"), ("meta", "scenario_resolved"),
+    ("cut_mid_row", "log.csv"), ("no_summary", "summary.json"),
+])
+def test_plot_on_a_damaged_run_directory_exits_2(capsys, tmp_path, good_run, damage, needle):
+    d = tmp_path / "d"
+    shutil.copytree(good_run, d)
+    log = (d / "log.csv").read_bytes()
+    if damage == "empty":
+        (d / "log.csv").write_bytes(b"")
+    elif damage == "header":
+        (d / "log.csv").write_bytes(log.split(b"\n", 1)[0] + b"\n")
+    elif damage == "garbage":
+        (d / "log.csv").write_bytes(np.random.default_rng(0).bytes(3000))
+    elif damage == "meta":
+        (d / "meta.json").write_text('{"log_file": "log.csv"}')
+    elif damage == "cut_mid_row":
+        (d / "log.csv").write_bytes(log[: len(log) // 2])
+    else:
+        (d / "summary.json").unlink()
+    code, err = _cli(capsys, "plot", d)
+    assert code == 2 and needle in err, err
+
+
+def test_plot_of_a_log_cut_at_a_row_boundary_warns_and_draws(capsys, tmp_path, good_run):
+    d = tmp_path / "d"
+    shutil.copytree(good_run, d)
+    lines = (d / "log.csv").read_bytes().split(b"\n")
+    (d / "log.csv").write_bytes(b"\n".join(lines[:501]) + b"\n")     # header + 500 of 1501 rows
+    code, err = _cli(capsys, "plot", d)
+    assert code == 0 and "holds 500 rows" in err and "truncated" in err
+    assert (d / "tracking.png").is_file()
