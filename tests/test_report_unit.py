@@ -1,0 +1,129 @@
+"""The report's verdicts, B_hat error and tables (flightmfsmc/report.py) on constructed rows.
+
+Oracles: the rules as the README states them, written here as expected
+strings for rows built by hand (a case meets its target when it completed,
+its max error is at most the target and its chatter index at most 1.5; a
+file expected to diverge must stop; one expected to track must complete);
+the B_hat error worked out by hand on a two-row log; and the table cells
+formatted by hand.
+"""
+import json
+
+import pandas as pd
+import pytest
+
+from flightmfsmc import report
+from flightmfsmc.tables import fmt_cell
+
+
+def _row(**kw):
+    row = {"group": "case", "scenario": "3_3_4_roll.toml", "title": "t", "memory": "actuator1",
+           "estimator": "off (constant B_hat)", "output": "p_radps", "status": "ok", "t_stop_s": None,
+           "reason": None, "expect": "tracks", "max_error_pct": 0.5, "rms_error": 0.01, "max_abs_u": 0.3,
+           "chatter_index": 1.0, "sliding_condition_pct": 99.0, "b_hat_final": 35.0, "b_true_final": 36.49,
+           "target": "<= 1 %", "wall_s": 1.0, "t_final_s": 10.0, "B_err_1s_pct": None, "B_err_final_pct": None}
+    row.update(kw)
+    return row
+
+
+@pytest.mark.parametrize("kw, target, expected", [
+    ({}, 1.0, "met"),
+    ({"max_error_pct": 1.0}, 1.0, "met"),                              # at the target: met (<=)
+    ({"max_error_pct": 1.0000001}, 1.0, "MISS (error)"),
+    ({"max_error_pct": None}, 1.0, "MISS (error)"),                    # no error measured: not met
+    ({"max_error_pct": 50.0}, None, "met"),                            # no target: only the chatter counts
+    ({"chatter_index": 1.5}, 1.0, "met"),
+    ({"chatter_index": 1.51}, 1.0, "MISS (chatter)"),
+    ({"chatter_index": None}, None, "MISS (chatter)"),
+    ({"max_error_pct": 2.0, "chatter_index": 3.0}, 1.0, "MISS (error, chatter)"),
+    ({"status": "stopped", "max_error_pct": 0.1}, 1.0, "MISS (stopped)"),
+    ({"status": "interrupted"}, None, "MISS (stopped)"),
+    ({"group": "as_printed", "expect": "diverges", "status": "stopped"}, None, "stops as expected"),
+    ({"group": "as_printed", "expect": "diverges", "status": "ok"}, None, "DID NOT STOP"),
+    ({"group": "ablation", "expect": "diverges", "status": "interrupted"}, None, "DID NOT STOP"),
+    ({"group": "ablation", "expect": "tracks", "status": "ok", "max_error_pct": 99.0}, 1.0, "tracks"),
+    ({"group": "ablation", "expect": "tracks", "status": "stopped"}, None, "STOPPED"),
+    ({"group": "mimo_variant", "expect": "", "status": "stopped"}, None, ""),
+])
+def test_verdict_rules(kw, target, expected):
+    assert report._verdict(_row(**kw), target) == expected
+
+
+def test_b_matrix_error_by_hand():
+    # B = [[4, -1], [0.5, 2]]; B_hat off by 0.4 on one entry at t = 1 s and by 0.1 at the end: max|B| = 4
+    log = pd.DataFrame({
+        "t_s": [0.0, 0.5, 1.0, 1.5],
+        "B_hat_p_by_a": [1.0, 1.0, 4.0, 4.1], "B_true_p_by_a": [4.0] * 4,
+        "B_hat_p_by_b": [0.0, 0.0, -1.4, -1.0], "B_true_p_by_b": [-1.0] * 4,
+        "B_hat_r_by_a": [0.5] * 4, "B_true_r_by_a": [0.5] * 4,
+        "B_hat_r_by_b": [2.0] * 4, "B_true_r_by_b": [2.0] * 4})
+    out = report._b_matrix_error(log)
+    assert out["B_err_1s_pct"] == pytest.approx(100 * 0.4 / 4.0, rel=1e-12)     # row t = 1.0
+    assert out["B_err_final_pct"] == pytest.approx(100 * 0.1 / 4.0, rel=1e-9)
+    # a SISO log, or one without the true matrix: nothing to report
+    assert report._b_matrix_error(log[["t_s", "B_hat_p_by_a"]]) == {"B_err_1s_pct": None, "B_err_final_pct": None}
+    assert report._b_matrix_error(pd.DataFrame({"t_s": [0.0]})) == {"B_err_1s_pct": None, "B_err_final_pct": None}
+
+
+def test_fmt_cell_rules():
+    assert [fmt_cell(v) for v in (None, True, False, "x", 0, 0.0, 1.005, 12.345, 0.004, -0.004, 12345.6, 1e4)] == \
+        ["-", "yes", "no", "x", "0.00", "0.00", "1.00", "12.35", "0.004", "-0.004", "1.23e+04", "1e+04"]
+    # below the last decimal: two significant digits; at or above it: fixed decimals
+    assert fmt_cell(0.0012345, 3) == "0.001" and fmt_cell(0.0012345, 4) == "0.0012"
+    assert fmt_cell(0.00012345, 3) == "0.00012"
+    assert fmt_cell(0.5, 3) == "0.500"
+
+
+def _rows():
+    return [
+        _row(max_error_pct=0.123456, rms_error=0.000123, chatter_index=1.0, verdict="met"),
+        _row(output="r_radps", max_error_pct=None, sliding_condition_pct=None, b_hat_final=None,
+             verdict="MISS (error)"),
+        _row(group="mimo_variant", scenario="3_3_6_roll_online_B.toml", estimator="online RLS",
+             B_err_1s_pct=1.5, B_err_final_pct=0.25, verdict=""),
+        _row(group="as_printed", scenario="3_3_4_roll_as_printed.toml", memory="command2", status="stopped",
+             t_stop_s=0.035, expect="diverges", max_error_pct=1234.5, chatter_index=2.0,
+             verdict="stops as expected"),
+        _row(group="as_printed", scenario="3_3_4_roll_as_printed.toml", memory="command2", output="r_radps",
+             status="stopped", t_stop_s=0.035, expect="diverges", max_error_pct=None, chatter_index=3.25,
+             verdict="stops as expected"),
+    ]
+
+
+def test_markdown_tables_by_hand():
+    md = report.markdown(_rows())
+    lines = md.splitlines()
+    assert ("| 3_3_4_roll.toml | actuator1 | off (constant B_hat) | p_radps | ok | 0.123 | 0.0001 | 0.30 | 1.000 "
+            "| 99.0 | 35.000 / 36.490 | <= 1 %, chatter <= 1.5 | met |") in lines
+    assert ("| 3_3_4_roll.toml | actuator1 | off (constant B_hat) | r_radps | ok | - | 0.0100 | 0.30 | 1.000 "
+            "| - | - / 36.490 | <= 1 %, chatter <= 1.5 | MISS (error) |") in lines
+    assert "| 3_3_6_roll_online_B.toml | online RLS | p_radps | ok | 0.500 | 0.0100 | 1.000 | 1.50 | 0.25 |" in lines
+    # the as-printed table: one line per scenario, the outputs' errors and chatter joined in row order
+    assert ("| 3_3_4_roll_as_printed.toml | command2 | off (constant B_hat) | stopped | 0.035 | 1234.500, - "
+            "| 2.000, 3.250 | diverges | stops as expected |") in lines
+    assert sum(line.startswith("| 3_3_4_roll_as_printed.toml") for line in lines) == 1
+    # every section is there, in order, and the ablation table is empty but present
+    heads = [line for line in lines if line.startswith("### ")]
+    assert heads == ["### Thesis cases (default scenarios) and the JSBSim aircraft",
+                     "### MIMO law beyond the thesis's setting: real signs, online B_hat, per-channel beta",
+                     "### The thesis's exact settings (`*_as_printed`)",
+                     "### Memory-term readings on the 3.3.4 roll step"]
+    assert lines[-1] == "|---|---|---|---|---|---|---|---|---|"
+    # no case row leaks into the other tables
+    assert sum("| 3_3_4_roll.toml |" in line for line in lines) == 2
+
+
+def test_write_report_files_and_readme_block(tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text("intro\n<!-- report:begin -->\nold\n<!-- report:end -->\ntail\n")
+    rows = _rows()
+    md = report.write_report(rows, tmp_path / "out", readme=readme, comparisons=[("c.toml", "### T\n\n| a |\n")])
+    assert (tmp_path / "out" / "report.md").read_text() == md
+    assert md.startswith(report.markdown(rows))
+    assert md.endswith("\n### Comparisons (`flightmfsmc compare scenarios/compare/<file>`)\n\n`c.toml`\n\n#### T\n\n| a |\n")
+    assert json.loads((tmp_path / "out" / "report.json").read_text()) == rows
+    csv = (tmp_path / "out" / "report.csv").read_text().splitlines()
+    assert csv[0].split(",") == list(rows[0]) and len(csv) == len(rows) + 1
+    doc = readme.read_text()
+    assert doc.startswith("intro\n<!-- report:begin -->\n<!-- generated by `flightmfsmc report --readme README.md`")
+    assert "old" not in doc and doc.endswith(md + "\n<!-- report:end -->\ntail\n")
