@@ -12,6 +12,9 @@ from __future__ import annotations
 import math
 
 
+__all__ = ["Actuator"]
+
+
 class Actuator:
     """First-order lag ``tau_s d' = u - d`` with rate and position limits.
 

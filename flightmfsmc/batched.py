@@ -28,6 +28,11 @@ from .discretize import zoh
 from .errors import ScenarioError
 
 
+__all__ = ["ZERO_DIVISION", "EMPTY_LOG_METRICS", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "TOP_KEYS", "NEUTRAL",
+           "METRICS", "INACTIVE", "unsupported", "scale_input_matrices", "ChannelSpec", "RunSpec", "run_spec",
+           "BatchResult", "simulate_batched"]
+
+
 def _zero_division_reason():
     zero = 0.0
     try:
@@ -451,9 +456,9 @@ def run_spec(cfg, file=None, B_scale=None):
 
 
 def _reference(cmd, cdt, file, key):
-    from .scenario import _build_reference
+    from .scenario import build_reference
 
-    return _build_reference(cmd, cdt, file, key)
+    return build_reference(cmd, cdt, file, key)
 
 
 def _zoh_many(As, Bs, dt):

@@ -15,6 +15,10 @@ from pathlib import Path
 
 from .errors import ScenarioError
 
+__all__ = ["EXIT_OK", "EXIT_BAD_INPUT", "EXIT_STOPPED", "EXIT_INTERRUPTED", "cmd_run", "cmd_list", "cmd_keys", "cmd_plot",
+           "cmd_report", "cmd_compare", "cmd_linearize", "cmd_hq", "build_parser", "main"]
+
+
 EXIT_OK, EXIT_BAD_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
@@ -92,6 +96,19 @@ def cmd_list(args):
     print("controllers:")
     for k, v in CONTROLLERS.items():
         print(f"  {k}  {v.doc}")
+    return EXIT_OK
+
+
+def cmd_keys(args):
+    from .keyref import reference_markdown
+
+    text = reference_markdown()
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text, end="")
     return EXIT_OK
 
 
@@ -245,6 +262,9 @@ def build_parser():
     r.set_defaults(func=cmd_run)
     ls = sub.add_parser("list", help="list shipped scenarios, aircraft, plants and controllers")
     ls.set_defaults(func=cmd_list)
+    ky = sub.add_parser("keys", help="the reference of every scenario, sweep and comparison key (from the schemas)")
+    ky.add_argument("--out", help="write it to this markdown file instead of printing it")
+    ky.set_defaults(func=cmd_keys)
     pl = sub.add_parser("plot", help="redraw the figures of a run directory")
     pl.add_argument("run_dir")
     pl.set_defaults(func=cmd_plot)
@@ -303,7 +323,11 @@ def main(argv=None):
     except ScenarioError as exc:
         print(f"flightmfsmc: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except (OSError, json.JSONDecodeError) as exc:
+    except OSError as exc:       # e.g. a disk that filled up while writing: say which file and why
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"flightmfsmc: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except json.JSONDecodeError as exc:
         print(f"flightmfsmc: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     finally:

@@ -22,6 +22,10 @@ from .discretize import zoh
 # signals: value(t), d1(t), d2(t) on scalars or arrays of times (numpy), and the
 # value just before a time (for starting filters at steady state)
 # --------------------------------------------------------------------------
+__all__ = ["Step", "Pulse", "Doublet", "Ramp", "Sine", "Chirp", "SignalSum", "SIGNAL_TYPES", "NoFilter",
+           "FirstOrderFilter", "SecondOrderFilter", "Reference"]
+
+
 def _on(t, t0, t1=math.inf):
     t = np.asarray(t, dtype=float)
     return (t >= t0) & (t < t1)

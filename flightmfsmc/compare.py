@@ -27,6 +27,11 @@ from .runner import run_scenario
 from .tables import fmt_cell
 from .schema import Field, ListOf, validate
 
+__all__ = ["REPLACEABLE", "RUN_SCHEMA", "COMPARE_SCHEMA", "METRICS", "load_compare", "PRESET_PATTERN",
+           "preset_controller", "scenario_comparison", "run_variants", "run_compare", "markdown",
+           "write_tables"]
+
+
 REPLACEABLE = ("plant", "actuator", "controller", "channels")
 
 RUN_SCHEMA = {
@@ -105,7 +110,7 @@ def preset_controller(name, file):
     for v in table.values():
         if isinstance(v, dict):
             v.pop("replace", None)
-    return scn._absolute_paths({"controller": table}, p)["controller"]   # its paths: relative to the preset
+    return scn.absolute_paths({"controller": table}, p)["controller"]   # its paths: relative to the preset
 
 
 def scenario_comparison(scenario, controllers, mismatch=(1.0,), hq=False):
@@ -166,7 +171,7 @@ def _scale(doc, keys, factor, file, i):
 def _variant_doc(entry, cpath, i):
     """The scenario document of one variant, with its replacements applied (paths absolute)."""
     spath = (cpath.resolve().parent / entry["scenario"]).resolve()
-    doc = scn._absolute_paths(scn.read_scenario(spath), spath)
+    doc = scn.absolute_paths(scn.read_scenario(spath), spath)
     for key in REPLACEABLE:
         table = entry[key]
         if table is None:
@@ -175,13 +180,34 @@ def _variant_doc(entry, cpath, i):
             raise ScenarioError(cpath, f"compare.runs[{i}].{key}", "a table", table, has_got=True)
         doc[key] = copy.deepcopy(table)
         # paths inside a replacement table (plant.aircraft, controller.model) are relative to the comparison file
-        replaced = scn._absolute_paths({key: doc[key]}, cpath)
+        replaced = scn.absolute_paths({key: doc[key]}, cpath)
         doc[key] = replaced[key]
     return doc, spath
 
 
 def _roll_channel(setup):
     return next((ch.name for ch in setup.channels if ch.y == "p" or ch.y.startswith("p_")), None)
+
+
+def _check_signals(cfg, cpath, overrides):
+    """Before any run: every ``compare.signals`` entry is a signal that at least one variant logs."""
+    if not cfg["signals"]:
+        return
+    known, plant_names = set(), set()
+    for i, entry in enumerate(cfg["runs"]):
+        doc, spath = _variant_doc(entry, cpath, i)
+        c = scn.resolve(scn.apply_overrides(doc, list(entry["set"]) + list(overrides), spath), spath)
+        setup = scn.build(c, spath)
+        ins = list(setup.plant.input_names)
+        plant_names |= set(setup.plant.output_names) | set(ins)
+        known |= plant_names | {f"{n}_cmd" for n in ins}
+        known |= {f"{ch.y}_ref" for ch in setup.channels} | set(getattr(setup.controller, "diagnostic_names", ()))
+    missing = [x for x in cfg["signals"] if x not in known]
+    if missing:
+        plant_names = sorted(plant_names)
+        raise ScenarioError(cpath, "compare.signals", "signals that at least one variant logs: a plant output or "
+                            "input (" + ", ".join(plant_names[:12]) + (", ..." if len(plant_names) > 12 else "")
+                            + "), <input>_cmd, <y>_ref or a controller diagnostic", missing)
 
 
 def run_variants(cfg, cpath, out_dir, progress=print, overrides=()):
@@ -197,6 +223,7 @@ def run_variants(cfg, cpath, out_dir, progress=print, overrides=()):
     figures : list of Path
     """
     out_dir = Path(out_dir)
+    _check_signals(cfg, cpath, overrides)
     out_dir.mkdir(parents=True, exist_ok=True)
     logs, rows, signals = {}, [], list(cfg["signals"])
     factors = cfg["mismatch"]

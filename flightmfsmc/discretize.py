@@ -10,6 +10,9 @@ import numpy as np
 from scipy.linalg import expm
 
 
+__all__ = ["zoh"]
+
+
 def zoh(A, B, dt):
     """Discretize ``xdot = A x + B u`` exactly for ``u`` held over each step.
 

@@ -9,6 +9,9 @@ raise these without import cycles.
 from __future__ import annotations
 
 
+__all__ = ["ScenarioError", "PlantLimit"]
+
+
 class ScenarioError(ValueError):
     """Bad scenario or aircraft input.
 

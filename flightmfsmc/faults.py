@@ -41,6 +41,9 @@ import numpy as np
 from .errors import ScenarioError
 from .schema import Field
 
+__all__ = ["INPUT_FAULTS", "MATRIX_FAULTS", "FAULT_TYPES", "fault_schema", "FaultSet"]
+
+
 INPUT_FAULTS = ("effectiveness", "reversed", "floating", "stuck", "delay", "rate_limit", "position_limit")
 MATRIX_FAULTS = ("B_step", "A_step")
 FAULT_TYPES = INPUT_FAULTS + MATRIX_FAULTS
@@ -79,7 +82,7 @@ _EXTRA = {
 def fault_schema(table, file, key):
     """Schema of one ``[[faults]]`` entry, chosen by its ``type``."""
     kind = table.get("type") if isinstance(table, dict) else None
-    if kind not in FAULT_TYPES:
+    if not isinstance(kind, str) or kind not in FAULT_TYPES:
         raise ScenarioError(file, f"{key}.type", "one of " + ", ".join(FAULT_TYPES), kind, has_got=True)
     return dict(_COMMON, **_EXTRA[kind])
 

@@ -34,7 +34,7 @@ import pandas as pd
 from . import workerpool
 from .errors import ScenarioError
 
-__all__ = ["COLUMNS", "CONTROLLERS", "add_fleet_parser", "fleet_job", "fleet_markdown", "fleet_summary_markdown",
+__all__ = ["fleet_headline_markdown", "COLUMNS", "CONTROLLERS", "add_fleet_parser", "fleet_job", "fleet_markdown", "fleet_summary_markdown",
            "main_fleet", "run_fleet", "summarize_fleet"]
 
 #: the controllers every aircraft is flown with: the scenario's own zero-tuning SISO pair, the zero-tuning
@@ -363,8 +363,13 @@ def fleet_markdown(table):
     return "\n".join(lines) + "\n"
 
 
-def fleet_summary_markdown(table, wall_s=None):
-    """The README's fleet block: the headline numbers and one line per trimmed aircraft on ``roll_step``."""
+def fleet_headline_markdown(table, wall_s=None):
+    """The ``fleet-summary`` block: the headline sentence and one line per controller."""
+    return fleet_summary_markdown(table, wall_s, per_aircraft=False)
+
+
+def fleet_summary_markdown(table, wall_s=None, per_aircraft=True):
+    """The ``fleet`` block: the headline numbers and one line per trimmed aircraft on ``roll_step``."""
     s = summarize_fleet(table)
     head = (f"{s['aircraft']} models in the jsbsim package, {s['trimmed']} trimmed at a cruise condition derived from "
             "their own data" + (f"; the whole fleet took {wall_s:.0f} s" if wall_s else "") + ". `roll_step` passes "
@@ -377,6 +382,8 @@ def fleet_summary_markdown(table, wall_s=None):
                  for sc in ("roll_doublet", "yaw_step")}
         lines.append(f"| {label} | {v['pass']}/{v['flown']} ({_cell(v['pass_pct'], 0)} %) | "
                      f"{clean['roll_doublet']}/{v['flown']} | {clean['yaw_step']}/{v['flown']} |")
+    if not per_aircraft:
+        return "\n".join(lines) + "\n"
     lines += ["", "| aircraft | open-loop HQ Levels (roll, Dutch roll, spiral) | " + " | ".join(
         f"{c} p err % / verdict" for c in s["controllers"]) + " |", "|---|---|" + "---|" * len(s["controllers"])]
     r = t[t["scenario"] == "roll_step"]
@@ -450,8 +457,9 @@ def add_fleet_parser(subparsers):
     f.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated: " + ", ".join(CONTROLLERS))
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override for every run, e.g. run.t_final_s=3")
-    f.add_argument("--readme", help="also rewrite the block between <!-- fleet:begin --> and <!-- fleet:end --> "
-                                    "of this file")
+    f.add_argument("--readme", action="append", help="also rewrite the generated blocks of this markdown file: "
+                   "<!-- fleet:begin/end --> (the per-aircraft table) and/or <!-- fleet-summary:begin/end --> (the "
+                   "headline table); repeatable")
     f.set_defaults(func=main_fleet)
     return f
 
@@ -462,22 +470,33 @@ def main_fleet(args):
         raise ScenarioError(None, "--workers", "an integer >= 1", args.workers)
     names = [a.strip() for a in args.aircraft.split(",") if a.strip()] if args.aircraft else None
     ctrls = [c.strip() for c in args.controllers.split(",") if c.strip()]
-    readme = getattr(args, "readme", None)
-    if readme:
-        from .tables import check_block
+    readmes = getattr(args, "readme", None) or []
+    if isinstance(readmes, str):
+        readmes = [readmes]
+    from .tables import check_block, replace_block
 
-        try:
-            check_block(readme, "fleet")            # before the fleet flies, not after
-        except ValueError as exc:
-            raise ScenarioError(readme, "--readme", f"a file with the fleet markers ({exc})") from None
+    blocks = {}
+    for path in readmes:                            # before the fleet flies, not after
+        found = []
+        for marker in ("fleet", "fleet-summary"):
+            try:
+                check_block(path, marker)
+                found.append(marker)
+            except ValueError:
+                pass
+        if not found:
+            raise ScenarioError(path, "--readme", "a file with the fleet markers (<!-- fleet:begin --> and "
+                                "<!-- fleet:end -->, or the same with fleet-summary)")
+        blocks[path] = found
     t0 = time.perf_counter()
     table = run_fleet(args.out, names, args.backend, args.workers, args.resume, args.set, controllers=ctrls,
                       progress=sys.stderr.isatty())
-    if readme:
-        from .tables import replace_block
-
-        replace_block(readme, "fleet", fleet_summary_markdown(table, time.perf_counter() - t0 if not args.resume
-                                                              else None), "flightmfsmc fleet --readme README.md")
+    wall = time.perf_counter() - t0 if not args.resume else None
+    command = "flightmfsmc fleet " + " ".join(f"--readme {p}" for p in readmes)
+    for path, found in blocks.items():
+        for marker in found:
+            md = fleet_summary_markdown(table, wall) if marker == "fleet" else fleet_headline_markdown(table, wall)
+            replace_block(path, marker, md, command)
     s = summarize_fleet(table)
     print(f"{s['aircraft']} aircraft, {s['trimmed']} trimmed; roll_step pass (p <= 5 %, chatter <= 1.5, clean):")
     for c, v in s["controllers"].items():

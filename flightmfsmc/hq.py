@@ -36,6 +36,17 @@ import numpy as np
 
 from .linearize import open_loop_modes
 
+__all__ = ["CLASSES", "CATEGORIES", "LEVEL_WORSE_THAN_3", "ROLL_TAU_MAX_S", "DUTCH_ROLL_MIN_L1",
+           "DUTCH_ROLL_MIN_L2", "DUTCH_ROLL_MIN_L3", "DUTCH_ROLL_RAISE", "DUTCH_ROLL_RAISE_THRESHOLD",
+           "SPIRAL_T2_MIN_S", "TIME_TO_BANK", "TIME_DELAY_MAX_S", "PHASE_WEIGHT", "LOES_BAND_RADPS",
+           "LOES_COST_GOOD", "LOES_COST_ACCEPTABLE", "SPEC", "roll_mode_limits", "roll_mode_level",
+           "dutch_roll_limits", "dutch_roll_criteria", "dutch_roll_level", "spiral_level",
+           "time_to_bank_requirement", "time_to_bank_level", "time_delay_level", "dutch_roll_phi_beta",
+           "open_loop_hq", "frequency_response_from_ss", "frequency_response_from_log", "fit_roll_loes",
+           "fit_second_order_loes", "time_to_bank", "closed_loop_hq_from_run", "closed_loop_time_to_bank",
+           "HQReport", "ROW_KEYS", "write_hq_files", "hq_report"]
+
+
 CLASSES = ("I", "II", "II-C", "II-L", "III", "IV")
 CATEGORIES = ("A", "B", "C")
 LEVEL_WORSE_THAN_3 = 4

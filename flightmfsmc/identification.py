@@ -17,6 +17,9 @@ import math
 import numpy as np
 
 
+__all__ = ["IncrementalRLS", "ID_SCHEMA", "from_config", "Dither"]
+
+
 class IncrementalRLS:
     """Multi-output RLS on measured increments, common regressor.
 

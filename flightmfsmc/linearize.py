@@ -19,6 +19,9 @@ import numpy as np
 
 from .plants import jsbsim_plant
 
+__all__ = ["DEFAULT_DT_S", "linearize", "open_loop_modes", "format_modes", "write_linear_model_toml"]
+
+
 DEFAULT_DT_S = 1.0 / 120.0
 
 

@@ -37,10 +37,13 @@ def write_log(df, path):
     """
     path = Path(path)
     table = pa.Table.from_pandas(df, preserve_index=False)
-    if path.suffix == ".parquet":
-        papq.write_table(table, path)
-    else:
-        pacsv.write_csv(table, path)
+    try:
+        if path.suffix == ".parquet":
+            papq.write_table(table, path)
+        else:
+            pacsv.write_csv(table, path)
+    except OSError as exc:        # pyarrow's errors (a full disk) do not always carry the file: give it
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
     return path
 
 

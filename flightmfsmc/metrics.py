@@ -15,6 +15,10 @@ import numpy as np
 
 from .verdict import verdict
 
+__all__ = ["CHATTER_CUTOFF_HZ", "lowpass_first_order", "total_variation", "chatter_index", "step_figures",
+           "LIMIT_RTOL", "limit_activity", "channel_metrics", "single_step", "summarize"]
+
+
 CHATTER_CUTOFF_HZ = 5.0
 
 

@@ -20,6 +20,11 @@ plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "f
                      "legend.fontsize": 8, "axes.titlesize": 10})
 
 
+__all__ = ["tracking_figure", "control_figure", "sliding_figure", "estimator_figure", "bmatrix_figure",
+           "write_run_figures", "overlay_figure", "bode_fit_figure", "sweep_histogram_figure",
+           "sweep_envelope_figure"]
+
+
 def _col(log, prefix):
     return next((c for c in log.columns if c.startswith(prefix)), None)
 

@@ -28,6 +28,9 @@ from __future__ import annotations
 from typing import Protocol, Sequence, runtime_checkable
 
 
+__all__ = ["Plant", "Controller"]
+
+
 @runtime_checkable
 class Plant(Protocol):
     dt: float

@@ -18,6 +18,10 @@ from .tables import fmt_cell, replace_block
 
 # (scenario relative to scenarios/thesis, max_error_pct target (one for every output, or per output) or
 # None, what the target says)
+__all__ = ["CASES", "MIMO_VARIANTS", "COMPARISONS", "AS_PRINTED", "ABLATION", "CHATTER_TARGET", "run_report",
+           "run_comparisons", "markdown", "write_report"]
+
+
 CASES = [
     ("3_3_1_b3.toml", 1.0, "<= 1 %"),
     ("3_3_1_b1.toml", 1.0, "<= 1 %"),
@@ -216,5 +220,5 @@ def write_report(rows, out_dir, readme=None, comparisons=()):
         w.writerows(rows)
     (out_dir / "report.json").write_text(json.dumps(rows, indent=1) + "\n")
     if readme:
-        replace_block(readme, "report", md, "flightmfsmc report --readme README.md")
+        replace_block(readme, "report", md, f"flightmfsmc report --readme {readme}")
     return md

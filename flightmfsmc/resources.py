@@ -8,6 +8,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+__all__ = ["PACKAGE_DIR", "resource_dir", "shipped"]
+
+
 PACKAGE_DIR = Path(__file__).resolve().parent
 
 

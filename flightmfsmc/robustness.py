@@ -22,6 +22,9 @@ from .compare import _slug, load_compare, run_compare
 from .resources import resource_dir
 from .tables import fmt_cell, replace_block
 
+__all__ = ["COLUMNS", "default_files", "run_study", "markdown", "wide_markdown", "write", "main"]
+
+
 COLUMNS = ("max_error_pct", "rms_error", "rms_u_rate", "max_abs_u_rate_after_transient", "within_limits",
            "rate_limited_pct", "position_limited_pct")
 
@@ -152,7 +155,7 @@ def main(argv=None):
     print(markdown(rows))
     if args.readme:
         replace_block(args.readme, args.marker, wide_markdown(rows),
-                      "python -m flightmfsmc.robustness --readme README.md"
+                      f"python -m flightmfsmc.robustness --readme {args.readme}"
                       + "".join(f" --set {o}" for o in args.set)
                       + (f" --marker {args.marker}" if args.marker != "robustness" else ""))
     return 0

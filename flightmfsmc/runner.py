@@ -7,6 +7,7 @@ command lines or know how reports aggregate runs.
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import platform
@@ -25,6 +26,10 @@ from .textfiles import read_utf8
 from .metrics import summarize
 from .simulation import simulate
 
+__all__ = ["VERSIONED", "RunOutput", "versions", "run_scenario", "BYTES_PER_VALUE_CSV",
+           "BYTES_PER_VALUE_PARQUET", "write_run", "read_run", "log_completeness"]
+
+
 VERSIONED = ("flightmfsmc", "numpy", "scipy", "control", "pandas", "matplotlib", "jsbsim")
 
 
@@ -40,7 +45,12 @@ class RunOutput:
 
 
 def versions():
-    """Installed versions of the packages a result depends on."""
+    """Installed versions of the packages a result depends on (read once per process: 30 ms each time)."""
+    return dict(_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _versions():
     out = {"python": platform.python_version()}
     for name in VERSIONED:
         try:

@@ -28,6 +28,11 @@ from .resources import resource_dir
 from .schema import Field, ListOf, MapOf, validate
 from .simulation import Channel, Instrumentation
 
+__all__ = ["META_SCHEMA", "RUN_SCHEMA", "ACTUATOR_SCHEMA", "COMMAND_SCHEMA", "CHANNEL_SCHEMA", "TOP_KEYS",
+           "PATH_KEYS", "REPLACE_KEY", "MAX_STEPS", "BYTES_PER_VALUE_MEMORY", "Setup", "Context", "parse_override",
+           "apply_overrides", "read_toml", "absolute_paths", "read_scenario", "resolve", "check_log_fits", "load",
+           "build_reference", "build"]
+
 META_SCHEMA = {k: Field("str", "", doc=d) for k, d in {
     "title": "one-line title", "description": "what the scenario shows",
     "thesis_section": "thesis section reproduced, e.g. '3.3.4'",
@@ -61,18 +66,28 @@ ACTUATOR_SCHEMA = dict(_ACT_FIELDS, per_input=MapOf(_ACT_FIELDS, doc="overrides 
                                               "travel of that input (JSBSim: the command range from the trim point)"))
 
 
-def _signal_schema(table, file, key):
+def signal_schema(table, file, key):
     """Schema of one ``[[...signals]]`` entry, from its ``type`` and the dataclass fields."""
     kind = table.get("type") if isinstance(table, dict) else None
-    if kind not in commands.SIGNAL_TYPES:
+    if not isinstance(kind, str) or kind not in commands.SIGNAL_TYPES:
         raise ScenarioError(file, f"{key}.type", "one of " + ", ".join(sorted(commands.SIGNAL_TYPES)), kind,
                             has_got=True)
-    schema = {"type": Field("str")}
+    schema = {"type": Field("str", doc="the signal: " + ", ".join(commands.SIGNAL_TYPES))}
     for f in dataclasses.fields(commands.SIGNAL_TYPES[kind]):
         default = f.default if f.default is not dataclasses.MISSING else Field("float").default
         schema[f.name] = Field("float", default, allow_inf=f.name == "t_end_s",
-                               low=0.0 if f.name == "width_s" else None, low_open=f.name == "width_s")
+                               low=0.0 if f.name == "width_s" else None, low_open=f.name == "width_s",
+                               doc=SIGNAL_FIELD_DOCS.get(f.name, ""))
     return schema
+
+
+SIGNAL_FIELD_DOCS = {
+    "amplitude": "height, in the unit of the channel's y (rad/s for a rate)",
+    "t_start_s": "when it starts (s)", "width_s": "duration of the pulse, or of each half of the doublet (s)",
+    "slope_ps": "rate of the ramp (the channel's unit per s)", "t_end_s": "when the ramp stops rising (s)",
+    "frequency_radps": "angular frequency (rad/s)", "phase_rad": "phase at t_start_s (rad)",
+    "w_start_radps": "chirp start frequency (rad/s)", "w_end_radps": "chirp end frequency (rad/s)",
+    "duration_s": "chirp length (s); logarithmic sweep from w_start to w_end"}
 
 
 COMMAND_SCHEMA = {
@@ -85,7 +100,7 @@ COMMAND_SCHEMA = {
     "numerator": Field("str", "unity", choices=("unity", "printed"),
                        doc="second-order numerator: K w_n^2 (unity DC gain) or the printed w_n"),
     "magnitude": Field("float", 0.0, low=0.0, doc="command magnitude for max_error_pct (0: automatic)"),
-    "signals": ListOf(_signal_schema, doc="components summed into the filter input"),
+    "signals": ListOf(signal_schema, doc="components summed into the filter input"),
     "coordination": Field("str", "none", choices=coordination.COORDINATION_MODES,
                           doc="yaw-rate channels: add the coordinated-turn yaw rate (g/V) sin(phi) cos(theta) "
                               "('turn'), plus a sideslip hold k_beta beta ('sideslip'), to the reference online"),
@@ -219,7 +234,7 @@ def _merge(base, over):
     return out
 
 
-def _absolute_paths(doc, path):
+def absolute_paths(doc, path):
     """Rewrite the relative :data:`PATH_KEYS` of ``doc`` (read from ``path``) as absolute paths."""
     for table, key in PATH_KEYS:
         v = doc.get(table, {}).get(key) if isinstance(doc.get(table), dict) else None
@@ -250,7 +265,7 @@ def read_scenario(path, _seen=()):
         raise ScenarioError(path, "extends", "a base scenario that does not extend this one (cycle)", ext)
     if not base_path.is_file():
         raise ScenarioError(path, "extends", "an existing base scenario file (relative to this file)", ext)
-    base = _absolute_paths(read_scenario(base_path, _seen + (path.resolve(),)), base_path)
+    base = absolute_paths(read_scenario(base_path, _seen + (path.resolve(),)), base_path)
     return _merge(base, doc)
 
 
@@ -273,7 +288,7 @@ def resolve(doc, file=None):
     _check_run(cfg["run"], file)
     plant = doc["plant"]
     ptype = plant.get("type") if isinstance(plant, dict) else None
-    if ptype not in PLANTS:
+    if not isinstance(ptype, str) or ptype not in PLANTS:
         raise ScenarioError(file, "plant.type", "one of " + ", ".join(sorted(PLANTS)), ptype, has_got=True)
     cfg["plant"] = validate(plant, PLANTS[ptype].schema, file, "plant")
     cfg["actuator"] = validate(doc.get("actuator", {}), ACTUATOR_SCHEMA, file, "actuator")
@@ -289,7 +304,7 @@ def resolve(doc, file=None):
                    cfg["run"]["t_final_s"], file)
     ctrl = doc["controller"]
     ctype = ctrl.get("type") if isinstance(ctrl, dict) else None
-    if ctype not in CONTROLLERS:
+    if not isinstance(ctype, str) or ctype not in CONTROLLERS:
         raise ScenarioError(file, "controller.type", "one of " + ", ".join(sorted(CONTROLLERS)), ctype,
                             has_got=True)
     entry = CONTROLLERS[ctype]
@@ -366,7 +381,8 @@ def load(path, overrides=()):
     return resolve(doc, path), path
 
 
-def _build_reference(cmd, dt, file, key):
+def build_reference(cmd, dt, file, key):
+    """The :class:`~flightmfsmc.commands.Reference` of a validated ``[channels.<ch>.command]`` table at step ``dt``."""
     comps = []
     for sig in cmd["signals"]:
         cls = commands.SIGNAL_TYPES[sig["type"]]
@@ -430,7 +446,7 @@ def build(cfg, file=None):
             if ch[sig] and ch[sig] not in plant.output_names:
                 raise ScenarioError(file, f"{key}.{sig}", "a plant output: " + ", ".join(plant.output_names),
                                     ch[sig])
-        ref = _build_reference(ch["command"], cdt, file, f"{key}.command")
+        ref = build_reference(ch["command"], cdt, file, f"{key}.command")
         mode = ch["command"]["coordination"]
         if mode != "none" and ch["y"].split("_", 1)[0] != "r":
             raise ScenarioError(file, f"{key}.command.coordination", "'none' on a channel that does not control "

@@ -13,6 +13,9 @@ from dataclasses import dataclass
 
 from .errors import ScenarioError
 
+__all__ = ["REQUIRED", "Field", "MapOf", "ListOf", "validate"]
+
+
 REQUIRED = object()
 
 

@@ -46,6 +46,11 @@ from collections import deque
 
 import numpy as np
 
+__all__ = ["DEG", "TACTICAL_GYRO", "SOURCES", "LEVANT_LAMBDA1", "LEVANT_LAMBDA0", "LEVANT_BOUND_FACTOR",
+           "signal_rng", "Sensor", "Difference", "LowPass", "FilteredDifference", "LevantDifferentiator",
+           "Synchronizer", "SensorSuite", "SENSOR_SCHEMA", "build_suite"]
+
+
 DEG = math.pi / 180.0
 
 #: The default rate gyro: ADIS16488A (tactical-grade MEMS), see the module docstring.

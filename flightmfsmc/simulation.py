@@ -23,6 +23,9 @@ import pandas as pd
 from .interrupts import take_interrupt
 
 
+__all__ = ["Channel", "Instrumentation", "RunResult", "simulate"]
+
+
 def _unit(name):
     return name.split("_", 1)[1] if "_" in name else "nd"
 

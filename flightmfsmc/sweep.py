@@ -34,6 +34,12 @@ from .errors import ScenarioError
 from .logio import write_log
 from .schema import Field, ListOf, validate
 
+__all__ = ["MAX_RUNS", "MAX_SHAPE_VALUES", "DISTRIBUTIONS", "BACKENDS", "ENGINES", "DEFAULT_METRICS", "FIXED_COLUMNS", "PARAM_SCHEMA",
+           "SWEEP_SCHEMA", "toml_value", "load_sweep", "Plan", "KNOWN_TABLES", "choose_engine", "run_job",
+           "WORKER_DIED", "RUN_ATTEMPTS", "Table", "run_sweep", "rerun_command", "aggregate", "envelopes",
+           "add_sweep_parser", "main_sweep"]
+
+
 DISTRIBUTIONS = ("uniform", "normal", "loguniform")
 BACKENDS = ("local", "processes", "dask")
 ENGINES = ("auto", "batched", "single")
@@ -41,6 +47,10 @@ DEFAULT_METRICS = ("max_error_pct", "rms_error", "max_abs_u", "max_abs_u_rate", 
                    "chatter_index", "sliding_condition_pct", "phi_min", "phi_max", "overshoot_pct",
                    "rise_time_s", "settling_time_s")
 FIXED_COLUMNS = ("run", "seed", "status", "reason", "t_stop_s", "engine")
+
+MAX_RUNS = 10_000_000          # runs of one sweep (its table and plan stay in memory)
+MAX_SHAPE_VALUES = 10_000      # values of one drawn list or matrix
+
 
 PARAM_SCHEMA = {
     "key": Field("str", doc="scenario key path, e.g. 'controller.aileron.eta' or "
@@ -220,6 +230,8 @@ def _check_param(p, file, key):
         if not (isinstance(sh, list) and sh and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1
                                                      for n in sh)):
             raise ScenarioError(file, f"{key}.shape", "a list of positive integers, e.g. [4, 2]", sh, has_got=True)
+        if math.prod(sh) > MAX_SHAPE_VALUES:
+            raise ScenarioError(file, f"{key}.shape", f"at most {MAX_SHAPE_VALUES} values per draw", sh, has_got=True)
         if not p["dist"]:
             raise ScenarioError(file, f"{key}.shape", "shape only with dist (values and grid list their values)",
                                 sh, has_got=True)
@@ -262,8 +274,14 @@ def _get(doc, key):
 def _scaled(base, factor, file, key):
     if isinstance(base, bool) or base is None:
         raise ScenarioError(file, key, "scale = true on a number or a matrix of numbers", base, has_got=True)
-    b = np.asarray(base, dtype=float)
-    f = np.asarray(factor, dtype=float)
+    try:
+        b = np.asarray(base, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(file, key, "scale = true on a number or a matrix of numbers", base, has_got=True) from None
+    try:
+        f = np.asarray(factor, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(file, key, "a numeric factor (scale = true)", factor, has_got=True) from None
     if f.ndim and f.shape != b.shape:
         raise ScenarioError(file, key, f"a factor of the base value's shape {b.shape}", f.shape, has_got=True)
     out = b * f
@@ -303,6 +321,9 @@ class Plan:
         self.grid = [p for p in self.params if p["grid"] is not None]
         self.grid_size = int(np.prod([len(p["grid"]) for p in self.grid])) if self.grid else 1
         self.total = self.grid_size * cfg["runs"]
+        if self.total > MAX_RUNS:      # a table of that many rows would not fit: refused before any work
+            raise ScenarioError(self.path, "sweep.runs", f"at most {MAX_RUNS:.0e} runs in all (grid size "
+                                f"{self.grid_size} x runs)", cfg["runs"])
         self._base_values = {}
         for i, p in enumerate(self.params):
             if p["scale"]:
@@ -797,15 +818,54 @@ class Table:
                 return pd.DataFrame(columns=self.columns)
             # only an empty cell is missing: a text parameter "nan" or "NA" stays text, as in Parquet, and in a
             # text parameter's column an empty cell is the empty string (Parquet keeps "" too)
-            header = pd.read_csv(self.csv, nrows=0).columns
-            na = {c: [""] for c in header if self.kinds.get(c) != "text"}
-            df = pd.read_csv(self.csv, dtype={c: _READ_TYPES[k] for c, k in self.kinds.items()},
-                             keep_default_na=False, na_values=na)
+            try:
+                df = self._read_csv(self.csv)
+            except (ValueError, UnicodeDecodeError, pd.errors.ParserError):
+                df = self._salvage()
         for c, k in self.kinds.items():
             if c in df and len(df):
                 df[c] = df[c].astype(_READ_TYPES[k])
         df = df.drop_duplicates(subset="run", keep="first")
         return df.sort_values("run", kind="stable").reset_index(drop=True)
+
+    def _read_csv(self, source):
+        header = pd.read_csv(source, nrows=0).columns
+        if hasattr(source, "seek"):
+            source.seek(0)
+        na = {c: [""] for c in header if self.kinds.get(c) != "text"}
+        return pd.read_csv(source, dtype={c: _READ_TYPES[k] for c, k in self.kinds.items()},
+                           keep_default_na=False, na_values=na)
+
+    def _salvage(self):
+        """``runs.csv`` with damaged lines: keep every line that reads alone, set the file aside, say how many.
+
+        The damaged file is kept as ``runs.csv.damaged``; ``runs.csv`` is rewritten with the good lines, so
+        the runs of the dropped lines are run again (a resume is exact: the same seed, the same row).
+        """
+        import io
+
+        raw = self.csv.read_bytes().split(b"\n")
+        head, lines = raw[0], [ln for ln in raw[1:] if ln]
+        good, bad = [], []
+        for i, ln in enumerate(lines, start=2):
+            try:
+                one = self._read_csv(io.BytesIO(head + b"\n" + ln + b"\n"))
+                if len(one) != 1 or list(one.columns) != list(self.columns):
+                    raise ValueError("not one row of the table's columns")
+                int(one["run"].iloc[0])          # the run number: what a resume keys on
+                good.append(ln)
+            except (ValueError, UnicodeDecodeError, pd.errors.ParserError):
+                bad.append(i)
+        if not good and bad and len(lines) == len(bad):
+            raise ScenarioError(self.csv, None, "a sweep table written by 'flightmfsmc sweep' (no line reads); "
+                                "remove it or run without --resume")
+        damaged = self.csv.with_name(self.csv.name + ".damaged")
+        self.csv.replace(damaged)
+        self.csv.write_bytes(head + b"\n" + b"".join(ln + b"\n" for ln in good))
+        print(f"flightmfsmc: warning: {self.csv}: {len(bad)} damaged line(s) left out (line "
+              + ", ".join(map(str, bad[:10])) + (", ..." if len(bad) > 10 else "") + f"; the file as it was is "
+              f"{damaged.name}); their runs are run again", file=sys.stderr)
+        return self._read_csv(self.csv)
 
     def done(self):
         df = self.read()
@@ -1051,7 +1111,10 @@ def aggregate(df, plan, out_dir, metric_cols, signals=(), figures=True):
     for c in metric_cols:
         v = _numeric(df[c]) if c in df else np.array([])
         if v.size:
-            counts, edges = np.histogram(v, bins=20)
+            try:
+                counts, edges = np.histogram(v, bins=20)
+            except ValueError:      # a range too wide for 20 finite bins (values near +-1e308): one bin
+                counts, edges = np.array([v.size]), np.array([v.min(), v.max()])
             hist_rows += [{"metric": c, "bin_low": edges[j], "bin_high": edges[j + 1], "count": int(counts[j])}
                           for j in range(len(counts))]
     hist = pd.DataFrame(hist_rows, columns=["metric", "bin_low", "bin_high", "count"])

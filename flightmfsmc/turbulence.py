@@ -45,6 +45,10 @@ import math
 
 import numpy as np
 
+__all__ = ["FT", "KT", "SEVERITIES", "JSBSIM_SEVERITY_INDEX", "W20_KT", "JSBSIM_TURB_TYPE", "POE_ALTITUDES_FT",
+           "POE_TABLE", "mil_f_8785c", "DrydenGust", "TurbulentLinearPlant", "SCHEMA", "apply"]
+
+
 FT = 0.3048                     # m per ft
 KT = 1852.0 / 3600.0            # m/s per kt
 SEVERITIES = ("none", "light", "moderate", "severe")

@@ -16,6 +16,10 @@ from __future__ import annotations
 
 import signal
 
+__all__ = ["SPARE_RESPAWNS", "BEFORE_READY", "BEFORE_START", "WHILE_IDLE", "exit_text", "give_up_text",
+           "run_pool"]
+
+
 SPARE_RESPAWNS = 2
 """The pool tolerates ``n + SPARE_RESPAWNS`` worker deaths in a row that started no job (before ``ready``,
 while idle, or between receiving a job and acknowledging it); the next one ends the pool (with one worker:

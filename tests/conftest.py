@@ -37,3 +37,16 @@ def single_run_scaled(scenario, overrides=(), scale=None):
                    controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
                    max_abs_command=run["max_abs_command"], seed=run["seed"])
     return res, summarize(res, setup)
+
+
+try:      # the fuzz tests' budgets: "ci" by default, "long" with --hypothesis-profile long (ten times as many)
+    from hypothesis import HealthCheck, settings as _hyp_settings
+
+    _quiet = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
+    _hyp_settings.register_profile("ci", max_examples=1000, deadline=None, derandomize=True,
+                                   suppress_health_check=_quiet, print_blob=True)
+    _hyp_settings.register_profile("long", max_examples=10000, deadline=None, suppress_health_check=_quiet,
+                                   print_blob=True)
+    _hyp_settings.load_profile("ci")
+except ImportError:
+    pass

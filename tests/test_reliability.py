@@ -158,3 +158,40 @@ def test_plot_of_a_log_cut_at_a_row_boundary_warns_and_draws(capsys, tmp_path, g
     code, err = _cli(capsys, "plot", d)
     assert code == 0 and "holds 500 rows" in err and "truncated" in err
     assert (d / "tracking.png").is_file()
+
+
+def test_comparison_signals_are_checked_before_any_run(capsys, tmp_path):
+    from conftest import SCENARIOS
+
+    text = (SCENARIOS / "compare/controllers_roll.toml").read_text()
+    text = text.replace('signals = ["p_radps", "r_radps", "da_rad", "dr_rad"]', 'signals = ["p_radps", "zz_radps"]')
+    text = text.replace('"../', f'"{SCENARIOS}/')
+    p = tmp_path / "c.toml"
+    p.write_text(text)
+    code, err = _cli(capsys, "compare", p, "--out", tmp_path / "o")
+    assert code == 2 and "compare.signals" in err and "zz_radps" in err and "beta_rad" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_jsbsim_output_dir_that_is_a_file(capsys, tmp_path):
+    from conftest import SCENARIOS
+
+    f = tmp_path / "a_file"
+    f.write_text("")
+    code, err = _cli(capsys, "run", SCENARIOS / "jsbsim/global5000_roll_step.toml", "--set",
+                     f'plant.jsbsim_output_dir="{f}"', "--out", tmp_path / "o")
+    assert code == 2 and "plant.jsbsim_output_dir" in err
+
+
+def test_a_write_that_fails_names_the_file(capsys, tmp_path, monkeypatch):
+    """A full disk, simulated: pyarrow's writer raising OSError (ENOSPC) without a file name."""
+    import errno
+
+    import pyarrow.csv as pacsv
+
+    def full(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(pacsv, "write_csv", full)
+    code, err = _cli(capsys, "run", ROLL, "--set", "run.t_final_s=0.2", "--out", tmp_path / "o", "--no-figures")
+    assert code == 2 and str(tmp_path / "o" / "log.csv") in err and "No space left" in err

@@ -238,6 +238,27 @@ def test_resume_after_an_interrupted_sweep_gives_the_same_table(tmp_path):
         run_sweep(other, tmp_path / "cut", resume=True, progress=False, figures=False)
 
 
+def test_resume_over_a_damaged_line_in_the_middle_runs_that_run_again(tmp_path, capsys):
+    """A line of runs.csv garbled in the middle (not only a cut last line): the other rows are kept, the
+    damaged one's run is run again, and the table equals the uninterrupted sweep's exactly."""
+    p = _write(tmp_path, _sweep_text(runs=6, extra="batch_size = 2"))
+    full = run_sweep(p, tmp_path / "full", progress=False, figures=False)
+    d = tmp_path / "damaged"
+    d.mkdir()
+    for f in ("runs.csv", "sweep.json"):
+        (d / f).write_bytes((tmp_path / "full" / f).read_bytes())
+    lines = (d / "runs.csv").read_bytes().split(b"\n")
+    lines[3] = b"3,\xff\xfe garbage,,\"unclosed"            # the 3rd row
+    lines[5] = b"not,a,row"                                   # the 5th
+    (d / "runs.csv").write_bytes(b"\n".join(lines))
+    seen = []
+    resumed = run_sweep(p, d, resume=True, progress=False, figures=False, callback=seen.append)
+    assert "2 damaged line(s) left out (line 4, 6" in capsys.readouterr().err
+    assert seen == [6]          # one batch (the two damaged runs) took the count from 4 to 6
+    pd.testing.assert_frame_equal(resumed, full, check_exact=True)
+    assert (d / "runs.csv.damaged").is_file()
+
+
 def test_same_seed_same_table_and_batched_equals_single(tmp_path):
     p = _write(tmp_path, _sweep_text(runs=4))
     a = run_sweep(p, tmp_path / "a", progress=False, figures=False)

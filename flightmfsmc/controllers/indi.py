@@ -30,6 +30,9 @@ from .mfsmc import _unit
 from .mfsmc_mimo import _one_or_m, check_conditioning
 
 
+__all__ = ["plant_effectiveness", "IndiController", "SCHEMA", "CHANNEL_SCHEMA", "from_config"]
+
+
 def plant_effectiveness(plant, ydots, inputs, file=None, key="controller"):
     """``B[i][j] = d ydot_i / d input_j`` from ``plant.input_gain`` at ``t = 0``.
 

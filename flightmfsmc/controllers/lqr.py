@@ -44,6 +44,10 @@ from .mfsmc_mimo import _one_or_m
 
 
 # ---------------------------------------------------------------- the linear model of a plant
+__all__ = ["linear_model_for", "derivative_rows", "input_columns", "design_lqr", "LqrController", "SCHEMA",
+           "CHANNEL_SCHEMA", "from_config"]
+
+
 def linear_model_for(plant, model_path="", file=None, who="this controller"):
     """The linear model a model-based controller designs on.
 

@@ -23,6 +23,10 @@ from __future__ import annotations
 
 import math
 
+__all__ = ["MEMORY_READINGS", "ESTIMATOR_SIGNS", "INSIDE_LAYER", "SisoMfsmcLaw", "MfsmcSiso",
+           "ESTIMATOR_SCHEMA", "CHANNEL_SCHEMA", "law_kwargs", "SCHEMA", "check_sign", "from_config"]
+
+
 MEMORY_READINGS = ("command2", "command1", "actuator2", "actuator1")
 ESTIMATOR_SIGNS = ("printed", "reversed")
 INSIDE_LAYER = ("as_is", "zero", "negate")
@@ -409,9 +413,10 @@ CHANNEL_SCHEMA = {
                                        "controller.zero_tuning.enabled"),
     "b_low0": Field("float", None, doc="initial lower bound of b; required unless controller.zero_tuning.enabled"),
     "memory": Field("str", "actuator1", choices=MEMORY_READINGS, doc="reading of the memory term"),
-    "boundary_layer": Field("str", "varying", choices=("varying", "constant")),
+    "boundary_layer": Field("str", "varying", choices=("varying", "constant"),
+                            doc="phi follows its law (3.153) or stays at phi_const"),
     "phi_const": Field("float", 0.1, low=0.0, low_open=True, doc="constant boundary layer (units of s)"),
-    "switching": Field("str", "sat", choices=("sat", "sign")),
+    "switching": Field("str", "sat", choices=("sat", "sign"), doc="sat(s/phi) inside the boundary layer, or sign(s)"),
     "estimator": ESTIMATOR_SCHEMA,
 }
 

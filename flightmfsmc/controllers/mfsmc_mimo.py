@@ -20,6 +20,10 @@ from .. import identification, zero_tuning
 from .mfsmc import MEMORY_READINGS, _unit
 
 
+__all__ = ["bhat_beta", "check_conditioning", "MimoMfsmcLaw", "PER_CHANNEL", "MfsmcMimo", "SCHEMA",
+           "from_config"]
+
+
 def bhat_beta(B_upp, B_low, sign_preserving=False):
     """``B_hat = (B_upp o B_low)^(1/2)`` and ``beta = (B_upp ./ B_low)^(1/2)`` elementwise.
 
@@ -405,9 +409,10 @@ SCHEMA = {
     "sign_preserving": Field("bool", False, doc="keep the signs of B_upp in B_hat (the appendix loses them)"),
     "beta_mode": Field("str", "matrix", choices=("matrix", "per_channel"), doc="cross sums or beta_i = max_j beta_ij"),
     "memory": Field("str", "actuator1", choices=MEMORY_READINGS, doc="reading of the memory term"),
-    "boundary_layer": Field("str", "varying", choices=("varying", "constant")),
+    "boundary_layer": Field("str", "varying", choices=("varying", "constant"),
+                            doc="phi follows its law (3.153) or stays at phi_const"),
     "phi_const": Field("floats", [0.5], doc="constant boundary layers per channel, or one for all"),
-    "switching": Field("str", "sat", choices=("sat", "sign")),
+    "switching": Field("str", "sat", choices=("sat", "sign"), doc="sat(s/phi) inside the boundary layer, or sign(s)"),
     "cond_max": Field("float", 1e8, low=1.0, doc="largest accepted condition number of B_hat"),
     "identification": identification.ID_SCHEMA,
     "zero_tuning": zero_tuning.ZT_SCHEMA,

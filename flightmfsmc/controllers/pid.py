@@ -36,6 +36,9 @@ from .indi import plant_effectiveness
 from .mfsmc import _unit
 
 
+__all__ = ["tuning_rule", "PidLaw", "PidController", "CHANNEL_SCHEMA", "SCHEMA", "from_config"]
+
+
 def tuning_rule(b, w_c, N_i=5.0, T_d=0.0):
     """Gains ``(K_p, K_i, K_d)`` of the documented rule for a rate loop ``b / s``.
 

@@ -39,6 +39,9 @@ from .lqr import derivative_rows, input_columns, linear_model_for
 from .mfsmc import _unit
 
 
+__all__ = ["SmcLaw", "COUPLINGS", "SmcController", "CHANNEL_SCHEMA", "SCHEMA", "from_config"]
+
+
 class SmcLaw:
     """One channel of the model-based SMC rate law.
 
@@ -228,7 +231,7 @@ CHANNEL_SCHEMA = {
     "F": Field("float", 0.0, low=0.0, doc="bound of |f - f_hat| (units of ydot)"),
     "b_uncertainty": Field("float", 0.0, low=0.0, high=0.999, doc="g: b in [(1-g), (1+g)] b_hat"),
     "phi": Field("float", 0.1, low=0.0, low_open=True, doc="constant boundary-layer thickness (units of s)"),
-    "switching": Field("str", "sat", choices=("sat", "sign")),
+    "switching": Field("str", "sat", choices=("sat", "sign"), doc="sat(s/phi) inside the boundary layer, or sign(s)"),
 }
 SCHEMA = {
     "model": Field("str", "", doc="linear-model file for f and b, relative to the scenario (e.g. "

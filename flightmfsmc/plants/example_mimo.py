@@ -18,6 +18,9 @@ from ..schema import Field
 from .examples import ExamplePlant, InputGain
 
 
+__all__ = ["MatrixEntry", "Example335", "SCHEMA", "from_config"]
+
+
 class MatrixEntry(InputGain):
     """``b0 + amplitude sin(w t)``, one entry of a varying input matrix."""
 

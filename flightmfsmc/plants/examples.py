@@ -18,6 +18,10 @@ from __future__ import annotations
 import math
 
 
+__all__ = ["InputGain", "ExamplePlant", "Example331", "Example332", "Example333", "SCHEMA", "CLASSES",
+           "from_config"]
+
+
 class InputGain:
     """Constant or sinusoidally varying input-influence gain ``b(t)``.
 

@@ -32,6 +32,14 @@ from ..schema import Field, ListOf, MapOf, validate
 # are dimensionless increments on the trim commands (da_nd, dr_nd): a surface angle in radians
 # would not be honest, as a model's command-to-angle map may have kinks (c172p aileron:
 # +15/-20 deg).  Feet and knots appear only at the JSBSim boundary (initial conditions).
+__all__ = ["FT_PER_M", "KT_PER_MPS", "PROPERTY_NAME_RE", "PROPERTY_NAME_RULE", "is_property_name",
+           "check_property_name", "PATCH_OPS", "PATCH_PATH_RE", "PATCH_PATH_RULE", "DERIVED_MANIFEST",
+           "DERIVE_FORMAT", "AIRCRAFT_SCHEMA", "load_aircraft", "aircraft_from_table", "describe_condition",
+           "derive_model", "new_trimmed_fdm", "trim_values", "jsbsim_linearization", "LINEARIZATION_TIMEOUT_S",
+           "guarded_linearization", "linearization_worker_main", "lateral_model", "JSBSimPlant", "SCHEMA",
+           "from_config", "plant_for"]
+
+
 FT_PER_M = 1.0 / 0.3048
 KT_PER_MPS = 3600.0 / 1852.0
 
@@ -1061,6 +1069,9 @@ def plant_for(ac, cfg, dt, ctx):
         if cfg[k] is not None:
             ac["trim"][k] = cfg[k]
     out_dir = ctx.resolve(cfg["jsbsim_output_dir"]) if cfg["jsbsim_output_dir"] else None
+    if out_dir is not None and Path(out_dir).exists() and not Path(out_dir).is_dir():
+        raise ScenarioError(ctx.file, "plant.jsbsim_output_dir", "a directory, or a path where one can be made "
+                            "(this is a file)", cfg["jsbsim_output_dir"])
     plant = JSBSimPlant(ac, dt, substeps=cfg["substeps"], output_dir=out_dir)
     try:
         plant.linear_model()  # the effectiveness for b_true, computed now rather than inside the timed run

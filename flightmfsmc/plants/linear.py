@@ -16,6 +16,9 @@ from ..discretize import zoh
 from ..errors import ScenarioError
 from ..textfiles import read_toml_file
 
+__all__ = ["MODEL_KEYS", "LinearPlant", "derivative_outputs", "load_linear_model", "SCHEMA", "from_config"]
+
+
 MODEL_KEYS = {
     "name": "model name (string)",
     "description": "one-line description (string)",
