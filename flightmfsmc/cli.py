@@ -112,10 +112,26 @@ def cmd_keys(args):
     return EXIT_OK
 
 
+def _figure_options(args):
+    """``(formats, dpi)`` from ``--format`` and ``--dpi``."""
+    from .plotting import FIGURE_FORMATS
+
+    formats = [f.strip() for f in (getattr(args, "format", None) or "png").split(",") if f.strip()]
+    bad = [f for f in formats if f not in FIGURE_FORMATS]
+    if bad or not formats:
+        raise ScenarioError(None, "--format", "some of " + ",".join(FIGURE_FORMATS) + ", comma-separated",
+                            getattr(args, "format", None))
+    dpi = getattr(args, "dpi", None)
+    if dpi is not None and not 10 <= dpi <= 2400:
+        raise ScenarioError(None, "--dpi", "an integer from 10 to 2400", dpi)
+    return formats, dpi
+
+
 def cmd_plot(args):
     from .plotting import write_run_figures
     from .runner import log_completeness, read_run
 
+    formats, dpi = _figure_options(args)     # before reading anything
     d = Path(args.run_dir)
     if not (d / "meta.json").is_file():
         raise ScenarioError(d, None, "a run directory with meta.json (written by 'flightmfsmc run')")
@@ -134,7 +150,7 @@ def cmd_plot(args):
     if missing:
         raise ScenarioError(d / meta["log_file"], None, f"the channels' signals {missing} (named in meta.json)")
     inputs = [c[:-4] for c in log.columns if c.endswith("_cmd")]
-    for p in write_run_figures(log, chans, inputs, d, summary, (cfg.get("meta") or {}).get("title", "")):
+    for p in write_run_figures(log, chans, inputs, d, summary, (cfg.get("meta") or {}).get("title", ""), formats, dpi):
         print(f"wrote {p}")
     return EXIT_OK
 
@@ -148,10 +164,15 @@ def cmd_report(args):
             check_block(args.readme, "report")     # before the runs, not after them
         except ValueError as exc:
             raise ScenarioError(args.readme, "--readme", f"a file with the report markers ({exc})") from None
-    rows = run_report(args.out, figures=args.figures)
-    md = write_report(rows, args.out, readme=args.readme, comparisons=run_comparisons(args.out))
+    rows = run_report(args.out, figures=args.figures, keep_logs=args.keep_logs)
+    md = write_report(rows, args.out, readme=args.readme, comparisons=run_comparisons(args.out,
+                                                                                       keep_logs=args.keep_logs))
     print(md)
     print(f"wrote {args.out}/report.md, report.csv, report.json" + (f" and updated {args.readme}" if args.readme else ""))
+    if args.keep_logs:
+        from .report import logs_size
+
+        print(f"kept the run logs under {args.out}/: {logs_size(args.out) / 2**20:.0f} MiB")
     return EXIT_OK
 
 
@@ -175,12 +196,12 @@ def cmd_compare(args):
             raise ScenarioError(target, "--controllers", "a scenario file (a comparison file lists its own runs)")
         if mismatch:
             raise ScenarioError(target, "--mismatch", "a scenario file (a comparison file sets compare.mismatch)")
-        rows, figures = run_compare(target, out_dir, hq=True if args.hq else None)
+        rows, figures = run_compare(target, out_dir, hq=True if args.hq else None, overrides=args.set or ())
     else:
         if not args.controllers:
             raise ScenarioError(target, "--controllers", "a comma-separated list, e.g. scenario,indi,lqr,pid,smc")
         cfg, spath = scenario_comparison(target, args.controllers.split(","), mismatch or [1.0], args.hq)
-        rows, figures = run_variants(cfg, spath, out_dir)
+        rows, figures = run_variants(cfg, spath, out_dir, overrides=args.set or ())
     print((Path(out_dir) / "compare.md").read_text())
     for p in figures:
         print(f"wrote {p}")
@@ -267,20 +288,28 @@ def build_parser():
     ky.set_defaults(func=cmd_keys)
     pl = sub.add_parser("plot", help="redraw the figures of a run directory")
     pl.add_argument("run_dir")
+    pl.add_argument("--format", default="png", help="comma-separated figure formats: png, svg, pdf (default png)")
+    pl.add_argument("--dpi", type=int, help="resolution of PNG figures (default 110; 300 for print)")
     pl.set_defaults(func=cmd_plot)
     rp = sub.add_parser("report", help="run the thesis scenarios and write the results table")
     rp.add_argument("--out", default="report", help="report directory (default report/)")
-    rp.add_argument("--readme", help="also replace the results block of this README")
+    rp.add_argument("--readme", help="also replace the <!-- report:begin/end --> block of this markdown file "
+                                     "(docs/results.md)")
     rp.add_argument("--figures", action="store_true", help="also write each run's figures")
+    rp.add_argument("--keep-logs", action="store_true", help="keep every run's log (about 0.7 GB in all); by "
+                                                               "default only summaries and meta.json stay")
     rp.set_defaults(func=cmd_report)
     cp = sub.add_parser("compare", help="run variants side by side: a comparison file, or one scenario flown by "
                                         "several controllers")
     cp.add_argument("target", help="comparison TOML file ([compare] with [[compare.runs]]) or a scenario file")
-    cp.add_argument("--controllers", help="with a scenario: comma-separated 'scenario' (its own controller), "
+    cp.add_argument("--controllers", help="with a scenario: comma-separated 'mfsmc' or 'scenario' (its own controller), "
                                           "shipped presets indi,lqr,pid,smc, or TOML files with a [controller] table")
-    cp.add_argument("--mismatch", help="with a scenario: model factors, e.g. 0.5,1,2 (scale the presets' model_scale)")
+    cp.add_argument("--mismatch", help="with a scenario: model factors, e.g. 0.5,1,2 (scale the presets' model_scale "
+                                       "and the own MFSMC controller's bounds)")
     cp.add_argument("--hq", action="store_true", help="also fit the closed-loop roll LOES (T_R, Level) of each run")
     cp.add_argument("--out", help="output directory (default runs/compare_<file name>)")
+    cp.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
+                    help="override a value of every variant, as for run (repeatable)")
     cp.set_defaults(func=cmd_compare)
     ln = sub.add_parser("linearize", help="trim a JSBSim aircraft and write its lateral-directional linear model")
     ln.add_argument("aircraft", help="JSBSim aircraft file or shipped name, e.g. global5000")

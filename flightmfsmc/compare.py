@@ -27,7 +27,7 @@ from .runner import run_scenario
 from .tables import fmt_cell
 from .schema import Field, ListOf, validate
 
-__all__ = ["REPLACEABLE", "RUN_SCHEMA", "COMPARE_SCHEMA", "METRICS", "load_compare", "PRESET_PATTERN",
+__all__ = ["OWN_CONTROLLER", "own_bounds", "REPLACEABLE", "RUN_SCHEMA", "COMPARE_SCHEMA", "METRICS", "load_compare", "PRESET_PATTERN",
            "preset_controller", "scenario_comparison", "run_variants", "run_compare", "markdown",
            "write_tables"]
 
@@ -113,6 +113,28 @@ def preset_controller(name, file):
     return scn.absolute_paths({"controller": table}, p)["controller"]   # its paths: relative to the preset
 
 
+OWN_CONTROLLER = ("scenario", "mfsmc")     # names of the scenario's own controller in --controllers
+
+
+def own_bounds(scenario):
+    """The keys a model factor scales on the scenario's own MFSMC controller: its effectiveness bounds.
+
+    ``b_upp0`` and ``b_low0`` of every channel (SISO pair), ``B_upp`` and ``B_low`` (MIMO law); none for
+    zero tuning (nothing of the model is given) or another controller type (its ``model_scale``).
+    """
+    cfg, _ = scn.load(scenario)
+    c = cfg["controller"]
+    raw = scn.read_scenario(scenario).get("controller", {})      # the keys the file gives (what can be scaled)
+    if c.get("zero_tuning", {}).get("enabled"):
+        return []
+    if c["type"] == "mfsmc_siso":
+        keys = [(ch, k) for ch in cfg["channels"] for k in ("b_upp0", "b_low0")]
+        return [f"controller.{ch}.{k}" for ch, k in keys if k in raw.get(ch, {})]
+    if c["type"] == "mfsmc_mimo":
+        return [f"controller.{k}" for k in ("B_upp", "B_low") if k in raw]
+    return ["controller.model_scale"] if "model_scale" in raw else []
+
+
 def scenario_comparison(scenario, controllers, mismatch=(1.0,), hq=False):
     """A comparison configuration: one scenario flown by several controllers.
 
@@ -121,18 +143,22 @@ def scenario_comparison(scenario, controllers, mismatch=(1.0,), hq=False):
     scenario : str or Path
         Scenario file (same plant, actuators, commands for every variant).
     controllers : sequence of str
-        ``"scenario"`` (its own controller), a shipped preset (``indi``, ``lqr``,
-        ``pid``, ``smc``; see :func:`preset_controller`) or a TOML file with a
-        ``[controller]`` table.  Mismatch factors scale the presets'
-        ``controller.model_scale``; the scenario's own controller is run at
-        factor 1 only (write a comparison file with ``scale`` keys to vary it).
+        ``"scenario"`` or ``"mfsmc"`` (its own controller), a shipped preset
+        (``indi``, ``lqr``, ``pid``, ``smc``; see :func:`preset_controller`) or
+        a TOML file with a ``[controller]`` table.  Mismatch factors scale the
+        presets' ``controller.model_scale`` and the bounds of the scenario's
+        own MFSMC controller (:func:`own_bounds`; a zero-tuning controller has
+        none and runs at factor 1 only).
     """
     scenario = Path(scenario).resolve()
     runs = []
     for name in controllers:
+        name = name.strip()
         entry = {"label": name, "scenario": str(scenario), "set": [], "scale": []}
         entry.update({k: None for k in REPLACEABLE})
-        if name != "scenario":
+        if name in OWN_CONTROLLER:
+            entry["scale"] = own_bounds(scenario)
+        else:
             entry["controller"] = preset_controller(name, scenario)
             if "model_scale" in entry["controller"]:
                 entry["scale"] = ["controller.model_scale"]

@@ -20,7 +20,7 @@ plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "f
                      "legend.fontsize": 8, "axes.titlesize": 10})
 
 
-__all__ = ["tracking_figure", "control_figure", "sliding_figure", "estimator_figure", "bmatrix_figure",
+__all__ = ["FIGURE_FORMATS", "UNITS", "unit_text", "split_name", "tracking_figure", "control_figure", "sliding_figure", "estimator_figure", "bmatrix_figure",
            "write_run_figures", "overlay_figure", "bode_fit_figure", "sweep_histogram_figure",
            "sweep_envelope_figure"]
 
@@ -30,8 +30,9 @@ def _col(log, prefix):
 
 
 def _mark_stop(ax, summary):
-    if summary and summary.get("status") == "stopped":
-        ax.axvline(summary["t_stop_s"], color="tab:red", ls=":", lw=1, label=f"stopped ({summary['t_stop_s']:.3f} s)")
+    if summary and summary.get("status") in ("stopped", "interrupted"):
+        ax.axvline(summary["t_stop_s"], color="tab:red", ls=":", lw=1,
+                   label=f"{summary['status']} ({summary['t_stop_s']:.3f} s)")
 
 
 def _mark_excitation(ax, log):
@@ -44,8 +45,58 @@ def _mark_excitation(ax, log):
                    color="tab:olive", alpha=0.15, lw=0, label="identification excitation")
 
 
+UNITS = {"radps2": "rad/s²", "radps": "rad/s", "radpss": "rad/s·s", "rad": "rad", "degps": "deg/s", "deg": "deg",
+         "nd": "-", "ps": "1/s", "mps": "m/s", "mps2": "m/s²", "m": "m", "s": "s", "pct": "%", "kg": "kg",
+         "N": "N", "ndps": "1/s", "ndps2": "1/s²"}
+
+
+NAME_SUFFIXES = {"cmd": "command", "ref": "reference", "meas": "measured", "plant": "at the plant"}
+
+
+def unit_text(tokens):
+    """A unit for people from the tokens of a signal name's unit (``["radps2", "per", "rad"]`` -> ``(rad/s²)/rad``).
+
+    ``None`` when the tokens are not a unit (so the name has none).
+    """
+    if not tokens or tokens[0] == "per" or tokens[-1] == "per":
+        return None
+    parts, cur = [], []
+    for t in tokens:
+        if t == "per":
+            parts.append(cur)
+            cur = []
+        elif t in UNITS:
+            cur.append(t)
+        else:
+            return None
+    parts.append(cur)
+    if any(len(p) != 1 for p in parts):
+        return None
+    txt = [UNITS[p[0]] for p in parts]
+    return txt[0] if len(txt) == 1 else "/".join(f"({t})" if "/" in t else t for t in txt)
+
+
+def split_name(name):
+    """``(quantity, unit for people)`` of a signal name whose unit is its last tokens (``p_radps`` -> ``("p", "rad/s")``)."""
+    head, _, last = name.rpartition("_")
+    if last in NAME_SUFFIXES and head:    # p_radps_ref: the reference of p
+        q, u = split_name(head)
+        return f"{q} {NAME_SUFFIXES[last]}", u
+    if "_by_" in name:        # an entry of a matrix: d <left> / d <right>
+        left, right = name.split("_by_", 1)
+        (lq, lu), (rq, ru) = split_name(left), split_name(right)
+        unit = None if lu is None or ru is None else "/".join(f"({u})" if "/" in u else u for u in (lu, ru))
+        return f"{lq} / {rq}", unit
+    tokens = name.split("_")
+    for i in range(1, len(tokens)):
+        u = unit_text(tokens[i:])
+        if u is not None:
+            return " ".join(tokens[:i]), u
+    return name.replace("_", " "), None
+
+
 def _label(name):
-    base, _, unit = name.partition("_")
+    base, unit = split_name(name)
     return f"{base} [{unit}]" if unit else base
 
 
@@ -128,7 +179,7 @@ def estimator_figure(log, channels, summary=None):
         ax = axes[0, j]
         ax.plot(t, log[bt], "k--", lw=1.2, label="true b")
         ax.plot(t, log[bh], color="tab:blue", lw=1.0, label="b_hat")
-        ax.set_ylabel(_label(bh[len(name) + 1:]).replace("b_hat", "b"))
+        ax.set_ylabel(_label(bh[len(name) + 1:]).replace("b hat", "b, estimate and true"))
         ax.set_title(f"{name}: input-influence gain")
         ax.legend(loc="best")
         _mark_stop(ax, summary)
@@ -187,9 +238,12 @@ def bmatrix_figure(log, summary=None):
     return fig
 
 
-def write_run_figures(log, channels, inputs, out_dir, summary=None, title=""):
-    """Write ``tracking.png``, ``control.png``, ``sliding.png``, ``estimator.png`` and, with a
-    ``B_hat`` matrix in the log, ``bmatrix.png``; return their paths.
+FIGURE_FORMATS = ("png", "svg", "pdf")
+
+
+def write_run_figures(log, channels, inputs, out_dir, summary=None, title="", formats=("png",), dpi=None):
+    """Write ``tracking``, ``control``, ``sliding``, ``estimator`` and, with a ``B_hat`` matrix in the
+    log, ``bmatrix`` figures in each of ``formats``; return their paths.
 
     Parameters
     ----------
@@ -197,7 +251,14 @@ def write_run_figures(log, channels, inputs, out_dir, summary=None, title=""):
         Each with ``name``, ``y``, ``ydot``.
     inputs : list of str
         Plant input names.
+    formats : sequence of {"png", "svg", "pdf"}
+        File formats (vector formats for print).
+    dpi : int, optional
+        Resolution of raster formats (default 110).
     """
+    bad = [f for f in formats if f not in FIGURE_FORMATS]
+    if bad or not formats:
+        raise ValueError(f"figure formats must be some of {', '.join(FIGURE_FORMATS)}, got {list(formats)}")
     out_dir = Path(out_dir)
     paths = []
     for fname, fig in (("tracking.png", tracking_figure(log, channels, summary, title)),
@@ -207,10 +268,11 @@ def write_run_figures(log, channels, inputs, out_dir, summary=None, title=""):
                        ("bmatrix.png", bmatrix_figure(log, summary))):
         if fig is None:
             continue
-        p = out_dir / fname
-        fig.savefig(p)
+        for fmt in formats:
+            p = out_dir / f"{Path(fname).stem}.{fmt}"
+            fig.savefig(p, dpi=dpi)
+            paths.append(p)
         plt.close(fig)
-        paths.append(p)
     return paths
 
 

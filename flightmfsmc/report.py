@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import time
 from pathlib import Path
 
 from .resources import resource_dir
@@ -18,7 +19,7 @@ from .tables import fmt_cell, replace_block
 
 # (scenario relative to scenarios/thesis, max_error_pct target (one for every output, or per output) or
 # None, what the target says)
-__all__ = ["CASES", "MIMO_VARIANTS", "COMPARISONS", "AS_PRINTED", "ABLATION", "CHATTER_TARGET", "run_report",
+__all__ = ["drop_logs", "logs_size", "CASES", "MIMO_VARIANTS", "COMPARISONS", "AS_PRINTED", "ABLATION", "CHATTER_TARGET", "run_report",
            "run_comparisons", "markdown", "write_report"]
 
 
@@ -86,14 +87,40 @@ def _estimator(out):
     return "on" if on == {True} else ("off" if on == {False} else "mixed")
 
 
-def run_report(out_dir, scenarios_dir=None, figures=False, progress=print):
-    """Run every report scenario; return the list of row dicts."""
+def _eta(k, n, t0):
+    """``"k/n, elapsed E s, about R s left"`` after run ``k`` of ``n`` started at ``t0``."""
+    el = time.perf_counter() - t0
+    return f"[{k}/{n}, {el:.0f} s, about {el / k * (n - k):.0f} s left]"
+
+
+def drop_logs(out_dir):
+    """Delete the ``log.csv``/``log.parquet`` files under ``out_dir``; return their total size (bytes)."""
+    total = 0
+    for p in list(Path(out_dir).rglob("log.csv")) + list(Path(out_dir).rglob("log.parquet")):
+        total += p.stat().st_size
+        p.unlink()
+    return total
+
+
+def logs_size(out_dir):
+    """Total size (bytes) of the run logs under ``out_dir``."""
+    return sum(p.stat().st_size for p in list(Path(out_dir).rglob("log.csv")) + list(Path(out_dir).rglob("log.parquet")))
+
+
+def run_report(out_dir, scenarios_dir=None, figures=False, progress=print, keep_logs=True):
+    """Run every report scenario; return the list of row dicts.
+
+    Progress lines carry the run's count and an estimate of the time left. With
+    ``keep_logs`` false each run's log is deleted once its row is made (its
+    ``summary.json`` and ``meta.json`` stay; the logs of all runs are about 0.7 GB).
+    """
     base = Path(scenarios_dir) if scenarios_dir else resource_dir("scenarios") / "thesis"
     out_dir = Path(out_dir)
     rows = []
     groups = [("case", c) for c in CASES] + [("mimo_variant", (s, None, "")) for s in MIMO_VARIANTS] \
         + [("as_printed", (s, None, "stops")) for s in AS_PRINTED] + [("ablation", (s, None, "")) for s in ABLATION]
-    for group, (rel, target, target_text) in groups:
+    t0 = time.perf_counter()
+    for k, (group, (rel, target, target_text)) in enumerate(groups, start=1):
         path = base / rel
         run_dir = out_dir / "runs" / Path(rel).with_suffix("").as_posix().replace("/", "__")
         out = run_scenario(path, out_dir=run_dir, figures=figures)
@@ -111,7 +138,9 @@ def run_report(out_dir, scenarios_dir=None, figures=False, progress=print):
             row.update(_b_matrix_error(out.log))
             row["verdict"] = _verdict(row, target.get(name) if isinstance(target, dict) else target)
             rows.append(row)
-        progress(f"{rel}: {s['status']}" + (f" ({s['reason']})" if s["reason"] else ""))
+        if not keep_logs:
+            drop_logs(run_dir)
+        progress(f"{_eta(k, len(groups), t0)} {rel}: {s['status']}" + (f" ({s['reason']})" if s["reason"] else ""))
     return rows
 
 
@@ -129,15 +158,18 @@ def _b_matrix_error(log):
     return out
 
 
-def run_comparisons(out_dir, compare_dir=None, progress=print):
-    """Run the report's comparison files; return ``[(title, markdown table)]``."""
+def run_comparisons(out_dir, compare_dir=None, progress=print, keep_logs=True):
+    """Run the report's comparison files; return ``[(title, markdown table)]`` (logs dropped unless ``keep_logs``)."""
     from .compare import load_compare, markdown, run_compare
 
     base = Path(compare_dir) if compare_dir else resource_dir("scenarios") / "compare"
     tables = []
     for rel in COMPARISONS:
         cfg, _ = load_compare(base / rel)
-        rows, _ = run_compare(base / rel, Path(out_dir) / "compare" / Path(rel).stem, progress=progress)
+        where = Path(out_dir) / "compare" / Path(rel).stem
+        rows, _ = run_compare(base / rel, where, progress=progress)
+        if not keep_logs:
+            drop_logs(where)
         tables.append((rel, markdown(rows, cfg["title"])))
     return tables
 

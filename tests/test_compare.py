@@ -89,13 +89,21 @@ scale = ["controller.aileron.b_upp0", "controller.aileron.b_low0"]
 def test_scenario_with_controller_presets(tmp_path):
     from flightmfsmc.compare import run_variants, scenario_comparison
 
-    cfg, spath = scenario_comparison(THESIS / "3_3_4_roll.toml", ["scenario", "indi"], [1.0, 2.0])
+    cfg, spath = scenario_comparison(THESIS / "3_3_4_roll.toml", ["mfsmc", "indi"], [1.0, 2.0])
     cfg["t_final_s"] = 0.5
-    rows, _ = run_variants(cfg, spath, tmp_path, progress=lambda s: None)
-    # the scenario's own controller has nothing to scale: factor 1 only; the INDI preset at 1 and 2
+    rows, _ = run_variants(cfg, spath, tmp_path, progress=lambda s: None, overrides=["run.transient_s=0.2"])
+    # the scenario's own MFSMC laws at 1 and 2 (their b bounds scaled), the INDI preset (model_scale) at 1 and 2
     assert [(r["label"], r["model_factor"]) for r in rows if r["output"] == "p_radps"] == \
-        [("scenario", 1.0), ("indi", 1.0), ("indi", 2.0)]
+        [("mfsmc", 1.0), ("mfsmc", 2.0), ("indi", 1.0), ("indi", 2.0)]
     assert {r["controller"] for r in rows} == {"mfsmc_siso", "indi"}
+    # oracle of the factor on the laws: the scenario run alone with every b bound doubled (and the override)
+    from flightmfsmc.scenario import load
+
+    c = load(THESIS / "3_3_4_roll.toml")[0]["controller"]
+    doubled = [f"controller.{ch}.{k}={2 * c[ch][k]!r}" for ch in ("aileron", "rudder") for k in ("b_upp0", "b_low0")]
+    alone = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.5", "run.transient_s=0.2", *doubled]).summary
+    row = next(r for r in rows if r["label"] == "mfsmc" and r["model_factor"] == 2.0 and r["output"] == "p_radps")
+    assert row["max_error_pct"] == alone["channels"]["p_radps"]["max_error_pct"]
     with pytest.raises(ScenarioError, match="--controllers"):
         scenario_comparison(THESIS / "3_3_4_roll.toml", ["no_such_controller"])
 
@@ -122,3 +130,12 @@ def test_bad_mismatch_on_the_command_line_is_exit_2(tmp_path):
                  "--out", str(tmp_path)]) == 2
     assert main(["compare", str(THESIS / "3_3_4_roll.toml"), "--controllers", "indi", "--mismatch", "0,1",
                  "--out", str(tmp_path)]) == 2
+
+
+def test_compare_takes_set_overrides_like_run(tmp_path):
+    """--set reaches every variant: the runs are 0.3 s long (301 rows at 1 kHz)."""
+    code = main(["compare", str(THESIS / "3_3_4_roll.toml"), "--controllers", "mfsmc,pid", "--set", "run.t_final_s=0.3",
+                 "--set", "run.transient_s=0.1", "--out", str(tmp_path / "o")])
+    assert code in (0, 3)
+    for label in ("mfsmc", "pid"):
+        assert len(pd.read_csv(tmp_path / "o" / label / "log.csv", usecols=["t_s"])) == 301

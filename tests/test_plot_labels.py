@@ -1,0 +1,48 @@
+"""Axis labels are written for people: the unit of a signal name rendered (rad/s, rad/s², 1/s), never the
+identifier (``[radps]``).
+
+Oracle: the expected label of each name, written out by hand; and every column of a real run's log gets
+either a rendered unit or none (no unit token left in a label).
+"""
+import pytest
+
+from conftest import THESIS
+from flightmfsmc.plotting import UNITS, split_name
+
+
+@pytest.mark.parametrize("name,expected", [
+    ("p_radps", ("p", "rad/s")), ("pdot_radps2", ("pdot", "rad/s²")), ("da_rad", ("da", "rad")),
+    ("x_nd", ("x", "-")), ("aileron_lambda_f_ps", ("aileron lambda f", "1/s")), ("t_s", ("t", "s")),
+    ("aileron_b_hat_radps2_per_rad", ("aileron b hat", "(rad/s²)/rad")),
+    ("B_hat_pdot_radps2_by_da_rad", ("B hat pdot / da", "(rad/s²)/rad")),
+    ("zt_excitation_flag", ("zt excitation flag", None)), ("xdot_ndps", ("xdot", "1/s")),
+])
+def test_units_are_rendered(name, expected):
+    assert split_name(name) == expected
+
+
+def test_no_identifier_unit_survives_in_a_real_log():
+    from flightmfsmc.runner import run_scenario
+
+    log = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.05", "run.transient_s=0.01"]).log
+    for c in log.columns:
+        q, u = split_name(c)
+        assert not any(tok in UNITS and tok not in ("s", "m", "N") for tok in q.split()), (c, q, u)
+
+
+def test_plot_writes_the_formats_and_resolution_asked_for(tmp_path, capsys):
+    """Oracle: the files on disk, and a PNG's pixel width = figure width (in) x dpi (read from its header)."""
+    import struct
+
+    from flightmfsmc.cli import main
+    from flightmfsmc.runner import run_scenario
+
+    run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.3", "run.transient_s=0.1"], out_dir=tmp_path / "r",
+                 figures=False)
+    assert main(["plot", str(tmp_path / "r"), "--format", "png,svg,pdf", "--dpi", "200"]) == 0
+    for ext in ("png", "svg", "pdf"):
+        assert (tmp_path / "r" / f"tracking.{ext}").stat().st_size > 1000
+    width = struct.unpack(">I", (tmp_path / "r" / "tracking.png").read_bytes()[16:20])[0]
+    assert main(["plot", str(tmp_path / "r"), "--dpi", "100"]) == 0
+    assert struct.unpack(">I", (tmp_path / "r" / "tracking.png").read_bytes()[16:20])[0] * 2 == width
+    assert main(["plot", str(tmp_path / "r"), "--format", "jpg"]) == 2
