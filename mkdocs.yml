@@ -11,6 +11,7 @@ theme:
 nav:
   - Home: index.md
   - Getting started: getting-started.md
+  - Tutorials: tutorials.md
   - Any aircraft, no tuning: any-aircraft.md
   - The method as implemented: method.md
   - Results:

@@ -150,7 +150,8 @@ def cmd_plot(args):
     if missing:
         raise ScenarioError(d / meta["log_file"], None, f"the channels' signals {missing} (named in meta.json)")
     inputs = [c[:-4] for c in log.columns if c.endswith("_cmd")]
-    for p in write_run_figures(log, chans, inputs, d, summary, (cfg.get("meta") or {}).get("title", ""), formats, dpi):
+    for p in write_run_figures(log, chans, inputs, d, summary, (cfg.get("meta") or {}).get("title", ""), formats, dpi,
+                               deg=args.deg):
         print(f"wrote {p}")
     return EXIT_OK
 
@@ -290,6 +291,7 @@ def build_parser():
     pl.add_argument("run_dir")
     pl.add_argument("--format", default="png", help="comma-separated figure formats: png, svg, pdf (default png)")
     pl.add_argument("--dpi", type=int, help="resolution of PNG figures (default 110; 300 for print)")
+    pl.add_argument("--deg", action="store_true", help="draw angles and rates in deg and deg/s (default rad, rad/s)")
     pl.set_defaults(func=cmd_plot)
     rp = sub.add_parser("report", help="run the thesis scenarios and write the results table")
     rp.add_argument("--out", default="report", help="report directory (default report/)")

@@ -20,7 +20,7 @@ plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "f
                      "legend.fontsize": 8, "axes.titlesize": 10})
 
 
-__all__ = ["FIGURE_FORMATS", "UNITS", "unit_text", "split_name", "tracking_figure", "control_figure", "sliding_figure", "estimator_figure", "bmatrix_figure",
+__all__ = ["attitude_figure", "FIGURE_FORMATS", "UNITS", "unit_text", "split_name", "tracking_figure", "control_figure", "sliding_figure", "estimator_figure", "bmatrix_figure",
            "write_run_figures", "overlay_figure", "bode_fit_figure", "sweep_histogram_figure",
            "sweep_envelope_figure"]
 
@@ -95,38 +95,75 @@ def split_name(name):
     return name.replace("_", " "), None
 
 
-def _label(name):
+def _label(name, deg=False):
     base, unit = split_name(name)
+    if deg and unit:
+        unit = unit.replace("rad", "deg")
     return f"{base} [{unit}]" if unit else base
 
 
-def tracking_figure(log, channels, summary=None, title=""):
+def _shown(values, name, deg):
+    """``values`` of signal ``name`` as drawn: radians to degrees when ``deg`` and the unit is in radians."""
+    unit = split_name(name)[1] or ""
+    return np.degrees(values) if deg and unit.startswith(("rad", "(rad")) else values
+
+
+def tracking_figure(log, channels, summary=None, title="", deg=False):
+    """Per channel: the output and its reference, the tracking error, and the derivative and its reference."""
     n = len(channels)
-    fig, axes = plt.subplots(2, n, figsize=(5.2 * n, 5.5), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(3, n, figsize=(5.2 * n, 7.0), squeeze=False, sharex=True)
     t = log["t_s"]
     for j, ch in enumerate(channels):
-        for i, sig in enumerate((ch["y"], ch["ydot"])):
+        y, yd = ch["y"], ch["ydot"]
+        rows = ((0, y, "desired", "actual"), (2, yd, "desired", "actual"))
+        for i, sig, lref, lsig in rows:
             ax = axes[i, j]
-            ax.plot(t, log[f"{sig}_ref"], "k--", lw=1.2, label="desired")
-            ax.plot(t, log[sig], color="tab:blue", lw=1.0, label="actual")
-            ax.set_ylabel(_label(sig))
+            ax.plot(t, _shown(log[f"{sig}_ref"], sig, deg), "k--", lw=1.2, label=lref)
+            ax.plot(t, _shown(log[sig], sig, deg), color="tab:blue", lw=1.0, label=lsig)
+            ax.set_ylabel(_label(sig, deg))
             _mark_stop(ax, summary)
             _mark_excitation(ax, log)
-            if i == 0:
-                ax.set_title(f"{ch['name']}: {ch['y']}")
-                ax.legend(loc="best")
-        axes[1, j].set_xlabel("t [s]")
+        ax = axes[1, j]
+        ax.plot(t, _shown(log[y] - log[f"{y}_ref"], y, deg), color="tab:red", lw=1.0, label="error (actual - desired)")
+        ax.axhline(0.0, color="k", lw=0.5)
+        base, unit = split_name(y)
+        ax.set_ylabel(f"{base} error" + (f" [{unit.replace('rad', 'deg') if deg else unit}]" if unit else ""))
+        _mark_stop(ax, summary)
+        _mark_excitation(ax, log)
+        axes[0, j].set_title(f"{ch['name']} channel: {split_name(y)[0]}")
+        for i in range(3):
+            axes[i, j].legend(loc="best", fontsize=8)
+        axes[2, j].set_xlabel("t [s]")
     fig.suptitle(title or "Tracking of the desired output and its derivative")
     fig.tight_layout()
     return fig
 
 
-def control_figure(log, inputs, summary=None):
+def attitude_figure(log, summary=None):
+    """Bank angle phi and sideslip beta in degrees (lateral-directional runs), or ``None`` without them."""
+    have = [c for c in ("phi_rad", "beta_rad") if c in log]
+    if not have:
+        return None
+    fig, axes = plt.subplots(len(have), 1, figsize=(7, 2.4 * len(have)), squeeze=False, sharex=True)
+    names = {"phi_rad": "bank angle phi [deg]", "beta_rad": "sideslip beta [deg]"}
+    for ax, c in zip(axes[:, 0], have):
+        ax.plot(log["t_s"], np.degrees(log[c]), color="tab:blue", lw=1.0)
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_ylabel(names[c])
+        _mark_stop(ax, summary)
+        _mark_excitation(ax, log)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle("Attitude: bank and sideslip")
+    fig.tight_layout()
+    return fig
+
+
+def control_figure(log, inputs, summary=None, deg=False):
     fig, axes = plt.subplots(len(inputs), 1, figsize=(7, 2.4 * len(inputs)), squeeze=False, sharex=True)
     for ax, name in zip(axes[:, 0], inputs):
-        ax.plot(log["t_s"], log[f"{name}_cmd"], color="tab:orange", lw=1.0, label="command u")
-        ax.plot(log["t_s"], log[name], color="tab:blue", lw=1.0, label="applied position d")
-        ax.set_ylabel(_label(name))
+        ax.plot(log["t_s"], _shown(log[f"{name}_cmd"], name, deg), color="tab:orange", lw=1.0, label="command u")
+        ax.plot(log["t_s"], _shown(log[name], name, deg), color="tab:blue", lw=1.0, label="applied position d")
+        ax.set_ylabel(_label(name, deg))
         _mark_stop(ax, summary)
         _mark_excitation(ax, log)
         ax.legend(loc="best")
@@ -162,20 +199,34 @@ def sliding_figure(log, channels, summary=None):
         ax.set_ylabel("sliding condition met [%]")
         ax.set_xlabel("t [s]")
         ax.legend(loc="best")
-    fig.suptitle("Sliding condition s sdot <= (phidot - eta)|s| (3.231)")
+    fig.suptitle("Sliding variable s, its boundary layer, and the sliding condition s sdot <= (phidot - eta)|s|")
     fig.tight_layout()
     return fig
 
 
 def estimator_figure(log, channels, summary=None):
+    """b_hat against the true b per channel, with the thesis estimator's lambda_f and P when it ran.
+
+    ``None`` when no channel's b_hat moved (estimator off: a figure of flat lines says nothing) or the
+    law has no per-channel b_hat (the MIMO law: see :func:`bmatrix_figure`).
+    """
+    moving = []
+    for ch in channels:
+        bh = _col(log, f"{ch['name']}_b_hat_")
+        if bh is not None and len(log) and np.nanmax(log[bh]) != np.nanmin(log[bh]):
+            moving.append(ch)
+    if not moving:
+        return None
+    has_lf = any(_col(log, f"{ch['name']}_lambda_f_") for ch in moving)
+    has_p = any(_col(log, f"{ch['name']}_P_") for ch in moving)
+    nrows = 1 + has_lf + has_p
+    channels = moving
     n = len(channels)
-    fig, axes = plt.subplots(3, n, figsize=(5.2 * n, 7), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(nrows, n, figsize=(5.2 * n, 2.5 + 2.2 * nrows), squeeze=False, sharex=True)
     t = log["t_s"]
     for j, ch in enumerate(channels):
         name = ch["name"]
         bh, bt = _col(log, f"{name}_b_hat_"), _col(log, f"{name}_b_true_")
-        if bh is None:
-            continue
         ax = axes[0, j]
         ax.plot(t, log[bt], "k--", lw=1.2, label="true b")
         ax.plot(t, log[bh], color="tab:blue", lw=1.0, label="b_hat")
@@ -184,16 +235,37 @@ def estimator_figure(log, channels, summary=None):
         ax.legend(loc="best")
         _mark_stop(ax, summary)
         lf, pc = _col(log, f"{name}_lambda_f_"), _col(log, f"{name}_P_")
-        if lf is not None:  # the thesis estimator's state (SISO law only)
-            axes[1, j].plot(t, log[lf], color="tab:orange", lw=1.0)
-            axes[1, j].set_ylabel("forgetting factor lambda_f [1/s]")
-        if pc is not None:
-            axes[2, j].plot(t, log[pc], color="tab:green", lw=1.0)
-            axes[2, j].set_ylabel("estimator gain P [-]")
-        axes[2, j].set_xlabel("t [s]")
-    fig.suptitle("b_hat against the true b (thesis estimator 3.228-3.236: lambda_f and P)")
+        row = 1
+        if has_lf:  # the thesis estimator's state (SISO law only)
+            if lf is not None:
+                axes[row, j].plot(t, log[lf], color="tab:orange", lw=1.0)
+            axes[row, j].set_ylabel("forgetting factor lambda_f [1/s]")
+            row += 1
+        if has_p:
+            if pc is not None:
+                axes[row, j].plot(t, log[pc], color="tab:green", lw=1.0)
+            axes[row, j].set_ylabel("estimator gain P [-]")
+        axes[nrows - 1, j].set_xlabel("t [s]")
+    fig.suptitle("Estimated input gain b_hat against the true b" + (" (thesis estimator: lambda_f and P)"
+                                                                     if has_lf or has_p else ""))
     fig.tight_layout()
     return fig
+
+
+def _limits_after_start(ax, t, series, frac=0.02):
+    """y limits from the samples after the first ``frac`` of the run, so a start-up value (an initial guess,
+    a placeholder before the identification speaks) does not squash the rest; the start is still drawn."""
+    t = np.asarray(t, dtype=float)
+    if t.size < 10:
+        return
+    late = t >= t[0] + frac * (t[-1] - t[0])
+    vals = np.concatenate([np.asarray(s, dtype=float)[late] for s in series])
+    vals = vals[np.isfinite(vals)]
+    if vals.size == 0:
+        return
+    lo, hi = float(vals.min()), float(vals.max())
+    pad = 0.1 * (hi - lo) if hi > lo else max(abs(hi), 1e-12) * 0.1
+    ax.set_ylim(lo - pad, hi + pad)
 
 
 def bmatrix_figure(log, summary=None):
@@ -219,7 +291,9 @@ def bmatrix_figure(log, summary=None):
         if true in log:
             ax.plot(t, log[true], "k--", lw=1.2, label="true")
         ax.plot(t, log[c], color="tab:blue", lw=1.0, label="B_hat")
-        ax.set_title(entry.replace("_by_", " / "), fontsize=9)
+        _limits_after_start(ax, t, [log[c]] + ([log[true]] if true in log else []))
+        q, u = split_name(entry)
+        ax.set_title(f"{q}" + (f" [{u}]" if u else ""), fontsize=9)
         ax.legend(loc="best", fontsize=8)
         _mark_stop(ax, summary)
     if ident:
@@ -228,9 +302,12 @@ def bmatrix_figure(log, summary=None):
         ax.set_ylabel("trace P [-]")
         ax.set_xlabel("t [s]")
         ax = axes[m, min(1, m - 1)]
-        for c in (c for c in log.columns if c.startswith("id_pred_err_")):
-            ax.plot(t, log[c], lw=0.8, label=c[len("id_pred_err_"):])
-        ax.set_ylabel("prediction error")
+        errs = [c for c in log.columns if c.startswith("id_pred_err_")]
+        for c in errs:
+            q, u = split_name(c[len("id_pred_err_"):])
+            ax.plot(t, log[c], lw=0.8, label=f"{q}" + (f" [{u}]" if u else ""))
+        _limits_after_start(ax, t, [log[c] for c in errs])
+        ax.set_ylabel("prediction error of the increment")
         ax.set_xlabel("t [s]")
         ax.legend(loc="best", fontsize=8)
     fig.suptitle("Input-influence matrix: B_hat against the true B" + (" (online RLS)" if ident else ""))
@@ -241,7 +318,7 @@ def bmatrix_figure(log, summary=None):
 FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
-def write_run_figures(log, channels, inputs, out_dir, summary=None, title="", formats=("png",), dpi=None):
+def write_run_figures(log, channels, inputs, out_dir, summary=None, title="", formats=("png",), dpi=None, deg=False):
     """Write ``tracking``, ``control``, ``sliding``, ``estimator`` and, with a ``B_hat`` matrix in the
     log, ``bmatrix`` figures in each of ``formats``; return their paths.
 
@@ -255,14 +332,17 @@ def write_run_figures(log, channels, inputs, out_dir, summary=None, title="", fo
         File formats (vector formats for print).
     dpi : int, optional
         Resolution of raster formats (default 110).
+    deg : bool
+        Draw angles and rates in degrees (deg, deg/s) instead of radians.
     """
     bad = [f for f in formats if f not in FIGURE_FORMATS]
     if bad or not formats:
         raise ValueError(f"figure formats must be some of {', '.join(FIGURE_FORMATS)}, got {list(formats)}")
     out_dir = Path(out_dir)
     paths = []
-    for fname, fig in (("tracking.png", tracking_figure(log, channels, summary, title)),
-                       ("control.png", control_figure(log, inputs, summary)),
+    for fname, fig in (("tracking.png", tracking_figure(log, channels, summary, title, deg)),
+                       ("control.png", control_figure(log, inputs, summary, deg)),
+                       ("attitude.png", attitude_figure(log, summary)),
                        ("sliding.png", sliding_figure(log, channels, summary)),
                        ("estimator.png", estimator_figure(log, channels, summary)),
                        ("bmatrix.png", bmatrix_figure(log, summary))):
@@ -277,18 +357,33 @@ def write_run_figures(log, channels, inputs, out_dir, summary=None, title="", fo
 
 
 def overlay_figure(runs, signal, path, title=""):
-    """Overlay ``signal`` and its reference from several runs (``{label: log}``) into one PNG."""
-    fig, ax = plt.subplots(figsize=(7, 3.5))
+    """Overlay ``signal`` and its reference from several runs (``{label: log}``) into one PNG, with a panel
+    of each run's error against its own reference when the signal has one (curves that lie on top of each
+    other above are told apart there)."""
+    with_ref = [lb for lb, log in runs.items() if f"{signal}_ref" in log and signal in log]
+    fig, axes = plt.subplots(2 if with_ref else 1, 1, figsize=(7, 5.2 if with_ref else 3.5), squeeze=False,
+                             sharex=True)
+    ax = axes[0, 0]
     ref_drawn = False
     for label, log in runs.items():
+        if signal not in log:
+            continue
         if not ref_drawn and f"{signal}_ref" in log:
             ax.plot(log["t_s"], log[f"{signal}_ref"], "k--", lw=1.2, label="desired")
             ref_drawn = True
         ax.plot(log["t_s"], log[signal], lw=1.0, label=label)
-    ax.set_xlabel("t [s]")
     ax.set_ylabel(_label(signal))
     ax.set_title(title)
-    ax.legend(loc="best")
+    ax.legend(loc="best", fontsize=8)
+    if with_ref:
+        ea = axes[1, 0]
+        for label in with_ref:
+            log = runs[label]
+            ea.plot(log["t_s"], log[signal] - log[f"{signal}_ref"], lw=1.0, label=label)
+        ea.axhline(0.0, color="k", lw=0.5)
+        base, unit = split_name(signal)
+        ea.set_ylabel(f"{base} error" + (f" [{unit}]" if unit else ""))
+    axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

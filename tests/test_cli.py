@@ -27,8 +27,10 @@ def test_run_writes_log_meta_summary_figures_and_exits_0(tmp_path):
     assert meta["overrides"] == ["run.t_final_s=1.5"]
     assert meta["scenario_resolved"]["run"]["t_final_s"] == 1.5
     assert meta["versions"]["control"]
-    for f in ("log.csv", "tracking.png", "control.png", "sliding.png", "estimator.png"):
+    for f in ("log.csv", "tracking.png", "control.png", "attitude.png", "sliding.png"):
         assert (out / f).stat().st_size > 0
+    # the thesis estimator is off in this scenario (b_hat held): no figure of flat lines
+    assert not (out / "estimator.png").exists()
 
 
 def test_stopped_run_exits_3(tmp_path):

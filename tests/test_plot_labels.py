@@ -46,3 +46,26 @@ def test_plot_writes_the_formats_and_resolution_asked_for(tmp_path, capsys):
     assert main(["plot", str(tmp_path / "r"), "--dpi", "100"]) == 0
     assert struct.unpack(">I", (tmp_path / "r" / "tracking.png").read_bytes()[16:20])[0] * 2 == width
     assert main(["plot", str(tmp_path / "r"), "--format", "jpg"]) == 2
+
+
+def test_figures_are_drawn_only_when_they_show_something(tmp_path):
+    """The estimator figure needs an estimate that moved; the attitude figure needs phi or beta; the MIMO law's
+    B_hat is drawn in bmatrix, not as empty per-channel panels. Oracle: which logs hold which columns."""
+    from flightmfsmc.runner import run_scenario
+
+    def figs(scenario, *sets):
+        d = tmp_path / scenario.replace("/", "_")
+        run_scenario(THESIS / scenario, ["run.t_final_s=0.5", "run.transient_s=0.1", *sets], out_dir=d)
+        return sorted(p.name for p in d.glob("*.png"))
+
+    assert figs("3_3_4_roll.toml") == ["attitude.png", "control.png", "sliding.png", "tracking.png"]
+    assert "estimator.png" in figs("3_3_4_roll_as_printed.toml")        # the thesis estimator on: b_hat moves
+    assert "estimator.png" in figs("ablation/3_3_4_roll_zero_tuning.toml", "run.t_final_s=1.0")   # identified
+    assert "bmatrix.png" in figs("3_3_6_roll_online_B.toml")
+    # the MIMO law's diagonal b_hat moves (online B): one row of panels, no empty lambda_f / P rows
+    from flightmfsmc.plotting import estimator_figure
+
+    log = run_scenario(THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=0.5", "run.transient_s=0.1"]).log
+    fig = estimator_figure(log, [{"name": "aileron"}, {"name": "rudder"}])
+    assert len(fig.axes) == 2 and all(ax.lines for ax in fig.axes)
+    assert "attitude.png" not in figs("3_3_1_b1.toml")                   # no bank, no sideslip

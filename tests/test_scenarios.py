@@ -61,8 +61,7 @@ def test_stopped_run_keeps_its_log_and_writes_outputs(tmp_path):
     t_stop = out.summary["t_stop_s"]
     assert out.log["t_s"].iloc[-1] == pytest.approx(t_stop, abs=1e-12)
     assert len(out.log) == round(t_stop / 0.001) + 1
-    for f in ("log.csv", "meta.json", "summary.json", "tracking.png", "control.png", "sliding.png",
-              "estimator.png"):
+    for f in ("log.csv", "meta.json", "summary.json", "tracking.png", "control.png", "attitude.png", "sliding.png"):
         assert (tmp_path / "r" / f).is_file(), f
 
 
