@@ -4,7 +4,7 @@ Owns :class:`SisoMfsmcLaw` (one channel: first-order rate law or second-order
 law, the four readings of the memory term, varying or constant boundary layer,
 sat or sign switching, and the thesis's "sliding-condition RLS" estimator of
 the input-influence gain) and :class:`MfsmcSiso`, the controller that runs one
-such law per channel.  Equations are those the project derived (README, "The method"); the
+such law per channel.  Equations are those the project derived (docs/method.md); the
 thesis's equation numbers are quoted where a line implements one.  It must not
 know about plants, actuators or scenario files.
 

@@ -7,7 +7,7 @@ and per-channel readings of ``beta``; the memory readings of the SISO law;
 per-channel boundary layers with the derived branch test) and
 :class:`MfsmcMimo`, the controller around it, which can take ``B_hat`` from an
 online :class:`~flightmfsmc.identification.IncrementalRLS`.  Equations are
-those the project derived (README, "The method"; MIMO section).  It must not know about
+those the project derived (docs/method.md, MIMO section).  It must not know about
 plants, actuators or scenario files beyond its own parameters.
 """
 from __future__ import annotations
