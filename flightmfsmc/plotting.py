@@ -20,7 +20,7 @@ plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "f
                      "legend.fontsize": 8, "axes.titlesize": 10})
 
 
-__all__ = ["attitude_figure", "FIGURE_FORMATS", "UNITS", "unit_text", "split_name", "tracking_figure", "control_figure", "sliding_figure", "estimator_figure", "bmatrix_figure",
+__all__ = ["metric_label", "attitude_figure", "FIGURE_FORMATS", "UNITS", "unit_text", "split_name", "tracking_figure", "control_figure", "sliding_figure", "estimator_figure", "bmatrix_figure",
            "write_run_figures", "overlay_figure", "bode_fit_figure", "sweep_histogram_figure",
            "sweep_envelope_figure"]
 
@@ -413,12 +413,23 @@ def bode_fit_figure(w_radps, H, H_fit, path, title=""):
 
 
 # ---------------------------------------------------------------- sweeps (flightmfsmc.sweep)
+def metric_label(metric):
+    """A sweep column such as ``p_radps.max_error_pct`` for people: ``p: max error [%]``."""
+    signal, _, m = metric.partition(".")
+    if not m:
+        return metric.replace("_", " ")
+    for suffix, unit in (("_pct", "%"), ("_s", "s")):
+        if m.endswith(suffix):
+            return f"{split_name(signal)[0]}: {m[:-len(suffix)].replace('_', ' ')} [{unit}]"
+    return f"{split_name(signal)[0]}: {m.replace('_', ' ')}"
+
+
 def sweep_histogram_figure(hist, metric, path, title=""):
     """Histogram of one sweep metric from its bins (rows of ``histograms.csv``: bin_low, bin_high, count) as a PNG."""
     fig, ax = plt.subplots(figsize=(6, 3.5))
     lo, hi, n = (np.asarray(hist[c], dtype=float) for c in ("bin_low", "bin_high", "count"))
     ax.bar(lo, n, width=hi - lo, align="edge", color="tab:blue", edgecolor="white")
-    ax.set_xlabel(metric)
+    ax.set_xlabel(metric_label(metric))
     ax.set_ylabel("runs")
     ax.set_title(title or f"{metric} over the sweep")
     fig.tight_layout()

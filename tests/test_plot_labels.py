@@ -69,3 +69,12 @@ def test_figures_are_drawn_only_when_they_show_something(tmp_path):
     fig = estimator_figure(log, [{"name": "aileron"}, {"name": "rudder"}])
     assert len(fig.axes) == 2 and all(ax.lines for ax in fig.axes)
     assert "attitude.png" not in figs("3_3_1_b1.toml")                   # no bank, no sideslip
+
+
+@pytest.mark.parametrize("metric,expected", [("p_radps.max_error_pct", "p: max error [%]"),
+                                             ("r_radps.settling_time_s", "r: settling time [s]"),
+                                             ("p_radps.chatter_index", "p: chatter index")])
+def test_sweep_metric_labels(metric, expected):
+    from flightmfsmc.plotting import metric_label
+
+    assert metric_label(metric) == expected
