@@ -193,7 +193,7 @@ def _verdict(row, target):
 
 def markdown(rows):
     """The report as markdown tables."""
-    lines = ["### Thesis cases (default scenarios) and the JSBSim aircraft", "",
+    lines = ["## Thesis cases (default scenarios) and the JSBSim aircraft", "",
              "| scenario | memory | estimator | output | status | max error % | RMS error | max abs u "
              "| chatter | sliding cond. % | b_hat / b final | target | verdict |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -205,7 +205,7 @@ def markdown(rows):
                      f"| {_fmt(r['max_error_pct'], 3)} | {_fmt(r['rms_error'], 4)} | {_fmt(r['max_abs_u'])} "
                      f"| {_fmt(r['chatter_index'], 3)} | {_fmt(r['sliding_condition_pct'], 1)} | {bb} "
                      f"| {r['target']}, chatter <= {CHATTER_TARGET} | {r['verdict']} |")
-    lines += ["", "### MIMO law beyond the thesis's setting: real signs, online B_hat, per-channel beta", "",
+    lines += ["", "## MIMO law beyond the thesis's setting: real signs, online B_hat, per-channel beta", "",
               "| scenario | estimator | output | status | max error % | RMS error | chatter "
               "| B_hat error at 1 s (% of max abs B) | at the end |",
               "|---|---|---|---|---|---|---|---|---|"]
@@ -216,7 +216,7 @@ def markdown(rows):
                          f"| {_fmt(r['B_err_1s_pct'], 2)} | {_fmt(r['B_err_final_pct'], 2)} |")
     for group, title in (("as_printed", "The thesis's exact settings (`*_as_printed`)"),
                          ("ablation", "Memory-term readings on the 3.3.4 roll step")):
-        lines += ["", f"### {title}", "",
+        lines += ["", f"## {title}", "",
                   "| scenario | memory | estimator | status | stopped at t [s] | max error % (p, r) | chatter (p, r) "
                   "| expected | verdict |",
                   "|---|---|---|---|---|---|---|---|---|"]
@@ -242,9 +242,9 @@ def write_report(rows, out_dir, readme=None, comparisons=()):
     out_dir.mkdir(parents=True, exist_ok=True)
     md = markdown(rows)
     if comparisons:
-        md += "\n### Comparisons (`flightmfsmc compare scenarios/compare/<file>`)\n"
+        md += "\n## Comparisons (`flightmfsmc compare scenarios/compare/<file>`)\n"
         for rel, table in comparisons:
-            md += f"\n`{rel}`\n\n" + table.replace("### ", "#### ", 1)
+            md += f"\n`{rel}`\n\n" + table
     (out_dir / "report.md").write_text(md)
     with open(out_dir / "report.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(rows[0]))

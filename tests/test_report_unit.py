@@ -103,11 +103,11 @@ def test_markdown_tables_by_hand():
             "| 2.000, 3.250 | diverges | stops as expected |") in lines
     assert sum(line.startswith("| 3_3_4_roll_as_printed.toml") for line in lines) == 1
     # every section is there, in order, and the ablation table is empty but present
-    heads = [line for line in lines if line.startswith("### ")]
-    assert heads == ["### Thesis cases (default scenarios) and the JSBSim aircraft",
-                     "### MIMO law beyond the thesis's setting: real signs, online B_hat, per-channel beta",
-                     "### The thesis's exact settings (`*_as_printed`)",
-                     "### Memory-term readings on the 3.3.4 roll step"]
+    heads = [line for line in lines if line.startswith("## ")]
+    assert heads == ["## Thesis cases (default scenarios) and the JSBSim aircraft",
+                     "## MIMO law beyond the thesis's setting: real signs, online B_hat, per-channel beta",
+                     "## The thesis's exact settings (`*_as_printed`)",
+                     "## Memory-term readings on the 3.3.4 roll step"]
     assert lines[-1] == "|---|---|---|---|---|---|---|---|---|"
     # no case row leaks into the other tables
     assert sum("| 3_3_4_roll.toml |" in line for line in lines) == 2
@@ -120,7 +120,7 @@ def test_write_report_files_and_readme_block(tmp_path):
     md = report.write_report(rows, tmp_path / "out", readme=readme, comparisons=[("c.toml", "### T\n\n| a |\n")])
     assert (tmp_path / "out" / "report.md").read_text() == md
     assert md.startswith(report.markdown(rows))
-    assert md.endswith("\n### Comparisons (`flightmfsmc compare scenarios/compare/<file>`)\n\n`c.toml`\n\n#### T\n\n| a |\n")
+    assert md.endswith("\n## Comparisons (`flightmfsmc compare scenarios/compare/<file>`)\n\n`c.toml`\n\n### T\n\n| a |\n")
     assert json.loads((tmp_path / "out" / "report.json").read_text()) == rows
     csv = (tmp_path / "out" / "report.csv").read_text().splitlines()
     assert csv[0].split(",") == list(rows[0]) and len(csv) == len(rows) + 1
