@@ -15,8 +15,8 @@ from pathlib import Path
 
 from .errors import ScenarioError
 
-__all__ = ["EXIT_OK", "EXIT_BAD_INPUT", "EXIT_STOPPED", "EXIT_INTERRUPTED", "cmd_run", "cmd_list", "cmd_keys", "cmd_plot",
-           "cmd_report", "cmd_compare", "cmd_linearize", "cmd_hq", "build_parser", "main"]
+__all__ = ["EXIT_OK", "EXIT_BAD_INPUT", "EXIT_STOPPED", "EXIT_INTERRUPTED", "cmd_run", "cmd_list", "cmd_keys",
+           "cmd_plot", "cmd_report", "cmd_compare", "cmd_linearize", "cmd_hq", "build_parser", "main"]
 
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 2, 3, 130

@@ -27,9 +27,9 @@ from .runner import run_scenario
 from .tables import fmt_cell
 from .schema import Field, ListOf, validate
 
-__all__ = ["OWN_CONTROLLER", "own_bounds", "REPLACEABLE", "RUN_SCHEMA", "COMPARE_SCHEMA", "METRICS", "load_compare", "PRESET_PATTERN",
-           "preset_controller", "scenario_comparison", "run_variants", "run_compare", "markdown",
-           "write_tables"]
+__all__ = ["MODEL_BASED_CONTROLLERS", "OWN_CONTROLLER", "own_bounds", "REPLACEABLE", "RUN_SCHEMA",
+           "COMPARE_SCHEMA", "METRICS", "load_compare", "PRESET_PATTERN", "preset_controller",
+           "scenario_comparison", "run_variants", "run_compare", "markdown", "write_tables"]
 
 
 REPLACEABLE = ("plant", "actuator", "controller", "channels")
@@ -113,7 +113,9 @@ def preset_controller(name, file):
     return scn.absolute_paths({"controller": table}, p)["controller"]   # its paths: relative to the preset
 
 
-OWN_CONTROLLER = ("scenario", "mfsmc")     # names of the scenario's own controller in --controllers
+OWN_CONTROLLER = ("scenario", "mfsmc")
+# controllers designed on the plant's linear model (the MFSMC laws take bounds at most, or nothing)
+MODEL_BASED_CONTROLLERS = ("indi", "lqr", "pid", "smc")     # names of the scenario's own controller in --controllers
 
 
 def own_bounds(scenario):
@@ -276,8 +278,9 @@ def run_variants(cfg, cpath, out_dir, progress=print, overrides=()):
             if cfg["hq"] and factor == 1.0 and s["status"] == "ok":
                 hq_res = _hq(doc, ovr, spath, out.setup, cfg)
             for name, m in s["channels"].items():
+                ctype = out.setup.config["controller"]["type"]
                 row = {"label": entry["label"], "model_factor": factor, "scenario": entry["scenario"],
-                       "controller": out.setup.config["controller"]["type"],
+                       "controller": ctype, "model_based": ctype in MODEL_BASED_CONTROLLERS,
                        "plant": out.setup.config["plant"]["type"], "output": name, "status": s["status"],
                        "t_stop_s": s["t_stop_s"] if s["status"] != "ok" else None, "reason": s["reason"]}
                 row.update({k: m.get(k) for k in METRICS})
@@ -351,7 +354,8 @@ def markdown(rows, title=""):
              "|" + "---|" * len(head)]
     for r in rows:
         status = r["status"] if r["status"] == "ok" else f"stopped at {r['t_stop_s']:.3f} s"
-        cells = [r["label"]] + ([f"{r['model_factor']:g}"] if mism else []) + [r["output"], status,
+        label = r["label"] + (" (model-based)" if r.get("model_based") else "")
+        cells = [label] + ([f"{r['model_factor']:g}"] if mism else []) + [r["output"], status,
                                                                               _fmt(r["max_error_pct"])]
         cells += [_fmt(r["error_ratio"], 2)] if mism else []
         cells += [_fmt(r[k]) for k in ("rms_error", "max_abs_u", "max_abs_u_rate", "chatter_index", "overshoot_pct",

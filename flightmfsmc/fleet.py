@@ -34,8 +34,8 @@ import pandas as pd
 from . import workerpool
 from .errors import ScenarioError
 
-__all__ = ["fleet_headline_markdown", "COLUMNS", "CONTROLLERS", "add_fleet_parser", "fleet_job", "fleet_markdown", "fleet_summary_markdown",
-           "main_fleet", "run_fleet", "summarize_fleet"]
+__all__ = ["fleet_headline_markdown", "COLUMNS", "CONTROLLERS", "add_fleet_parser", "fleet_job", "fleet_markdown",
+           "fleet_summary_markdown", "main_fleet", "run_fleet", "summarize_fleet"]
 
 #: the controllers every aircraft is flown with: the scenario's own zero-tuning SISO pair, the zero-tuning
 #: MIMO law, and the model-based baselines (the shipped presets, whose B_hat / linear model come from the plant)

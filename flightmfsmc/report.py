@@ -19,8 +19,8 @@ from .tables import fmt_cell, replace_block
 
 # (scenario relative to scenarios/thesis, max_error_pct target (one for every output, or per output) or
 # None, what the target says)
-__all__ = ["drop_logs", "logs_size", "CASES", "MIMO_VARIANTS", "COMPARISONS", "AS_PRINTED", "ABLATION", "CHATTER_TARGET", "run_report",
-           "run_comparisons", "markdown", "write_report"]
+__all__ = ["drop_logs", "logs_size", "CASES", "MIMO_VARIANTS", "COMPARISONS", "AS_PRINTED", "ABLATION",
+           "CHATTER_TARGET", "run_report", "run_comparisons", "markdown", "write_report"]
 
 
 CASES = [

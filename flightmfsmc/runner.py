@@ -26,8 +26,8 @@ from .textfiles import read_utf8
 from .metrics import summarize
 from .simulation import simulate
 
-__all__ = ["VERSIONED", "RunOutput", "versions", "run_scenario", "BYTES_PER_VALUE_CSV",
-           "BYTES_PER_VALUE_PARQUET", "write_run", "read_run", "log_completeness"]
+__all__ = ["VERSIONED", "RunOutput", "versions", "run_scenario", "BYTES_PER_VALUE_CSV", "BYTES_PER_VALUE_PARQUET",
+           "write_run", "read_run", "log_completeness"]
 
 
 VERSIONED = ("flightmfsmc", "numpy", "scipy", "control", "pandas", "matplotlib", "jsbsim")

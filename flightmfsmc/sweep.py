@@ -34,10 +34,10 @@ from .errors import ScenarioError
 from .logio import write_log
 from .schema import Field, ListOf, validate
 
-__all__ = ["MAX_RUNS", "MAX_SHAPE_VALUES", "DISTRIBUTIONS", "BACKENDS", "ENGINES", "DEFAULT_METRICS", "FIXED_COLUMNS", "PARAM_SCHEMA",
-           "SWEEP_SCHEMA", "toml_value", "load_sweep", "Plan", "KNOWN_TABLES", "choose_engine", "run_job",
-           "WORKER_DIED", "RUN_ATTEMPTS", "Table", "run_sweep", "rerun_command", "aggregate", "envelopes",
-           "add_sweep_parser", "main_sweep"]
+__all__ = ["MAX_RUNS", "MAX_SHAPE_VALUES", "DISTRIBUTIONS", "BACKENDS", "ENGINES", "DEFAULT_METRICS",
+           "FIXED_COLUMNS", "PARAM_SCHEMA", "SWEEP_SCHEMA", "toml_value", "load_sweep", "Plan", "KNOWN_TABLES",
+           "choose_engine", "run_job", "WORKER_DIED", "RUN_ATTEMPTS", "Table", "run_sweep", "rerun_command",
+           "aggregate", "envelopes", "add_sweep_parser", "main_sweep"]
 
 
 DISTRIBUTIONS = ("uniform", "normal", "loguniform")

@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import signal
 
-__all__ = ["SPARE_RESPAWNS", "BEFORE_READY", "BEFORE_START", "WHILE_IDLE", "exit_text", "give_up_text",
-           "run_pool"]
+__all__ = ["SPARE_RESPAWNS", "BEFORE_READY", "BEFORE_START", "WHILE_IDLE", "exit_text", "give_up_text", "run_pool"]
 
 
 SPARE_RESPAWNS = 2

@@ -96,6 +96,7 @@ def test_scenario_with_controller_presets(tmp_path):
     assert [(r["label"], r["model_factor"]) for r in rows if r["output"] == "p_radps"] == \
         [("mfsmc", 1.0), ("mfsmc", 2.0), ("indi", 1.0), ("indi", 2.0)]
     assert {r["controller"] for r in rows} == {"mfsmc_siso", "indi"}
+    assert {(r["controller"], r["model_based"]) for r in rows} == {("mfsmc_siso", False), ("indi", True)}
     # oracle of the factor on the laws: the scenario run alone with every b bound doubled (and the override)
     from flightmfsmc.scenario import load
 

@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["MEMORY_READINGS", "ESTIMATOR_SIGNS", "INSIDE_LAYER", "SisoMfsmcLaw", "MfsmcSiso",
-           "ESTIMATOR_SCHEMA", "CHANNEL_SCHEMA", "law_kwargs", "SCHEMA", "check_sign", "from_config"]
+__all__ = ["MEMORY_READINGS", "ESTIMATOR_SIGNS", "INSIDE_LAYER", "SisoMfsmcLaw", "MfsmcSiso", "ESTIMATOR_SCHEMA",
+           "CHANNEL_SCHEMA", "law_kwargs", "SCHEMA", "check_sign", "from_config"]
 
 
 MEMORY_READINGS = ("command2", "command1", "actuator2", "actuator1")

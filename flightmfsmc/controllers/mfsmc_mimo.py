@@ -20,8 +20,7 @@ from .. import identification, zero_tuning
 from .mfsmc import MEMORY_READINGS, _unit
 
 
-__all__ = ["bhat_beta", "check_conditioning", "MimoMfsmcLaw", "PER_CHANNEL", "MfsmcMimo", "SCHEMA",
-           "from_config"]
+__all__ = ["bhat_beta", "check_conditioning", "MimoMfsmcLaw", "PER_CHANNEL", "MfsmcMimo", "SCHEMA", "from_config"]
 
 
 def bhat_beta(B_upp, B_low, sign_preserving=False):

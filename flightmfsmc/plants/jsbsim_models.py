@@ -19,8 +19,8 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["ModelFacts", "aircraft_table", "aircraft_toml", "cruise_conditions", "installed_models",
-           "jsbsim_root", "model_facts", "model_xml"]
+__all__ = ["ModelFacts", "aircraft_table", "aircraft_toml", "cruise_conditions", "installed_models", "jsbsim_root",
+           "model_facts", "model_xml"]
 
 LB_TO_KG = 0.45359237
 FT2_TO_M2 = 0.09290304
