@@ -34,13 +34,14 @@ import pandas as pd
 from . import workerpool
 from .errors import ScenarioError
 
-__all__ = ["fleet_headline_markdown", "COLUMNS", "CONTROLLERS", "add_fleet_parser", "fleet_job", "fleet_markdown",
+__all__ = ["WORKER_DIED", "fleet_headline_markdown", "COLUMNS", "CONTROLLERS", "add_fleet_parser", "fleet_job", "fleet_markdown",
            "fleet_summary_markdown", "main_fleet", "run_fleet", "summarize_fleet"]
 
 #: the controllers every aircraft is flown with: the scenario's own zero-tuning SISO pair, the zero-tuning
 #: MIMO law, and the model-based baselines (the shipped presets, whose B_hat / linear model come from the plant)
 CONTROLLERS = ("mfsmc_siso", "mfsmc_mimo", "indi", "lqr")
 MODEL_BASED = {"indi", "lqr"}
+WORKER_DIED = "the worker process died"     # how a row of an aircraft whose worker died begins
 COLUMNS = ["aircraft", "trimmed", "reason", "condition", "kind", "hq_level_roll", "hq_level_dutch_roll",
            "hq_level_spiral", "roll_tau_s", "dutch_roll_zeta", "dutch_roll_wn_radps", "scenario", "controller",
            "model_based", "status", "p_max_error_pct", "r_max_error_pct", "beta_max_deg", "chatter_max",
@@ -192,7 +193,7 @@ def fleet_job(job):
 
 def _death_rows(job, code):
     return {"rows": [{"aircraft": job["aircraft"], "trimmed": False, "status": "died",
-                      "reason": f"the worker process died while flying this aircraft ({workerpool.exit_text(code)})"}],
+                      "reason": f"{WORKER_DIED} while flying this aircraft ({workerpool.exit_text(code)})"}],
             "trace": None}
 
 
@@ -258,7 +259,11 @@ def run_fleet(out_dir, aircraft=None, backend="processes", workers=None, resume=
         except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
             raise ScenarioError(csv, None, f"a fleet table written by 'flightmfsmc fleet' ({exc}); remove it or run "
                                 "without --resume", None) from None
-        done = set(prev["aircraft"].astype(str))
+        # a row whose worker died is not a result: a resume flies that aircraft again
+        died = prev["reason"].astype(str).str.startswith(WORKER_DIED)
+        done = set(prev.loc[~died, "aircraft"].astype(str))
+        if died.any():          # their rows go; the new ones are appended
+            prev.loc[~died].to_csv(csv, index=False)
     else:
         if csv.exists():
             csv.unlink()
@@ -400,12 +405,15 @@ def fleet_summary_markdown(table, wall_s=None, per_aircraft=True):
         lines.append(f"| {name} | {lv} | " + " | ".join(cells) + " |")
     skipped = table[table["trimmed"] != True].drop_duplicates("aircraft")   # noqa: E712
     left_out = skipped[skipped["reason"].astype(str).str.startswith("left out")]
-    untrimmed = skipped[~skipped["aircraft"].isin(left_out["aircraft"])]
+    died = skipped[skipped["reason"].astype(str).str.startswith(WORKER_DIED)]
+    untrimmed = skipped[~skipped["aircraft"].isin(left_out["aircraft"]) & ~skipped["aircraft"].isin(died["aircraft"])]
     if len(skipped):
         lines += ["", f"Not flown: {len(left_out)} models left out as not fixed-wing aircraft (spacecraft, "
                   "balloons, airships, rockets, no roll axis), and "
                   f"{len(untrimmed)} that trimmed at none of their derived conditions: "
-                  + (", ".join(sorted(untrimmed["aircraft"].astype(str))) or "none") + " (reasons in `fleet.md`)."]
+                  + (", ".join(sorted(untrimmed["aircraft"].astype(str))) or "none") + " (reasons in `fleet.md`)."
+                  + (f" The worker process died on {len(died)}: " + ", ".join(sorted(died["aircraft"].astype(str)))
+                     + " (`--resume` flies them again)." if len(died) else "")]
     return "\n".join(lines) + "\n"
 
 

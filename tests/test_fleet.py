@@ -80,3 +80,30 @@ def test_readme_block_counts_what_was_not_flown(fleet):
     assert "Not flown: 1 models left out" in md and "and 0 that trimmed at none" in md
     rows = [ln for ln in md.splitlines() if ln.startswith(("| c172p |", "| global5000 |"))]
     assert len(rows) == 2
+
+
+def test_a_dead_worker_is_counted_apart_and_flown_again_on_resume():
+    """Constructed table: a row whose worker died is neither 'left out' nor 'trimmed at none'."""
+    from flightmfsmc.fleet import WORKER_DIED, fleet_summary_markdown
+
+    rows = [{**dict.fromkeys(COLUMNS), "aircraft": "a", "trimmed": False, "reason": "left out: a balloon"},
+            {**dict.fromkeys(COLUMNS), "aircraft": "b", "trimmed": False, "reason": "no derived condition trims: x"},
+            {**dict.fromkeys(COLUMNS), "aircraft": "c", "trimmed": False, "status": "died",
+             "reason": f"{WORKER_DIED} while flying this aircraft (signal 9)"}]
+    md = fleet_summary_markdown(pd.DataFrame(rows, columns=COLUMNS))
+    assert "1 models left out" in md and "1 that trimmed at none of their derived conditions: b " in md
+    assert "The worker process died on 1: c" in md
+
+
+def test_resume_flies_again_an_aircraft_whose_worker_died(tmp_path):
+    from flightmfsmc.fleet import WORKER_DIED
+
+    out = tmp_path / "f"
+    out.mkdir()
+    row = {**dict.fromkeys(COLUMNS), "aircraft": "c172p", "trimmed": False, "status": "died",
+           "reason": f"{WORKER_DIED} while flying this aircraft (signal 9)"}
+    pd.DataFrame([row], columns=COLUMNS).to_csv(out / "fleet.csv", index=False)
+    assert main(["fleet", "--aircraft", "c172p", "--out", str(out), "--resume", "--controllers", "mfsmc_siso",
+                 "--workers", "1", "--set", "run.t_final_s=2.0"]) == 0
+    t = pd.read_csv(out / "fleet.csv")
+    assert len(t) == 3 and (t["trimmed"] == True).all() and (t["status"] != "died").all()   # noqa: E712
