@@ -42,8 +42,11 @@ def cmd_run(args):
     from .interrupts import deferred_interrupts
 
     out_dir = args.out or str(Path("runs") / Path(args.scenario).stem)
+    formats, dpi = _figure_options(args)          # before any work
+    opts = {"formats": formats, "dpi": dpi, "deg": args.deg}
     with deferred_interrupts():      # the outer block: an interrupted run's summary is printed before exit 130
-        out = run_scenario(args.scenario, args.set or (), out_dir=out_dir, figures=not args.no_figures)
+        out = run_scenario(args.scenario, args.set or (), out_dir=out_dir, figures=not args.no_figures,
+                           figure_options=opts)
         _print_summary(out.summary, out_dir, figures=not args.no_figures)
     return {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(out.summary["status"], EXIT_STOPPED)
 
@@ -280,7 +283,10 @@ def build_parser():
     r.add_argument("--out", help="run directory (default runs/<scenario name>)")
     r.add_argument("--set", action="append", metavar="KEY.PATH=VALUE",
                    help="override a scenario value, e.g. --set run.t_final_s=100 (repeatable)")
-    r.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    r.add_argument("--no-figures", action="store_true", help="skip the figures")
+    r.add_argument("--format", default="png", help="comma-separated figure formats: png, svg, pdf (default png)")
+    r.add_argument("--dpi", type=int, help="resolution of PNG figures (default 110; 300 for print)")
+    r.add_argument("--deg", action="store_true", help="draw angles and rates in deg and deg/s (default rad, rad/s)")
     r.set_defaults(func=cmd_run)
     ls = sub.add_parser("list", help="list shipped scenarios, aircraft, plants and controllers")
     ls.set_defaults(func=cmd_list)

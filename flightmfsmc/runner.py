@@ -70,7 +70,7 @@ def _jsonable(x):
     return x
 
 
-def run_scenario(scenario, overrides=(), out_dir=None, figures=True, source=None):
+def run_scenario(scenario, overrides=(), out_dir=None, figures=True, source=None, figure_options=None):
     """Load, build and simulate a scenario.
 
     Parameters
@@ -83,7 +83,10 @@ def run_scenario(scenario, overrides=(), out_dir=None, figures=True, source=None
     out_dir : str or Path, optional
         When given, the run directory to write (created if needed).
     figures : bool
-        Write the PNG figures into ``out_dir``.
+        Write the figures into ``out_dir``.
+    figure_options : dict, optional
+        ``formats`` (sequence of ``"png"``, ``"svg"``, ``"pdf"``; default PNG), ``dpi`` and ``deg`` of
+        :func:`flightmfsmc.plotting.write_run_figures`.
     source : str or Path, optional
         For a parsed document: the file it came from, named in error messages
         and used to resolve its remaining relative paths.
@@ -108,10 +111,10 @@ def run_scenario(scenario, overrides=(), out_dir=None, figures=True, source=None
     then written like those of any stopped run.
     """
     with deferred_interrupts():      # Ctrl-C stops the loop at a step; never half a log on disk
-        return _run_scenario(scenario, overrides, out_dir, figures, source)
+        return _run_scenario(scenario, overrides, out_dir, figures, source, figure_options)
 
 
-def _run_scenario(scenario, overrides, out_dir, figures, source):
+def _run_scenario(scenario, overrides, out_dir, figures, source, figure_options=None):
     if isinstance(scenario, dict):
         path = Path(source) if source else None
         cfg = scn.resolve(scn.apply_overrides(scenario, overrides, path), path)
@@ -128,7 +131,7 @@ def _run_scenario(scenario, overrides, out_dir, figures, source):
     summary = summarize(result, setup)
     out = RunOutput(result.log, summary, setup, Path(out_dir) if out_dir else None, wall)
     if out_dir:
-        write_run(out, overrides, figures)
+        write_run(out, overrides, figures, figure_options)
     return out
 
 
@@ -166,7 +169,7 @@ def _check_fits(setup, run, out_dir, file):
                                     run["t_final_s"])
 
 
-def write_run(out, overrides=(), figures=True):
+def write_run(out, overrides=(), figures=True, figure_options=None):
     """Write the log, ``meta.json``, ``summary.json`` and figures of a run into ``out.out_dir``."""
     d = out.out_dir
     d.mkdir(parents=True, exist_ok=True)
@@ -186,7 +189,8 @@ def write_run(out, overrides=(), figures=True):
 
         chans = [{"name": c.name, "y": c.y, "ydot": c.ydot} for c in out.setup.channels]
         title = cfg["meta"]["title"] or (out.setup.path.stem if out.setup.path else "")
-        write_run_figures(out.log, chans, list(out.setup.plant.input_names), d, out.summary, title)
+        write_run_figures(out.log, chans, list(out.setup.plant.input_names), d, out.summary, title,
+                          **(figure_options or {}))
     return d
 
 

@@ -78,3 +78,15 @@ def test_sweep_metric_labels(metric, expected):
     from flightmfsmc.plotting import metric_label
 
     assert metric_label(metric) == expected
+
+
+def test_run_writes_the_figure_formats_asked_for(tmp_path):
+    from flightmfsmc.cli import main
+
+    assert main(["run", str(THESIS / "3_3_4_roll.toml"), "--set", "run.t_final_s=0.3", "--set", "run.transient_s=0.1",
+                 "--format", "svg,pdf", "--deg", "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "tracking.svg").is_file() and (tmp_path / "r" / "control.pdf").is_file()
+    assert not (tmp_path / "r" / "tracking.png").exists()
+    assert "p [deg/s]" in (tmp_path / "r" / "tracking.svg").read_text()
+    assert main(["run", str(THESIS / "3_3_4_roll.toml"), "--format", "gif", "--out", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()
