@@ -28,7 +28,7 @@ from .discretize import zoh
 from .errors import ScenarioError
 
 
-__all__ = ["ZERO_DIVISION", "EMPTY_LOG_METRICS", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "TOP_KEYS", "NEUTRAL",
+__all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "TOP_KEYS", "NEUTRAL",
            "METRICS", "INACTIVE", "unsupported", "scale_input_matrices", "ChannelSpec", "RunSpec", "run_spec",
            "BatchResult", "simulate_batched"]
 
@@ -43,10 +43,6 @@ def _zero_division_reason():
 
 
 ZERO_DIVISION = _zero_division_reason()
-# what metrics.channel_metrics gives for a run that left no row (a law that divided by zero at k = 0)
-EMPTY_LOG_METRICS = ("max_error_pct", "max_abs_error", "rms_error", "max_abs_u", "max_abs_u_rate",
-                     "total_variation_u", "chatter_index", "chatter_index_after_transient", "rms_u_rate",
-                     "max_abs_u_rate_after_transient", "b_true_final")
 
 # signal fields that may differ from run to run inside one batch (everything else is lock-step structure)
 AMPLITUDE_FIELDS = {"step": "amplitude", "pulse": "amplitude", "doublet": "amplitude", "ramp": "slope_ps",
@@ -1679,6 +1675,8 @@ class _Engine:
         if v is None:
             v = self._summary_values(False)
         if rows == 0:     # as metrics.channel_metrics: nothing to measure
+            from .metrics import EMPTY_LOG_METRICS
+
             chans = {ch.y: {"channel": ch.name, "input": ch.input, **dict.fromkeys(EMPTY_LOG_METRICS),
                             "command_magnitude": _f(float(v["magnitude"][c][p]))}
                      for c, ch in enumerate(spec.channels)}

@@ -37,9 +37,8 @@ def _print_summary(summary, out_dir, figures=True):
 
 
 def cmd_run(args):
-    from .runner import run_scenario
-
     from .interrupts import deferred_interrupts
+    from .runner import run_scenario
 
     out_dir = args.out or str(Path("runs") / Path(args.scenario).stem)
     formats, dpi = _figure_options(args)          # before any work

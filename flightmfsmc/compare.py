@@ -21,13 +21,14 @@ import re
 from pathlib import Path
 
 from . import scenario as scn
+from .controllers import CONTROLLERS
 from .errors import ScenarioError
 from .resources import resource_dir
 from .runner import run_scenario
 from .tables import fmt_cell
 from .schema import Field, ListOf, validate
 
-__all__ = ["MODEL_BASED_CONTROLLERS", "OWN_CONTROLLER", "own_bounds", "REPLACEABLE", "RUN_SCHEMA",
+__all__ = ["OWN_CONTROLLER", "own_bounds", "REPLACEABLE", "RUN_SCHEMA",
            "COMPARE_SCHEMA", "METRICS", "load_compare", "PRESET_PATTERN", "preset_controller",
            "scenario_comparison", "run_variants", "run_compare", "markdown", "write_tables"]
 
@@ -113,9 +114,7 @@ def preset_controller(name, file):
     return scn.absolute_paths({"controller": table}, p)["controller"]   # its paths: relative to the preset
 
 
-OWN_CONTROLLER = ("scenario", "mfsmc")
-# controllers designed on the plant's linear model (the MFSMC laws take bounds at most, or nothing)
-MODEL_BASED_CONTROLLERS = ("indi", "lqr", "pid", "smc")     # names of the scenario's own controller in --controllers
+OWN_CONTROLLER = ("scenario", "mfsmc")     # names of the scenario's own controller in --controllers
 
 
 def own_bounds(scenario):
@@ -280,7 +279,7 @@ def run_variants(cfg, cpath, out_dir, progress=print, overrides=()):
             for name, m in s["channels"].items():
                 ctype = out.setup.config["controller"]["type"]
                 row = {"label": entry["label"], "model_factor": factor, "scenario": entry["scenario"],
-                       "controller": ctype, "model_based": ctype in MODEL_BASED_CONTROLLERS,
+                       "controller": ctype, "model_based": CONTROLLERS[ctype].model_based,
                        "plant": out.setup.config["plant"]["type"], "output": name, "status": s["status"],
                        "t_stop_s": s["t_stop_s"] if s["status"] != "ok" else None, "reason": s["reason"]}
                 row.update({k: m.get(k) for k in METRICS})

@@ -40,7 +40,15 @@ __all__ = ["WORKER_DIED", "fleet_headline_markdown", "COLUMNS", "CONTROLLERS", "
 #: the controllers every aircraft is flown with: the scenario's own zero-tuning SISO pair, the zero-tuning
 #: MIMO law, and the model-based baselines (the shipped presets, whose B_hat / linear model come from the plant)
 CONTROLLERS = ("mfsmc_siso", "mfsmc_mimo", "indi", "lqr")
-MODEL_BASED = {"indi", "lqr"}
+
+
+def _model_based(ctrl):
+    """Whether the fleet's controller ``ctrl`` (a controller type) is designed on the plant's model."""
+    from .controllers import CONTROLLERS as TYPES
+
+    return TYPES[ctrl].model_based
+
+
 WORKER_DIED = "the worker process died"     # how a row of an aircraft whose worker died begins
 COLUMNS = ["aircraft", "trimmed", "reason", "condition", "kind", "hq_level_roll", "hq_level_dutch_roll",
            "hq_level_spiral", "roll_tau_s", "dutch_roll_zeta", "dutch_roll_wn_radps", "scenario", "controller",
@@ -184,7 +192,7 @@ def fleet_job(job):
         doc = read_scenario(spath)
         for ctrl in job["controllers"]:
             fields, tr = _run_row(doc, spath, path, ctrl, job["overrides"])
-            rows.append({**base, "scenario": spath.stem, "controller": ctrl, "model_based": ctrl in MODEL_BASED,
+            rows.append({**base, "scenario": spath.stem, "controller": ctrl, "model_based": _model_based(ctrl),
                          **fields})
             if spath.stem == "roll_step" and ctrl == "mfsmc_siso":
                 trace = tr
@@ -337,6 +345,15 @@ def _cell(v, nd=2):
     return str(v)
 
 
+def _controller_label(c):
+    return c + (" (model-based)" if _model_based(c) else " (zero tuning)")
+
+
+def _hq_levels(row):
+    """``"1/2/1"``: the open-loop HQ Levels (roll, Dutch roll, spiral) of a row, ``-`` where none was scored."""
+    return "/".join(_cell(row[k], 0) for k in ("hq_level_roll", "hq_level_dutch_roll", "hq_level_spiral"))
+
+
 def fleet_markdown(table):
     """``fleet.md``: the headline numbers, the aircraft left out or not trimmed, one line per run."""
     s = summarize_fleet(table)
@@ -345,7 +362,7 @@ def fleet_markdown(table):
              "Pass on `roll_step` = completed, p max error <= 5 % after the transient, chatter index <= 1.5, "
              "verdict clean.", "", "| controller | flown | pass | pass % | not passing |", "|---|---|---|---|---|"]
     for c, v in s["controllers"].items():
-        label = c + (" (model-based)" if c in MODEL_BASED else " (zero tuning)")
+        label = _controller_label(c)
         lines.append(f"| {label} | {v['flown']} | {v['pass']} | {_cell(v['pass_pct'], 1)} | "
                      f"{', '.join(v['failing']) or '-'} |")
     left = table[table["trimmed"] != True].drop_duplicates("aircraft")   # noqa: E712
@@ -359,8 +376,7 @@ def fleet_markdown(table):
                   "p err % | r err % | beta max deg | chatter | at limit % | verdict | warnings |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for _, r in runs.iterrows():
-            lv = "/".join(_cell(r[k], 0) if not isinstance(r[k], float) or not math.isnan(r[k]) else "-" for k in
-                          ("hq_level_roll", "hq_level_dutch_roll", "hq_level_spiral"))
+            lv = _hq_levels(r)
             lines.append(f"| {r['aircraft']} | {lv} | {r['scenario']} | {r['controller']} | {r['status']} | "
                          f"{_cell(r['p_max_error_pct'])} | {_cell(r['r_max_error_pct'])} | {_cell(r['beta_max_deg'], 1)} | "
                          f"{_cell(r['chatter_max'])} | {_cell(r['limit_time_pct'], 1)} | {r['verdict']} | "
@@ -382,7 +398,7 @@ def fleet_summary_markdown(table, wall_s=None, per_aircraft=True):
     lines = [head, "", "| controller | roll_step pass | roll_doublet clean | yaw_step clean |", "|---|---|---|---|"]
     t = table[table["trimmed"] == True]   # noqa: E712
     for c, v in s["controllers"].items():
-        label = c + (" (model-based)" if c in MODEL_BASED else " (zero tuning)")
+        label = _controller_label(c)
         clean = {sc: int(((t["scenario"] == sc) & (t["controller"] == c) & (t["verdict"] == "clean")).sum())
                  for sc in ("roll_doublet", "yaw_step")}
         lines.append(f"| {label} | {v['pass']}/{v['flown']} ({_cell(v['pass_pct'], 0)} %) | "
@@ -394,9 +410,7 @@ def fleet_summary_markdown(table, wall_s=None, per_aircraft=True):
     r = t[t["scenario"] == "roll_step"]
     for name in sorted(set(r["aircraft"].astype(str))):
         a = r[r["aircraft"] == name]
-        first = a.iloc[0]
-        lv = "/".join("-" if (isinstance(first[k], float) and math.isnan(first[k])) else str(int(first[k]))
-                      for k in ("hq_level_roll", "hq_level_dutch_roll", "hq_level_spiral"))
+        lv = _hq_levels(a.iloc[0])
         cells = []
         for c in s["controllers"]:
             x = a[a["controller"] == c]

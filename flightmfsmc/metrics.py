@@ -15,11 +15,15 @@ import numpy as np
 
 from .verdict import verdict
 
-__all__ = ["CHATTER_CUTOFF_HZ", "lowpass_first_order", "total_variation", "chatter_index", "step_figures",
-           "LIMIT_RTOL", "limit_activity", "channel_metrics", "single_step", "summarize"]
+__all__ = ["CHATTER_CUTOFF_HZ", "EMPTY_LOG_METRICS", "lowpass_first_order", "total_variation", "chatter_index",
+           "step_figures", "LIMIT_RTOL", "limit_activity", "channel_metrics", "single_step", "summarize"]
 
 
 CHATTER_CUTOFF_HZ = 5.0
+# the channel metrics of a run that logged no row (a law that divided by zero at k = 0): all None
+EMPTY_LOG_METRICS = ("max_error_pct", "max_abs_error", "rms_error", "max_abs_u", "max_abs_u_rate",
+                     "total_variation_u", "chatter_index", "chatter_index_after_transient", "rms_u_rate",
+                     "max_abs_u_rate_after_transient", "b_true_final")
 
 
 def lowpass_first_order(u, dt, cutoff_hz=CHATTER_CUTOFF_HZ):
@@ -175,10 +179,7 @@ def channel_metrics(log, ch, magnitude, transient_s, dt, step=None, every=1, lim
     """
     t = log["t_s"].to_numpy()
     if t.size == 0:      # a run stopped (or interrupted) before its first row: nothing to measure
-        return {**dict.fromkeys(("max_error_pct", "max_abs_error", "rms_error", "max_abs_u", "max_abs_u_rate",
-                                 "total_variation_u", "chatter_index", "chatter_index_after_transient",
-                                 "rms_u_rate", "max_abs_u_rate_after_transient", "b_true_final")),
-                "command_magnitude": _f(magnitude)}
+        return {**dict.fromkeys(EMPTY_LOG_METRICS), "command_magnitude": _f(magnitude)}
     y = log[ch.y].to_numpy()
     e = y - log[f"{ch.y}_ref"].to_numpy()
     u = log[f"{ch.input}_cmd"].to_numpy()

@@ -96,8 +96,11 @@ def split_name(name):
     return name.replace("_", " "), None
 
 
-def _label(name, deg=False):
+def _label(name, deg=False, what=""):
+    """``"p [rad/s]"`` for ``p_radps`` (``deg``: in degrees; ``what``: after the quantity, e.g. ``"error"``)."""
     base, unit = split_name(name)
+    if what:
+        base = f"{base} {what}"
     if deg and unit:
         unit = unit.replace("rad", "deg")
     return f"{base} [{unit}]" if unit else base
@@ -127,8 +130,7 @@ def tracking_figure(log, channels, summary=None, title="", deg=False):
         ax = axes[1, j]
         ax.plot(t, _shown(log[y] - log[f"{y}_ref"], y, deg), color="tab:red", lw=1.0, label="error (actual - desired)")
         ax.axhline(0.0, color="k", lw=0.5)
-        base, unit = split_name(y)
-        ax.set_ylabel(f"{base} error" + (f" [{unit.replace('rad', 'deg') if deg else unit}]" if unit else ""))
+        ax.set_ylabel(_label(y, deg, "error"))
         _mark_stop(ax, summary)
         _mark_excitation(ax, log)
         axes[0, j].set_title(f"{ch['name']} channel: {split_name(y)[0]}")
@@ -382,8 +384,7 @@ def overlay_figure(runs, signal, path, title=""):
             log = runs[label]
             ea.plot(log["t_s"], log[signal] - log[f"{signal}_ref"], lw=1.0, label=label)
         ea.axhline(0.0, color="k", lw=0.5)
-        base, unit = split_name(signal)
-        ea.set_ylabel(f"{base} error" + (f" [{unit}]" if unit else ""))
+        ea.set_ylabel(_label(signal, what="error"))
     axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
     fig.savefig(path)

@@ -93,18 +93,21 @@ def _eta(k, n, t0):
     return f"[{k}/{n}, {el:.0f} s, about {el / k * (n - k):.0f} s left]"
 
 
-def drop_logs(out_dir):
-    """Delete the ``log.csv``/``log.parquet`` files under ``out_dir``; return their total size (bytes)."""
-    total = 0
-    for p in list(Path(out_dir).rglob("log.csv")) + list(Path(out_dir).rglob("log.parquet")):
-        total += p.stat().st_size
-        p.unlink()
-    return total
+def _logs(out_dir):
+    return list(Path(out_dir).rglob("log.csv")) + list(Path(out_dir).rglob("log.parquet"))
 
 
 def logs_size(out_dir):
     """Total size (bytes) of the run logs under ``out_dir``."""
-    return sum(p.stat().st_size for p in list(Path(out_dir).rglob("log.csv")) + list(Path(out_dir).rglob("log.parquet")))
+    return sum(p.stat().st_size for p in _logs(out_dir))
+
+
+def drop_logs(out_dir):
+    """Delete the ``log.csv``/``log.parquet`` files under ``out_dir``; return their total size (bytes)."""
+    total = logs_size(out_dir)
+    for p in _logs(out_dir):
+        p.unlink()
+    return total
 
 
 def run_report(out_dir, scenarios_dir=None, figures=False, progress=print, keep_logs=True):

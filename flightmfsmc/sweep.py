@@ -856,7 +856,7 @@ class Table:
                 good.append(ln)
             except (ValueError, UnicodeDecodeError, pd.errors.ParserError):
                 bad.append(i)
-        if not good and bad and len(lines) == len(bad):
+        if bad and not good:
             raise ScenarioError(self.csv, None, "a sweep table written by 'flightmfsmc sweep' (no line reads); "
                                 "remove it or run without --resume")
         damaged = self.csv.with_name(self.csv.name + ".damaged")

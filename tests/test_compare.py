@@ -140,3 +140,12 @@ def test_compare_takes_set_overrides_like_run(tmp_path):
     assert code in (0, 3)
     for label in ("mfsmc", "pid"):
         assert len(pd.read_csv(tmp_path / "o" / label / "log.csv", usecols=["t_s"])) == 301
+
+
+def test_every_registered_controller_says_whether_it_is_model_based():
+    """The registry is the one place that says it: the MFSMC laws take at most bounds of b, the baselines read
+    the plant's model (oracle: each preset's module reads the plant's linear model or input gain)."""
+    from flightmfsmc.controllers import CONTROLLERS
+
+    assert {k: v.model_based for k, v in CONTROLLERS.items()} == {
+        "mfsmc_siso": False, "mfsmc_mimo": False, "indi": True, "lqr": True, "pid": True, "smc": True}
