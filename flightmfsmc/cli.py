@@ -45,7 +45,7 @@ def cmd_run(args):
     opts = {"formats": formats, "dpi": dpi, "deg": args.deg}
     with deferred_interrupts():      # the outer block: an interrupted run's summary is printed before exit 130
         out = run_scenario(args.scenario, args.set or (), out_dir=out_dir, figures=not args.no_figures,
-                           figure_options=opts)
+                           figure_options=opts, keep_log=False)   # the log streams: memory bounded
         _print_summary(out.summary, out_dir, figures=not args.no_figures)
     return {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(out.summary["status"], EXIT_STOPPED)
 

@@ -363,12 +363,39 @@ class Reference:
         """
         if self._cached is not None and self._cached[0] == n and self._cached[1] == dt:
             return list(self._cached[2])
-        t = np.arange(n) * dt
-        s = self.signal
-        if self.filter.order == 0:
-            out = list(zip(s.value(t).tolist(), s.d1(t).tolist(), s.d2(t).tolist()))
-        else:
-            self.filter.reset(s.value_before(0.0))
-            out = self.filter.run(s.value(t).tolist(), s.d1(t).tolist())
+        out = []
+        for part in self.chunks(n, dt, max(n, 1)):
+            out = part
         self._cached = (n, dt, out)
         return list(out)
+
+    def chunks(self, n, dt, size):
+        """The samples of :meth:`trajectory` in consecutive lists of at most ``size`` samples.
+
+        The filter is reset at the start and carries its state from one list to
+        the next, so the concatenated lists equal ``trajectory(n, dt)`` sample
+        for sample (the same float operations in the same order); at most
+        ``size`` samples exist at a time.  Nothing is cached.
+
+        Parameters
+        ----------
+        n : int
+            Samples in all, at ``t = 0, dt, ..., (n-1) dt`` (s).
+        dt : float
+            Step (s).
+        size : int
+            Samples per list (>= 1).
+
+        Yields
+        ------
+        list of (y_d, ydot_d, yddot_d)
+        """
+        s = self.signal
+        if self.filter.order != 0:
+            self.filter.reset(s.value_before(0.0))
+        for k0 in range(0, n, size):
+            t = np.arange(k0, min(n, k0 + size)) * dt
+            if self.filter.order == 0:
+                yield list(zip(s.value(t).tolist(), s.d1(t).tolist(), s.d2(t).tolist()))
+            else:
+                yield self.filter.run(s.value(t).tolist(), s.d1(t).tolist())

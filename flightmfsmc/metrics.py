@@ -16,7 +16,7 @@ import numpy as np
 from .verdict import verdict
 
 __all__ = ["CHATTER_CUTOFF_HZ", "EMPTY_LOG_METRICS", "lowpass_first_order", "total_variation", "chatter_index",
-           "step_figures", "LIMIT_RTOL", "limit_activity", "channel_metrics", "single_step", "summarize"]
+           "step_figures", "LIMIT_RTOL", "limit_activity", "ChannelStats", "channel_metrics", "RunStats", "single_step", "summarize"]
 
 
 CHATTER_CUTOFF_HZ = 5.0
@@ -145,12 +145,28 @@ def limit_activity(t, d, dt, rate_limit_ps, position_limit, changes=(), t_from=0
     return tuple(out)
 
 
-def channel_metrics(log, ch, magnitude, transient_s, dt, step=None, every=1, limits=None):
-    """Metrics of one channel.
+class _Running:
+    """A running max (nan propagates, like ``np.max``), a running sum and count, and the last value."""
+
+    __slots__ = ("max", "sum", "n")
+
+    def __init__(self):
+        self.max, self.sum, self.n = -math.inf, 0.0, 0
+
+    def add_max(self, x):
+        if x.size:
+            self.max = float(np.max([self.max, np.max(x)]))
+
+
+class ChannelStats:
+    """The metrics of one channel, accumulated a chunk of log rows at a time (memory independent of the run's length).
+
+    Feeding the whole log as one chunk or as any split into consecutive chunks
+    gives the same numbers, up to the order of floating-point sums (a relative
+    1e-13 or so); :func:`channel_metrics` is this class fed one chunk.
 
     Parameters
     ----------
-    log : pandas.DataFrame
     ch : flightmfsmc.simulation.Channel
     magnitude : float
         Command magnitude for ``max_error_pct``.
@@ -165,6 +181,278 @@ def channel_metrics(log, ch, magnitude, transient_s, dt, step=None, every=1, lim
     limits : dict, optional
         ``rate_limit_ps``, ``position_limit`` and ``changes`` of the channel's
         actuator (:func:`limit_activity`), for ``within_limits``.
+    """
+
+    def __init__(self, ch, magnitude, transient_s, dt, step=None, every=1, limits=None):
+        self.ch, self.magnitude, self.transient_s, self.dt = ch, magnitude, transient_s, dt
+        self.step, self.every, self.limits = step, every, limits
+        self.rows = 0
+        self._cols = None
+        self.e_after = _Running()          # |e| after the transient window
+        self.e2 = _Running()               # e^2 over finite e
+        self.u_abs = _Running()
+        self.du_abs = _Running()
+        self.u_last = None
+        self.tv_u = 0.0
+        self.finite_u = True
+        self.lp = None                     # (zi, last output, tv) of the whole run's low-pass
+        self.lp_after = None               # the same from the first row after the transient window
+        self.tv_after = 0.0
+        self.u_after_last = None
+        self.n_after = 0
+        self.finite_after = True
+        self.uc_last = None                # the command at the last controller step seen
+        self.du_c = _Running()             # |du| of the controller-step commands after the window
+        self.du_c_finite = True
+        self.n_late = 0
+        self.lim = {}                      # limit counts: (which, t_from) -> [hits, count]
+        self.d_last = None
+        self.flags = None                  # sliding counts
+        self.phi = [math.inf, -math.inf]
+        self.b_hat_final = None
+        self.b_true_final = None
+        self.si = None                     # step_info state
+
+    def _columns(self, log):
+        ch = self.ch
+        ok = _col(log, f"{ch.name}_sliding_ok_flag")
+        return {"ok": ok, "inside": _col(log, f"{ch.name}_inside_layer_flag") if ok else None,
+                "phi": _col(log, f"{ch.name}_phi_") if ok else None, "b_hat": _col(log, f"{ch.name}_b_hat_"),
+                "b_true": _col(log, f"{ch.name}_b_true_"),
+                "d": ch.input if self.limits is not None and ch.input in log else None}
+
+    def feed(self, log):
+        """Add the next consecutive rows of the log (a DataFrame with the log's columns)."""
+        if self._cols is None:
+            self._cols = self._columns(log)
+        cols, ch, dt = self._cols, self.ch, self.dt
+        t = log["t_s"].to_numpy()
+        n = t.size
+        if n == 0:
+            return
+        k0 = self.rows
+        self.rows += n
+        y = log[ch.y].to_numpy()
+        e = y - log[f"{ch.y}_ref"].to_numpy()
+        u = log[f"{ch.input}_cmd"].to_numpy()
+        after = t >= self.transient_s
+        self.e_after.add_max(np.abs(e[after]))
+        self.e_after.n += int(after.sum())
+        fin = np.isfinite(e)
+        self.e2.sum += float(np.sum(e[fin] ** 2))
+        self.e2.n += int(fin.sum())
+        self.u_abs.add_max(np.abs(u))
+        uu = u if self.u_last is None else np.concatenate(([self.u_last], u))
+        if uu.size > 1:
+            du = np.abs(np.diff(uu))
+            self.du_abs.add_max(du)
+            self.tv_u += float(np.sum(du))
+        self.u_last = u[-1]
+        self.finite_u = self.finite_u and bool(np.all(np.isfinite(u)))
+        if self.finite_u:
+            self.lp = self._lowpass(self.lp, u)
+        ua = u[after]
+        if ua.size:
+            self.n_after += ua.size
+            self.finite_after = self.finite_after and bool(np.all(np.isfinite(ua)))
+            va = ua if self.u_after_last is None else np.concatenate(([self.u_after_last], ua))
+            self.tv_after += float(np.sum(np.abs(np.diff(va)))) if va.size > 1 else 0.0
+            self.u_after_last = ua[-1]
+            if self.finite_after:
+                self.lp_after = self._lowpass(self.lp_after, ua)
+        # the commands at the controller steps (rows k with k % every == 0)
+        every = self.every
+        first = (-k0) % every
+        uc, tc = u[first::every], t[first::every]
+        if uc.size:
+            if self.uc_last is None:
+                vc, tl = uc, tc[1:]
+            else:
+                vc, tl = np.concatenate(([self.uc_last], uc)), tc
+            duc = np.diff(vc) / (every * dt)
+            late = tl >= self.transient_s
+            if late.any():
+                self.n_late += int(late.sum())
+                x = duc[late]
+                self.du_c_finite = self.du_c_finite and bool(np.all(np.isfinite(x)))
+                self.du_c.sum += float(np.sum(x ** 2))
+                self.du_c.add_max(np.abs(x))
+            self.uc_last = uc[-1]
+        if cols["d"] is not None:
+            self._limits_feed(t, log[cols["d"]].to_numpy(), k0)
+        if cols["ok"]:
+            flag = log[cols["ok"]].to_numpy()
+            inside = log[cols["inside"]].to_numpy() > 0.5
+            f = self.flags or [0.0, 0, 0.0, 0, 0.0, 0]
+            f[0] += float(flag.sum())
+            f[1] += flag.size
+            f[2] += float(flag[~inside].sum())
+            f[3] += int((~inside).sum())
+            f[4] += float(flag[inside].sum())
+            f[5] += int(inside.sum())
+            self.flags = f
+            phi = log[cols["phi"]].to_numpy()
+            phi = phi[~np.isnan(phi)]
+            if phi.size:
+                self.phi = [min(self.phi[0], float(phi.min())), max(self.phi[1], float(phi.max()))]
+        if cols["b_hat"]:
+            self.b_hat_final = log[cols["b_hat"]].iloc[-1]
+        self.b_true_final = log[cols["b_true"]].iloc[-1]
+        if self.step is not None:
+            self._step_feed(t, y)
+
+    def _lowpass(self, state, u):
+        """Advance the chatter low-pass (:func:`lowpass_first_order`) over ``u``; its output's total variation."""
+        from scipy.signal import lfilter
+
+        a = math.exp(-2.0 * math.pi * CHATTER_CUTOFF_HZ * self.dt)
+        if state is None:
+            zi, last, tv = [a * u[0]], None, 0.0
+        else:
+            zi, last, tv = state
+        yl, zf = lfilter([1.0 - a], [1.0, -a], u, zi=zi)
+        v = yl if last is None else np.concatenate(([last], yl))
+        tv += float(np.sum(np.abs(np.diff(v)))) if v.size > 1 else 0.0
+        return zf, yl[-1], tv
+
+    def _limits_feed(self, t, d, k0):
+        lim = self.limits
+        n = d.size
+        kk = np.arange(k0, k0 + n)
+        rate = np.full(n, float(lim["rate_limit_ps"]))
+        pos = np.full(n, float(lim["position_limit"]))
+        for t_s, kind, value in sorted(lim.get("changes", ())):
+            k_f = int(round(t_s / self.dt))
+            (rate if kind == "rate_limit" else pos)[kk >= k_f + 1] = value
+        self.lim.setdefault("rate_inf", True)
+        self.lim.setdefault("pos_inf", True)
+        self.lim["rate_inf"] = self.lim["rate_inf"] and bool(np.all(np.isinf(rate)))
+        self.lim["pos_inf"] = self.lim["pos_inf"] and bool(np.all(np.isinf(pos)))
+        if self.d_last is None:      # row k >= 1 checks the step ending at k against the limit of row k
+            step, rr, tt = np.abs(np.diff(d)), rate[1:], t[1:]
+        else:
+            step, rr, tt = np.abs(np.diff(np.concatenate(([self.d_last], d)))), rate, t
+        hit_r = step >= rr * self.dt * (1.0 - LIMIT_RTOL)
+        hit_p = np.abs(d) >= pos * (1.0 - LIMIT_RTOL)
+        for name, t_from in (("after", self.transient_s), ("all", 0.0)):
+            m_r = tt >= t_from - 1e-12
+            m_p = t >= t_from - 1e-12
+            c = self.lim.setdefault(name, [0, 0, 0, 0])
+            c[0] += int(hit_r[m_r].sum())
+            c[1] += int(m_r.sum())
+            c[2] += int(hit_p[m_p].sum())
+            c[3] += int(m_p.sum())
+        self.d_last = d[-1]
+
+    def _step_feed(self, t, y):
+        """Running state of ``control.step_info`` over the finite samples from the step's start on."""
+        t_start, y_final = self.step
+        m = (t >= t_start) & np.isfinite(y)
+        if not m.any():
+            return
+        tt, yy = t[m], y[m]
+        s = self.si or {"t0": tt[0], "n": 0, "reach90": False, "tr_lo": None, "tr_hi": None,
+                        "t_settle": tt[0], "pending": False, "max_sy": -math.inf}
+        if s["pending"]:              # the sample after the last one outside the band is this chunk's first
+            s["t_settle"], s["pending"] = tt[0], False
+        if y_final != 0:
+            sgn = np.sign(y_final)
+            s["reach90"] = s["reach90"] or bool(np.any(yy / y_final >= 0.9))
+            for key, frac in (("tr_lo", 0.1), ("tr_hi", 0.9)):
+                if s[key] is None:
+                    idx = np.nonzero(sgn * (yy - frac * y_final) >= 0)[0]
+                    if idx.size:
+                        s[key] = tt[idx[0]]
+            out = np.nonzero(np.abs(yy / y_final - 1) >= 0.02)[0]
+            if out.size:
+                i = int(out[-1]) + 1
+                s["t_settle"], s["pending"] = (tt[i], False) if i < yy.size else (None, True)
+            s["max_sy"] = max(s["max_sy"], float(np.max(sgn * yy)))
+        s["n"] += yy.size
+        self.si = s
+
+    def _step_result(self):
+        none = {"overshoot_pct": None, "rise_time_s": None, "settling_time_s": None}
+        s = self.si
+        y_final = self.step[1]
+        # step_info needs the response to reach 90 % of the target
+        if s is None or s["n"] < 3 or y_final == 0 or not s["reach90"]:
+            return none
+        rise = s["tr_hi"] - s["tr_lo"]
+        settling = math.nan if s["pending"] else s["t_settle"] - s["t0"]
+        dy = abs(s["max_sy"]) - abs(y_final)
+        overshoot = abs(100.0 * dy / y_final) if dy > 0 else 0.0
+        return {"overshoot_pct": _f(overshoot), "rise_time_s": _f(rise), "settling_time_s": _f(settling)}
+
+    def result(self):
+        """The metrics dictionary (the keys of :func:`channel_metrics`)."""
+        if self.rows == 0:      # a run stopped (or interrupted) before its first row: nothing to measure
+            return {**dict.fromkeys(EMPTY_LOG_METRICS), "command_magnitude": _f(self.magnitude)}
+        mag, cols = self.magnitude, self._cols
+        out = {
+            "max_error_pct": _f(self.e_after.max / mag * 100.0) if self.e_after.n and mag > 0 else None,
+            "max_abs_error": _f(self.e_after.max) if self.e_after.n else None,
+            "rms_error": _f(math.sqrt(self.e2.sum / self.e2.n)) if self.e2.n else None,
+            "command_magnitude": _f(mag),
+            "max_abs_u": _f(self.u_abs.max),
+            "max_abs_u_rate": _f(self.du_abs.max / self.dt) if self.rows > 1 else None,
+            "total_variation_u": _f(self.tv_u),
+            "chatter_index": _f(self._chatter(self.tv_u, self.lp)) if self.finite_u else None,
+            "chatter_index_after_transient": _f(self._chatter(self.tv_after, self.lp_after))
+            if self.n_after > 1 and self.finite_after else None,
+        }
+        fin = self.n_late > 0 and self.du_c_finite
+        out["rms_u_rate"] = _f(math.sqrt(self.du_c.sum / self.n_late)) if fin else None
+        out["max_abs_u_rate_after_transient"] = _f(self.du_c.max) if fin else None
+        if cols["d"] is not None:
+            L = self.lim
+
+            def pct(which):
+                c = L[which]
+                rate = None if L["rate_inf"] else (_f(100.0 * (c[0] / c[1])) if c[1] else None)
+                pos = None if L["pos_inf"] else (_f(100.0 * (c[2] / c[3])) if c[3] else None)
+                return rate, pos
+
+            rate_pct, pos_pct = pct("after")
+            rate_all, pos_all = pct("all")
+            out["rate_limited_pct"], out["position_limited_pct"] = rate_pct, pos_pct
+            # None: no finite limit, or no sample to judge (e.g. a run that stopped inside the transient window)
+            out["within_limits"] = (None if rate_pct is None and pos_pct is None
+                                    else not any(v for v in (rate_pct, pos_pct) if v is not None))
+            out["rate_limited_pct_whole_run"], out["position_limited_pct_whole_run"] = rate_all, pos_all
+            out["within_limits_whole_run"] = (None if rate_all is None and pos_all is None
+                                              else not any(v for v in (rate_all, pos_all) if v is not None))
+        if cols["ok"]:
+            f = self.flags
+            out["sliding_condition_pct"] = _f(100.0 * (f[0] / f[1]))
+            out["sliding_condition_outside_pct"] = _f(100.0 * (f[2] / f[3])) if f[3] else None
+            out["sliding_condition_inside_pct"] = _f(100.0 * (f[4] / f[5])) if f[5] else None
+            out["inside_layer_pct"] = _f(100.0 * (f[5] / f[1]))
+            lo, hi = self.phi
+            out["phi_min"], out["phi_max"] = (_f(lo), _f(hi)) if lo <= hi else (None, None)
+        if cols["b_hat"]:
+            out["b_hat_final"] = _f(self.b_hat_final)
+        out["b_true_final"] = _f(self.b_true_final)
+        if self.step is not None:
+            out.update(self._step_result())
+        return out
+
+    @staticmethod
+    def _chatter(tv, lp):
+        tv_lp = lp[2] if lp is not None else 0.0
+        if tv_lp == 0.0:
+            return 1.0 if tv == 0.0 else math.inf
+        return tv / tv_lp
+
+
+def channel_metrics(log, ch, magnitude, transient_s, dt, step=None, every=1, limits=None):
+    """Metrics of one channel from its whole log (:class:`ChannelStats` fed one chunk).
+
+    Parameters
+    ----------
+    log : pandas.DataFrame
+    ch, magnitude, transient_s, dt, step, every, limits
+        As for :class:`ChannelStats`.
 
     Notes
     -----
@@ -176,62 +464,13 @@ def channel_metrics(log, ch, magnitude, transient_s, dt, step=None, every=1, lim
     after the transient window (``within_limits_whole_run`` counts the whole
     run), ``None`` when it has no finite limit; ``rate_limited_pct`` and
     ``position_limited_pct`` are the shares of those samples at a limit.
+    Overshoot, rise and settling time follow ``control.step_info``'s
+    definitions (10-90 % rise, 2 % settling band) over the finite samples from
+    the step's start on.
     """
-    t = log["t_s"].to_numpy()
-    if t.size == 0:      # a run stopped (or interrupted) before its first row: nothing to measure
-        return {**dict.fromkeys(EMPTY_LOG_METRICS), "command_magnitude": _f(magnitude)}
-    y = log[ch.y].to_numpy()
-    e = y - log[f"{ch.y}_ref"].to_numpy()
-    u = log[f"{ch.input}_cmd"].to_numpy()
-    after = t >= transient_s
-    finite = np.isfinite(e)
-    out = {
-        "max_error_pct": _f(np.max(np.abs(e[after])) / magnitude * 100.0) if after.any() and magnitude > 0 else None,
-        "max_abs_error": _f(np.max(np.abs(e[after]))) if after.any() else None,
-        "rms_error": _f(np.sqrt(np.mean(e[finite] ** 2))) if finite.any() else None,
-        "command_magnitude": _f(magnitude),
-        "max_abs_u": _f(np.max(np.abs(u))),
-        "max_abs_u_rate": _f(np.max(np.abs(np.diff(u))) / dt) if u.size > 1 else None,
-        "total_variation_u": _f(total_variation(u)),
-        "chatter_index": _f(chatter_index(u, dt)) if np.all(np.isfinite(u)) else None,
-        "chatter_index_after_transient": _f(chatter_index(u[after], dt))
-        if after.sum() > 1 and np.all(np.isfinite(u[after])) else None,
-    }
-    uc, tc = u[::every], t[::every]
-    du = np.diff(uc) / (every * dt)
-    late = tc[1:] >= transient_s
-    fin = late.any() and np.all(np.isfinite(du[late]))
-    out["rms_u_rate"] = _f(np.sqrt(np.mean(du[late] ** 2))) if fin else None
-    out["max_abs_u_rate_after_transient"] = _f(np.max(np.abs(du[late]))) if fin else None
-    if limits is not None and ch.input in log:
-        d = log[ch.input].to_numpy()
-        args = (t, d, dt, limits["rate_limit_ps"], limits["position_limit"], limits.get("changes", ()))
-        rate_pct, pos_pct = limit_activity(*args, t_from=transient_s)
-        rate_all, pos_all = limit_activity(*args)
-        out["rate_limited_pct"], out["position_limited_pct"] = rate_pct, pos_pct
-        # None: no finite limit, or no sample to judge (e.g. a run that stopped inside the transient window)
-        out["within_limits"] = (None if rate_pct is None and pos_pct is None
-                                else not any(v for v in (rate_pct, pos_pct) if v is not None))
-        out["rate_limited_pct_whole_run"], out["position_limited_pct_whole_run"] = rate_all, pos_all
-        out["within_limits_whole_run"] = (None if rate_all is None and pos_all is None
-                                          else not any(v for v in (rate_all, pos_all) if v is not None))
-    ok = _col(log, f"{ch.name}_sliding_ok_flag")
-    if ok:
-        flag = log[ok].to_numpy()
-        inside = log[_col(log, f"{ch.name}_inside_layer_flag")].to_numpy() > 0.5
-        out["sliding_condition_pct"] = _f(100.0 * flag.mean())
-        out["sliding_condition_outside_pct"] = _f(100.0 * flag[~inside].mean()) if (~inside).any() else None
-        out["sliding_condition_inside_pct"] = _f(100.0 * flag[inside].mean()) if inside.any() else None
-        out["inside_layer_pct"] = _f(100.0 * inside.mean())
-        phi = log[_col(log, f"{ch.name}_phi_")].to_numpy()
-        out["phi_min"], out["phi_max"] = _f(np.nanmin(phi)), _f(np.nanmax(phi))
-    bh = _col(log, f"{ch.name}_b_hat_")
-    if bh:
-        out["b_hat_final"] = _f(log[bh].iloc[-1])
-    out["b_true_final"] = _f(log[_col(log, f"{ch.name}_b_true_")].iloc[-1])
-    if step is not None:
-        out.update(step_figures(t, y, step[1], step[0]))
-    return out
+    acc = ChannelStats(ch, magnitude, transient_s, dt, step, every, limits)
+    acc.feed(log)
+    return acc.result()
 
 
 def single_step(signal_cfgs, filt, gain, numerator, wn):
@@ -267,23 +506,67 @@ def _actuator_of(setup, input_name):
     return acts[names.index(input_name)] if acts and input_name in names else None
 
 
-def summarize(result, setup):
-    """The ``summary.json`` dictionary of a run."""
+class RunStats:
+    """The summary metrics of a run, accumulated a chunk of log rows at a time.
+
+    Give it as the sink of :func:`flightmfsmc.simulation.simulate` (or call
+    :meth:`feed` with each chunk) and pass it to :func:`summarize`; memory does
+    not grow with the run's length.
+
+    Parameters
+    ----------
+    setup : flightmfsmc.scenario.Setup
+        The built scenario (channels, magnitudes, configuration, actuators).
+    """
+
+    def __init__(self, setup):
+        cfg = setup.config
+        self.channels = []
+        for ch in setup.channels:
+            cmd = cfg["channels"][ch.name]["command"]
+            step = single_step(cmd["signals"], cmd["filter"], cmd["gain"], cmd["numerator"], cmd["wn_radps"])
+            self.channels.append((ch, ChannelStats(ch, setup.magnitudes[ch.name], cfg["run"]["transient_s"],
+                                                   setup.plant.dt, step, cfg["run"]["controller_every"],
+                                                   _limits(cfg, ch.input, _actuator_of(setup, ch.input)))))
+        self.beta_max = None     # |beta| max (rad), when the log has beta_rad
+        self.has_beta = False
+
+    def feed(self, log):
+        """Add the next consecutive rows of the log."""
+        for _, acc in self.channels:
+            acc.feed(log)
+        if "beta_rad" in log:
+            self.has_beta = True
+            beta = log["beta_rad"].to_numpy()
+            if beta.size:
+                m = float(np.max(np.abs(beta)))
+                self.beta_max = m if self.beta_max is None else float(np.max([self.beta_max, m]))
+
+    __call__ = feed
+
+
+def summarize(result, setup, stats=None):
+    """The ``summary.json`` dictionary of a run.
+
+    Parameters
+    ----------
+    result : flightmfsmc.simulation.RunResult
+    setup : flightmfsmc.scenario.Setup
+    stats : RunStats, optional
+        The metrics accumulated while the log streamed (then ``result.log`` is
+        not read); default: computed from ``result.log``.
+    """
     cfg = setup.config
-    dt = setup.plant.dt
+    if stats is None:
+        stats = RunStats(setup)
+        stats.feed(result.log)
     chans = {}
-    for ch in setup.channels:
-        cmd = cfg["channels"][ch.name]["command"]
-        step = single_step(cmd["signals"], cmd["filter"], cmd["gain"], cmd["numerator"], cmd["wn_radps"])
-        chans[ch.y] = {"channel": ch.name, "input": ch.input,
-                       **channel_metrics(result.log, ch, setup.magnitudes[ch.name], cfg["run"]["transient_s"],
-                                         dt, step, cfg["run"]["controller_every"],
-                                         _limits(cfg, ch.input, _actuator_of(setup, ch.input)))}
+    for ch, acc in stats.channels:
+        chans[ch.y] = {"channel": ch.name, "input": ch.input, **acc.result()}
     out = {"status": result.status, "reason": result.reason, "t_stop_s": result.t_stop_s,
            "t_final_s": cfg["run"]["t_final_s"], "channels": chans}
-    if "beta_rad" in result.log:
-        beta = result.log["beta_rad"].to_numpy()
-        out["beta_max_deg"] = _f(np.degrees(np.max(np.abs(beta)))) if beta.size else None
+    if stats.has_beta:
+        out["beta_max_deg"] = _f(math.degrees(stats.beta_max)) if stats.beta_max is not None else None
     out["verdict"], out["warnings"] = verdict(out, cfg)
     record = getattr(setup.controller, "zero_tuning_record", None)
     if record is not None or getattr(setup.controller, "zt", None) is not None:

@@ -3,8 +3,12 @@
 Owns the per-run PNG set (tracking of the rate and its derivative, control
 inputs, s against +-phi and the sliding condition, b_hat against the true b
 with the estimator's gain and forgetting factor) and the overlay figure of
-the report.  It reads a log DataFrame by the column naming convention of
-:mod:`flightmfsmc.simulation` and must not run simulations.
+the report, and :class:`FigureData`: the series the run figures draw,
+derived and decimated for display (first, min, max and last of each bin of
+rows, so a long run draws as fast as a short one, and a log streamed a chunk
+at a time is drawn without ever being held whole).  It reads a log DataFrame
+by the column naming convention of :mod:`flightmfsmc.simulation` and must
+not run simulations.
 """
 from __future__ import annotations
 
@@ -15,15 +19,116 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
 
 plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
                      "legend.fontsize": 8, "axes.titlesize": 10})
 
 
-__all__ = ["metric_label", "attitude_figure", "FIGURE_FORMATS", "UNITS", "unit_text", "split_name",
+__all__ = ["FIGURE_BINS", "FigureData", "metric_label", "attitude_figure", "FIGURE_FORMATS", "UNITS", "unit_text", "split_name",
            "tracking_figure", "control_figure", "sliding_figure", "estimator_figure", "bmatrix_figure",
            "write_run_figures", "overlay_figure", "bode_fit_figure", "sweep_histogram_figure",
            "sweep_envelope_figure"]
+
+
+FIGURE_BINS = 2000        # bins of rows across a figure's width: more than the pixel columns of a panel at 300 dpi
+SLIDING_WINDOW = 100      # samples of the sliding figure's moving share
+
+
+class FigureData:
+    """The series of the run figures, derived from the log and decimated for display, a chunk at a time.
+
+    Derived (at full rate, before decimation, so that they are exact):
+    ``<y>_error`` (output minus reference) per channel, and for a law that
+    logs its sliding condition ``<name>_sliding_share_pct`` (share met so
+    far) and ``<name>_sliding_window_pct`` (share met over the last
+    :data:`SLIDING_WINDOW` samples).  A log of at most ``4 * bins`` rows is kept
+    whole; a longer one is cut into bins of ``ceil(n_rows / bins)`` rows, each
+    drawn as four rows (its first, minimum, maximum and last value per column,
+    the two extremes at the bin's middle time), so every excursion stays
+    visible at the figure's resolution and the memory held is that of about
+    ``4 * bins`` rows.
+
+    Parameters
+    ----------
+    channels : list of dict
+        Each with ``name``, ``y``, ``ydot``.
+    n_rows : int
+        Rows the log will have at most (a run's ``round(t_final_s / dt_s) + 1``).
+    bins : int
+        Bins across the run.
+    """
+
+    def __init__(self, channels, n_rows, bins=FIGURE_BINS):
+        self.channels = list(channels)
+        self.per_bin = 1 if n_rows <= 4 * bins else -(-int(n_rows) // int(bins))
+        self._parts = []          # decimated (or whole) frames
+        self._rest = None         # rows of a bin not yet complete
+        self._share = {}          # channel name -> (flags met so far, rows so far, last window flags)
+
+    def _derive(self, log):
+        extra = {}
+        for ch in self.channels:
+            y = ch["y"]
+            if y in log and f"{y}_ref" in log:
+                extra[f"{y}_error"] = log[y].to_numpy() - log[f"{y}_ref"].to_numpy()
+            ok = _col(log, f"{ch['name']}_sliding_ok_flag")
+            if ok is not None:
+                flag = log[ok].to_numpy(dtype=float)
+                met, seen, tail = self._share.get(ch["name"], (0.0, 0, np.zeros(0)))
+                cum = met + np.cumsum(flag)
+                k = seen + np.arange(1, flag.size + 1)
+                extra[f"{ch['name']}_sliding_share_pct"] = 100.0 * cum / k
+                w = np.concatenate((tail, flag))
+                c = np.concatenate(([0.0], np.cumsum(w)))
+                hi = np.arange(tail.size + 1, w.size + 1)
+                lo = np.maximum(hi - SLIDING_WINDOW, 0)
+                extra[f"{ch['name']}_sliding_window_pct"] = 100.0 * (c[hi] - c[lo]) / (hi - lo)
+                self._share[ch["name"]] = (float(cum[-1]) if cum.size else met, seen + flag.size,
+                                           w[-(SLIDING_WINDOW - 1):] if SLIDING_WINDOW > 1 else np.zeros(0))
+        if not extra:
+            return log
+        return pd.concat([log.reset_index(drop=True), pd.DataFrame(extra)], axis=1)
+
+    def feed(self, log):
+        """Add the next consecutive rows of the log (a DataFrame with the log's columns)."""
+        log = self._derive(log)
+        if self.per_bin == 1:
+            self._parts.append(log)
+            return
+        if self._rest is not None and len(self._rest):
+            log = pd.concat([self._rest, log], ignore_index=True)
+        full = len(log) // self.per_bin * self.per_bin
+        if full:
+            self._parts.append(self._bins(log.iloc[:full]))
+        self._rest = log.iloc[full:]
+
+    def _bins(self, log):
+        """Four rows per bin of ``per_bin`` rows: first, min, max, last of every column (min and max at mid-bin)."""
+        m = self.per_bin
+        cols = list(log.columns)
+        v = log.to_numpy(dtype=float)
+        nb = -(-len(v) // m)
+        pad = nb * m - len(v)
+        if pad:     # a last, shorter bin: repeat its last row (min, max and last are unchanged)
+            v = np.concatenate([v, np.repeat(v[-1:], pad, axis=0)])
+        b = v.reshape(nb, m, len(cols))
+        first, last = b[:, 0, :], b[:, -1, :]
+        lo, hi = np.fmin.reduce(b, axis=1), np.fmax.reduce(b, axis=1)
+        out = np.stack([first, lo, hi, last], axis=1).reshape(4 * nb, len(cols))
+        it = cols.index("t_s")
+        t_mid = 0.5 * (first[:, it] + last[:, it])
+        out[:, it] = np.stack([first[:, it], t_mid, t_mid, last[:, it]], axis=1).ravel()
+        return pd.DataFrame(out, columns=cols)
+
+    def frame(self):
+        """The series to draw (a DataFrame with the log's columns and the derived ones)."""
+        parts = list(self._parts)
+        if self._rest is not None and len(self._rest):
+            parts.append(self._bins(self._rest) if self.per_bin > 1 else self._rest)
+        if not parts:        # no row at all: the (empty) columns of what was fed
+            return self._rest if self._rest is not None else pd.DataFrame()
+        return parts[0] if len(parts) == 1 else pd.concat(parts, ignore_index=True)
 
 
 def _col(log, prefix):
@@ -128,7 +233,8 @@ def tracking_figure(log, channels, summary=None, title="", deg=False):
             _mark_stop(ax, summary)
             _mark_excitation(ax, log)
         ax = axes[1, j]
-        ax.plot(t, _shown(log[y] - log[f"{y}_ref"], y, deg), color="tab:red", lw=1.0, label="error (actual - desired)")
+        err = log[f"{y}_error"] if f"{y}_error" in log else log[y] - log[f"{y}_ref"]
+        ax.plot(t, _shown(err, y, deg), color="tab:red", lw=1.0, label="error (actual - desired)")
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_ylabel(_label(y, deg, "error"))
         _mark_stop(ax, summary)
@@ -193,11 +299,14 @@ def sliding_figure(log, channels, summary=None):
         ax.legend(loc="best")
         _mark_stop(ax, summary)
         ax = axes[1, j]
-        ok = log[_col(log, f"{name}_sliding_ok_flag")]
-        k = np.arange(1, len(ok) + 1)
-        ax.plot(t, 100.0 * np.cumsum(ok) / k, color="tab:purple", lw=1.0, label="share met so far")
-        ax.plot(t, 100.0 * ok.rolling(100, min_periods=1).mean(), color="tab:gray", lw=0.8,
-                label="share met, 100-sample window")
+        if f"{name}_sliding_share_pct" in log:
+            share, window = log[f"{name}_sliding_share_pct"], log[f"{name}_sliding_window_pct"]
+        else:
+            ok = log[_col(log, f"{name}_sliding_ok_flag")]
+            share = 100.0 * np.cumsum(ok) / np.arange(1, len(ok) + 1)
+            window = 100.0 * ok.rolling(SLIDING_WINDOW, min_periods=1).mean()
+        ax.plot(t, share, color="tab:purple", lw=1.0, label="share met so far")
+        ax.plot(t, window, color="tab:gray", lw=0.8, label=f"share met, {SLIDING_WINDOW}-sample window")
         ax.set_ylim(-5, 105)
         ax.set_ylabel("sliding condition met [%]")
         ax.set_xlabel("t [s]")
@@ -327,6 +436,9 @@ def write_run_figures(log, channels, inputs, out_dir, summary=None, title="", fo
 
     Parameters
     ----------
+    log : pandas.DataFrame or FigureData
+        The run's log (decimated here when long), or the series already
+        gathered while the log streamed.
     channels : list of dict
         Each with ``name``, ``y``, ``ydot``.
     inputs : list of str
@@ -341,14 +453,20 @@ def write_run_figures(log, channels, inputs, out_dir, summary=None, title="", fo
     bad = [f for f in formats if f not in FIGURE_FORMATS]
     if bad or not formats:
         raise ValueError(f"figure formats must be some of {', '.join(FIGURE_FORMATS)}, got {list(formats)}")
+    if not isinstance(log, FigureData):
+        data = FigureData(channels, len(log))
+        data.feed(log)
+        log = data
+    log = log.frame()
     out_dir = Path(out_dir)
     paths = []
-    for fname, fig in (("tracking.png", tracking_figure(log, channels, summary, title, deg)),
-                       ("control.png", control_figure(log, inputs, summary, deg)),
-                       ("attitude.png", attitude_figure(log, summary)),
-                       ("sliding.png", sliding_figure(log, channels, summary)),
-                       ("estimator.png", estimator_figure(log, channels, summary)),
-                       ("bmatrix.png", bmatrix_figure(log, summary))):
+    for fname, make in (("tracking.png", lambda: tracking_figure(log, channels, summary, title, deg)),
+                        ("control.png", lambda: control_figure(log, inputs, summary, deg)),
+                        ("attitude.png", lambda: attitude_figure(log, summary)),
+                        ("sliding.png", lambda: sliding_figure(log, channels, summary)),
+                        ("estimator.png", lambda: estimator_figure(log, channels, summary)),
+                        ("bmatrix.png", lambda: bmatrix_figure(log, summary))):
+        fig = make()
         if fig is None:
             continue
         for fmt in formats:

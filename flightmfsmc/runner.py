@@ -21,10 +21,10 @@ import pandas as pd
 from . import scenario as scn
 from .errors import ScenarioError
 from .interrupts import deferred_interrupts
-from .logio import read_log, write_log
+from .logio import LogWriter, read_log, write_log
 from .textfiles import read_utf8
-from .metrics import summarize
-from .simulation import simulate
+from .metrics import RunStats, summarize
+from .simulation import log_columns, simulate
 
 __all__ = ["VERSIONED", "RunOutput", "versions", "run_scenario", "BYTES_PER_VALUE_CSV", "BYTES_PER_VALUE_PARQUET",
            "write_run", "read_run", "log_completeness"]
@@ -37,11 +37,13 @@ VERSIONED = ("flightmfsmc", "numpy", "scipy", "control", "pandas", "matplotlib",
 class RunOutput:
     """What a run returns."""
 
-    log: pd.DataFrame
+    log: pd.DataFrame | None    # None when it streamed to the run directory (``keep_log=False``)
     summary: dict
     setup: scn.Setup
     out_dir: Path | None
     wall_s: float
+    log_path: Path | None = None     # the log file, once written
+    figure_data: object = None       # flightmfsmc.plotting.FigureData gathered while the log streamed
 
 
 def versions():
@@ -70,7 +72,8 @@ def _jsonable(x):
     return x
 
 
-def run_scenario(scenario, overrides=(), out_dir=None, figures=True, source=None, figure_options=None):
+def run_scenario(scenario, overrides=(), out_dir=None, figures=True, source=None, figure_options=None,
+                 keep_log=True):
     """Load, build and simulate a scenario.
 
     Parameters
@@ -90,6 +93,12 @@ def run_scenario(scenario, overrides=(), out_dir=None, figures=True, source=None
     source : str or Path, optional
         For a parsed document: the file it came from, named in error messages
         and used to resolve its remaining relative paths.
+    keep_log : bool
+        Return the log as a DataFrame.  ``False`` (with ``out_dir``) streams it
+        to the run directory a chunk at a time, with the summary metrics and
+        the figures' series gathered on the way, so the run's memory does not
+        grow with its length; the returned ``log`` is then ``None`` (read it
+        back with :func:`read_run`).  This is what ``flightmfsmc run`` does.
 
     Returns
     -------
@@ -111,10 +120,10 @@ def run_scenario(scenario, overrides=(), out_dir=None, figures=True, source=None
     then written like those of any stopped run.
     """
     with deferred_interrupts():      # Ctrl-C stops the loop at a step; never half a log on disk
-        return _run_scenario(scenario, overrides, out_dir, figures, source, figure_options)
+        return _run_scenario(scenario, overrides, out_dir, figures, source, figure_options, keep_log)
 
 
-def _run_scenario(scenario, overrides, out_dir, figures, source, figure_options=None):
+def _run_scenario(scenario, overrides, out_dir, figures, source, figure_options=None, keep_log=True):
     if isinstance(scenario, dict):
         path = Path(source) if source else None
         cfg = scn.resolve(scn.apply_overrides(scenario, overrides, path), path)
@@ -122,37 +131,61 @@ def _run_scenario(scenario, overrides, out_dir, figures, source, figure_options=
         cfg, path = scn.load(scenario, overrides)
     setup = scn.build(cfg, path)
     run = cfg["run"]
-    _check_fits(setup, run, out_dir, path)
+    stream = bool(out_dir) and not keep_log
+    _check_fits(setup, run, out_dir, path, in_memory=not stream)
+    args = (setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"])
+    kw = dict(controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
+              max_abs_command=run["max_abs_command"], seed=run["seed"])
+    if not stream:
+        t0 = time.perf_counter()
+        result = simulate(*args, **kw)
+        wall = time.perf_counter() - t0
+        out = RunOutput(result.log, summarize(result, setup), setup, Path(out_dir) if out_dir else None, wall)
+        if out_dir:
+            write_run(out, overrides, figures, figure_options)
+        return out
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    log_path = d / ("log.parquet" if run["log_format"] == "parquet" else "log.csv")
+    stats = RunStats(setup)
+    data = None
+    if figures:
+        from .plotting import FigureData
+
+        data = FigureData(_figure_channels(setup), int(round(run["t_final_s"] / setup.plant.dt)) + 1)
     t0 = time.perf_counter()
-    result = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
-                      controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
-                      max_abs_command=run["max_abs_command"], seed=run["seed"])
+    with LogWriter(log_path) as writer:
+        def sink(chunk):
+            writer.write(chunk)
+            stats.feed(chunk)
+            if data is not None:
+                data.feed(chunk)
+
+        result = simulate(*args, **kw, sink=sink)
     wall = time.perf_counter() - t0
-    summary = summarize(result, setup)
-    out = RunOutput(result.log, summary, setup, Path(out_dir) if out_dir else None, wall)
-    if out_dir:
-        write_run(out, overrides, figures, figure_options)
+    out = RunOutput(None, summarize(result, setup, stats), setup, d, wall, log_path, data)
+    write_run(out, overrides, figures, figure_options)
     return out
+
+
+def _figure_channels(setup):
+    return [{"name": c.name, "y": c.y, "ydot": c.ydot} for c in setup.channels]
 
 
 # measured on the 3.3.4 roll case: 17-20 bytes per value in the CSV; the estimates round it up
 BYTES_PER_VALUE_CSV, BYTES_PER_VALUE_PARQUET = 24, 10
 
 
-def _log_columns(setup):
-    """About how many columns the run's log will have (see :func:`flightmfsmc.simulation.simulate`)."""
-    plant, chans = setup.plant, setup.channels
-    diag = len(getattr(setup.controller, "diagnostic_names", ()) or ())
-    return len(plant.output_names) + 2 * len(plant.input_names) + 4 * len(chans) + len(chans) ** 2 + diag + 2
-
-
-def _check_fits(setup, run, out_dir, file):
-    """Refuse, before it starts, a run whose log would not fit this machine's memory or the output disk."""
+def _check_fits(setup, run, out_dir, file, in_memory=True):
+    """Refuse, before it starts, a run whose log would not fit the output disk or (when it is kept in
+    memory) this machine's memory."""
     import shutil
 
     n = int(round(run["t_final_s"] / run["dt_s"])) + 1
-    cols = _log_columns(setup)
-    scn.check_log_fits(n, cols, run["t_final_s"], file)
+    cols = len(log_columns(setup.plant, setup.controller, setup.channels,
+                           getattr(setup.plant, "instrumentation", None)))
+    if in_memory:
+        scn.check_log_fits(n, cols, run["t_final_s"], file)
     if out_dir:
         d = Path(out_dir).resolve()
         while not d.exists() and d != d.parent:
@@ -170,27 +203,35 @@ def _check_fits(setup, run, out_dir, file):
 
 
 def write_run(out, overrides=(), figures=True, figure_options=None):
-    """Write the log, ``meta.json``, ``summary.json`` and figures of a run into ``out.out_dir``."""
+    """Write the log (unless it streamed there already), ``meta.json``, ``summary.json`` and figures of a
+    run into ``out.out_dir``."""
     d = out.out_dir
     d.mkdir(parents=True, exist_ok=True)
     cfg = out.setup.config
-    log_path = write_log(out.log, d / ("log.parquet" if cfg["run"]["log_format"] == "parquet" else "log.csv"))
+    if out.log is not None:
+        out.log_path = write_log(out.log, d / ("log.parquet" if cfg["run"]["log_format"] == "parquet"
+                                               else "log.csv"))
+    columns = (list(out.log.columns) if out.log is not None
+               else log_columns(out.setup.plant, out.setup.controller, out.setup.channels,
+                                getattr(out.setup.plant, "instrumentation", None)))
     meta = {"scenario_file": str(out.setup.path) if out.setup.path else None, "overrides": list(overrides),
             "scenario_resolved": _jsonable(cfg), "seed": cfg["run"]["seed"], "versions": versions(),
             "plant": getattr(out.setup.plant, "name", type(out.setup.plant).__name__),
             "plant_provenance": _jsonable(out.setup.plant.provenance()) if hasattr(out.setup.plant, "provenance")
             else None,
-            "log_file": log_path.name, "wall_time_s": out.wall_s,
-            "columns": list(out.log.columns)}
+            "log_file": out.log_path.name, "wall_time_s": out.wall_s,
+            "columns": columns}
     (d / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     (d / "summary.json").write_text(json.dumps(_jsonable(out.summary), indent=2) + "\n")
     if figures:
         from .plotting import write_run_figures
 
-        chans = [{"name": c.name, "y": c.y, "ydot": c.ydot} for c in out.setup.channels]
+        source = out.figure_data if out.figure_data is not None else out.log
+        if source is None:
+            source = read_log(out.log_path)
         title = cfg["meta"]["title"] or (out.setup.path.stem if out.setup.path else "")
-        write_run_figures(out.log, chans, list(out.setup.plant.input_names), d, out.summary, title,
-                          **(figure_options or {}))
+        write_run_figures(source, _figure_channels(out.setup), list(out.setup.plant.input_names), d, out.summary,
+                          title, **(figure_options or {}))
     return d
 
 

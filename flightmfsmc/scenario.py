@@ -26,7 +26,7 @@ from .textfiles import read_toml_file
 from .plants import PLANTS
 from .resources import resource_dir
 from .schema import Field, ListOf, MapOf, validate
-from .simulation import Channel, Instrumentation
+from .simulation import CHUNK_STEPS, Channel, Instrumentation
 
 __all__ = ["META_SCHEMA", "RUN_SCHEMA", "ACTUATOR_SCHEMA", "COMMAND_SCHEMA", "CHANNEL_SCHEMA", "TOP_KEYS",
            "PATH_KEYS", "REPLACE_KEY", "MAX_STEPS", "BYTES_PER_VALUE_MEMORY", "Setup", "Context", "parse_override",
@@ -299,9 +299,6 @@ def resolve(doc, file=None):
     if not channels:
         raise ScenarioError(file, "channels", "at least one [channels.<name>] table")
     cfg["channels"] = channels
-    m = len(channels)    # a lower bound of the log's width, so that nothing run-length is built first
-    check_log_fits(int(round(cfg["run"]["t_final_s"] / cfg["run"]["dt_s"])) + 1, 12 + 4 * m + m * m,
-                   cfg["run"]["t_final_s"], file)
     ctrl = doc["controller"]
     ctype = ctrl.get("type") if isinstance(ctrl, dict) else None
     if not isinstance(ctype, str) or ctype not in CONTROLLERS:
@@ -503,7 +500,11 @@ def _magnitudes(cfg, channels, cdt):
     n = int(round(cfg["run"]["t_final_s"] / cdt))
     auto = {}
     for ch in channels:
-        auto[ch.name] = max(abs(r[0]) for r in ch.reference.trajectory(n + 1, cdt))
+        if n + 1 <= CHUNK_STEPS:   # sampled once: the run reads the same samples from the cache
+            auto[ch.name] = max(abs(r[0]) for r in ch.reference.trajectory(n + 1, cdt))
+        else:                          # a long run: a chunk at a time, so memory does not grow with its length
+            auto[ch.name] = max(max(abs(r[0]) for r in part)
+                                for part in ch.reference.chunks(n + 1, cdt, CHUNK_STEPS))
     largest = max(auto.values())
     out = {}
     for ch in channels:

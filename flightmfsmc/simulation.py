@@ -4,11 +4,13 @@ Owns :func:`simulate`: a fixed-step loop with an integer step counter that
 clocks the plant and actuators every step and the references and controller
 every ``controller_every`` steps, checks every output and command for
 non-finite values and configured bounds, and logs every signal (units in the
-column names) to a pandas DataFrame.  With sensors or faults (an
-:class:`Instrumentation`, given or carried by the plant as its
-``instrumentation`` attribute) a second loop variant, chosen once at set-up,
-puts the fault path between actuators and plant and the sensor chain between
-plant and controller; without them the loop is the plain one and pays nothing.
+column names) in chunks of :data:`CHUNK_STEPS` controller steps, each handed
+as a pandas DataFrame to a sink as soon as it is complete (so a run's memory
+does not grow with its length) or joined into one DataFrame.  It also owns
+the one definition of the log's columns (:func:`log_columns`).  Sensors and
+faults (an :class:`Instrumentation`, given or carried by the plant as its
+``instrumentation`` attribute) are a stage of the same loop between
+actuators, plant and controller; absent, the stage is a test of ``None``.
 It must not know which plant, controller or filter it drives, nor read files.
 """
 from __future__ import annotations
@@ -23,7 +25,11 @@ import pandas as pd
 from .interrupts import take_interrupt
 
 
-__all__ = ["Channel", "Instrumentation", "RunResult", "simulate"]
+__all__ = ["CHUNK_STEPS", "Channel", "Instrumentation", "RunResult", "log_columns", "simulate"]
+
+
+# controller steps per log chunk: the rows of a chunk (times controller_every) are the most the loop holds
+CHUNK_STEPS = 16384
 
 
 def _unit(name):
@@ -83,7 +89,8 @@ def _coordinated(channels, per_ref):
 
 
 def _reference_now(refs_at, j, coord, per_ref, meas):
-    """The references of controller step ``j``, with the coordination terms of ``meas`` added (and logged)."""
+    """The references of controller step ``j`` of the chunk, with the coordination terms of ``meas`` added
+    (and logged)."""
     rk = refs_at[j]
     if not coord:
         return rk
@@ -115,15 +122,56 @@ class Instrumentation:
 class RunResult:
     """What :func:`simulate` returns."""
 
-    log: pd.DataFrame
+    log: pd.DataFrame | None     # None when the chunks went to a sink
     status: str                  # "ok", "stopped" or "interrupted"
     reason: str | None
     t_stop_s: float
     meta: dict = field(default_factory=dict)
 
 
+def log_columns(plant, controller, channels, instrumentation=None):
+    """The columns of a run's log, in order: the one definition, which the loop's chunks follow.
+
+    Parameters
+    ----------
+    plant, controller, channels, instrumentation
+        As for :func:`simulate` (``instrumentation``: the one the run uses).
+
+    Returns
+    -------
+    list of str
+        ``t_s``, ``k``, the plant's outputs and applied inputs, the commands
+        ``<input>_cmd``, with sensors the ``<signal>_meas`` columns, with faults
+        the ``<input>_plant`` columns, the references, the true gains and the
+        controller's diagnostics.
+    """
+    inst = instrumentation
+    cols = ["t_s", "k"] + list(plant.output_names) + list(plant.input_names)
+    cols += [f"{name}_cmd" for name in plant.input_names]
+    if inst is not None and inst.sensors is not None:
+        cols += [f"{n}_meas" for n in inst.sensors.measured_names]
+    if inst is not None and inst.faults is not None:
+        cols += [f"{n}_plant" for n in plant.input_names]
+    for ch in channels:
+        cols += [f"{ch.y}_ref", f"{ch.ydot}_ref"] + ([f"{ch.yddot}_ref"] if ch.yddot else [])
+    cols += _gain_columns(channels)
+    return cols + list(controller.diagnostic_names)
+
+
+def _gain_columns(channels):
+    derivs = [ch.yddot or ch.ydot for ch in channels]
+    cols = [f"{ch.name}_b_true_{_unit(ch.yddot or ch.ydot)}_per_{_unit(ch.input)}" for ch in channels]
+    if len(channels) > 1:  # the whole matrix, for the B_hat figures
+        cols += [f"B_true_{o}_by_{ch.input}" for o in derivs for ch in channels]
+    return cols
+
+
+class _SinkError(Exception):
+    """An exception of the sink, carried past the loop's own stop rules (a full disk is not a diverged run)."""
+
+
 def simulate(plant, actuators, controller, channels, t_final_s, controller_every=1,
-             max_abs_output=math.inf, max_abs_command=math.inf, seed=None, instrumentation=None):
+             max_abs_output=math.inf, max_abs_command=math.inf, seed=None, instrumentation=None, sink=None):
     """Run one closed-loop simulation.
 
     Parameters
@@ -146,6 +194,12 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
         Passed to every ``reset`` (sensors included).
     instrumentation : Instrumentation, optional
         Sensors and faults; default: the plant's ``instrumentation`` attribute if it has one.
+    sink : callable, optional
+        Called with each chunk of the log (a DataFrame of the columns of
+        :func:`log_columns`, at most ``CHUNK_STEPS * controller_every`` rows)
+        as soon as it is complete, at least once (a run that logged no row
+        gives one empty chunk); the result's ``log`` is then ``None``.
+        Default: the chunks are joined into the result's ``log``.
 
     Returns
     -------
@@ -157,143 +211,25 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
         columns hold the true values; with sensors, what the controller measured is in
         ``<signal>_meas`` for every signal the sensors change; with faults, what the
         plant received is in ``<input>_plant``.
-    """
-    inst = instrumentation if instrumentation is not None else getattr(plant, "instrumentation", None)
-    if inst is not None and (inst.sensors is not None or inst.faults is not None):
-        return _simulate_instrumented(plant, actuators, controller, channels, t_final_s, controller_every,
-                                      max_abs_output, max_abs_command, seed, inst)
-    dt = plant.dt
-    if not (isinstance(controller_every, int) and controller_every >= 1):
-        raise ValueError(f"controller_every must be an integer >= 1, got {controller_every!r}")
-    n_in = len(plant.input_names)
-    if len(actuators) != n_in:
-        raise ValueError(f"need one actuator per plant input {list(plant.input_names)}, got {len(actuators)}")
-    in_idx = [plant.input_names.index(ch.input) for ch in channels]
-    n_steps = int(round(t_final_s / dt))
 
-    y = plant.reset(seed)
-    for a in actuators:
-        a.reset()
-    controller.reset(seed)
-    refs = [ch.reference for ch in channels]
-    d = [a.d for a in actuators]
-    y = list(y)
-    meas = y + d
-    u = [0.0] * n_in
-    derivs = [ch.yddot or ch.ydot for ch in channels]
-    gains = [(o, ch.input) for o, ch in zip(derivs, channels)]
-    if len(channels) > 1:  # the whole matrix, for the B_hat figures
-        gains += [(o, ch.input) for o in derivs for ch in channels]
-    varying_gain = getattr(plant, "gains_time_varying", True)
-    b_true = [plant.input_gain(o, i, 0.0) for o, i in gains]
-
-    out_names = list(plant.output_names)
-    # references do not depend on the plant: sample them once, at every controller step
-    every = controller_every
-    n_ctrl = n_steps // every + 1
-    per_ref = [ref.trajectory(n_ctrl, every * dt) for ref in refs]
-    refs_at = list(zip(*per_ref)) if refs else [()] * n_ctrl
-    coord = _coordinated(channels, per_ref)
-    identity = in_idx == list(range(n_in))
-    # one list per step and per group: appending a reference is cheaper than copying the values
-    log_meas, log_u, log_gain, log_diag = [], [], [], []
-    status, reason, t_stop = "ok", None, n_steps * dt
-    diag = []
-    k = 0
-    # the log keeps one small list per step; the cyclic garbage collector would traverse them all
-    # again and again (about 30 % of the loop's time), and the loop creates no reference cycles
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
-    try:
-        for k in range(n_steps + 1):
-            if not k & 1023 and take_interrupt():     # a deferred Ctrl-C / SIGTERM, polled every 1024 steps
-                raise KeyboardInterrupt
-            if k % every == 0:
-                uc = controller.update(meas, _reference_now(refs_at, k // every, coord, per_ref, meas))
-                if identity:
-                    u = uc if type(uc) is list else list(uc)
-                else:
-                    u = list(u)
-                    for j, v in zip(in_idx, uc):
-                        u[j] = v
-                diag = controller.diagnostics()
-                if varying_gain:
-                    b_true = [plant.input_gain(o, i, k * dt) for o, i in gains]
-            log_meas.append(meas)
-            log_u.append(u)
-            log_gain.append(b_true)
-            log_diag.append(diag)
-            # fast path: the sum of |v| is finite and within the bound iff no term breaks it
-            if not (sum(map(abs, u)) <= max_abs_command and sum(map(abs, y)) <= max_abs_output):
-                bad = _first_bad(plant.input_names, u, max_abs_command, out_names, y, max_abs_output)
-                if bad is not None:
-                    name, v, bound = bad
-                    what = "is not finite" if not math.isfinite(v) else f"left the bound |{name}| <= {bound:g}"
-                    status, reason, t_stop = "stopped", f"{name} = {v:.6g} {what} at t = {k * dt:.4f} s", k * dt
-                    break
-            if k == n_steps:
-                break
-            d = [a.step(v) for a, v in zip(actuators, u)]
-            y = plant.step(d)
-            meas = y + d
-    except (ArithmeticError, ValueError, KeyboardInterrupt) as exc:  # e.g. a division by a b_hat that reached zero
-        t = k * dt
-        status, reason, t_stop = _stop_reason(exc, t)
-        # rows are appended together, so every logged row is complete: a controller that raised at
-        # step k left no row k; a plant that raised while advancing from k kept row k
-        n_ok = min(map(len, (log_meas, log_u, log_gain, log_diag)))
-        del log_meas[n_ok:], log_u[n_ok:], log_gain[n_ok:], log_diag[n_ok:]
-    finally:
-        if gc_was_enabled:
-            gc.enable()
-
-    log = _log_frame(plant, controller, channels, dt, every, per_ref, derivs, log_meas, log_u, log_gain, log_diag)
-    return RunResult(log=log, status=status, reason=reason, t_stop_s=t_stop)
-
-
-def _log_frame(plant, controller, channels, dt, every, per_ref, derivs, log_meas, log_u, log_gain, log_diag,
-               extra=()):
-    """The log DataFrame from the per-step lists (``extra``: more ``(names, rows)`` groups)."""
-    n = len(log_meas)
-    kk = np.arange(n, dtype=np.int64)
-    cols = {"t_s": kk * dt, "k": kk}
-    groups = [(list(plant.output_names) + list(plant.input_names), log_meas),
-              ([f"{name}_cmd" for name in plant.input_names], log_u)] + list(extra)
-    for names, rows in groups:
-        data = np.array(rows, dtype=float).reshape(n, len(names))
-        cols.update({c: data[:, i] for i, c in enumerate(names)})
-    held = kk // every
-    for ch, samples in zip(channels, per_ref):
-        traj = np.array(samples, dtype=float).reshape(-1, 3)[held]
-        cols[f"{ch.y}_ref"] = traj[:, 0]
-        cols[f"{ch.ydot}_ref"] = traj[:, 1]
-        if ch.yddot:
-            cols[f"{ch.yddot}_ref"] = traj[:, 2]
-    gain_cols = [f"{ch.name}_b_true_{_unit(ch.yddot or ch.ydot)}_per_{_unit(ch.input)}" for ch in channels]
-    if len(channels) > 1:
-        gain_cols += [f"B_true_{o}_by_{ch.input}" for o in derivs for ch in channels]
-    for names, rows in ((gain_cols, log_gain), (list(controller.diagnostic_names), log_diag)):
-        data = np.array(rows, dtype=float).reshape(n, len(names))
-        cols.update({c: data[:, i] for i, c in enumerate(names)})
-    return pd.DataFrame(cols)
-
-
-def _simulate_instrumented(plant, actuators, controller, channels, t_final_s, controller_every, max_abs_output,
-                           max_abs_command, seed, inst):
-    """:func:`simulate` with faults in the input path and sensors in the measurement path.
-
+    Notes
+    -----
     Per plant step ``k``: the controller (every ``controller_every`` steps) sees
     the measured vector; faults starting at ``k`` fire; the actuators advance;
     the fault path gives the plant its input and the position sensors their
     reading; the plant advances; the sensors measure the new true vector.
     """
+    inst = instrumentation if instrumentation is not None else getattr(plant, "instrumentation", None)
+    if inst is not None and inst.sensors is None and inst.faults is None:
+        inst = None
+    sensors = inst.sensors if inst is not None else None
+    faults = inst.faults if inst is not None else None
     dt = plant.dt
     if not (isinstance(controller_every, int) and controller_every >= 1):
         raise ValueError(f"controller_every must be an integer >= 1, got {controller_every!r}")
     n_in = len(plant.input_names)
     if len(actuators) != n_in:
         raise ValueError(f"need one actuator per plant input {list(plant.input_names)}, got {len(actuators)}")
-    sensors, faults = inst.sensors, inst.faults
     in_idx = [plant.input_names.index(ch.input) for ch in channels]
     n_steps = int(round(t_final_s / dt))
 
@@ -305,7 +241,6 @@ def _simulate_instrumented(plant, actuators, controller, channels, t_final_s, co
     if sensors is not None:
         sensors.reset(seed)
     controller.reset(seed)
-    refs = [ch.reference for ch in channels]
     d = [a.d for a in actuators]
     y = list(y)
     true = y + d
@@ -313,7 +248,7 @@ def _simulate_instrumented(plant, actuators, controller, channels, t_final_s, co
     u = [0.0] * n_in
     derivs = [ch.yddot or ch.ydot for ch in channels]
     gains = [(o, ch.input) for o, ch in zip(derivs, channels)]
-    if len(channels) > 1:
+    if len(channels) > 1:  # the whole matrix, for the B_hat figures
         gains += [(o, ch.input) for o in derivs for ch in channels]
     varying_gain = getattr(plant, "gains_time_varying", True)
 
@@ -327,83 +262,148 @@ def _simulate_instrumented(plant, actuators, controller, channels, t_final_s, co
     out_names = list(plant.output_names)
     every = controller_every
     n_ctrl = n_steps // every + 1
-    per_ref = [ref.trajectory(n_ctrl, every * dt) for ref in refs]
-    refs_at = list(zip(*per_ref)) if refs else [()] * n_ctrl
-    coord = _coordinated(channels, per_ref)
+    # references do not depend on the plant: sampled a chunk of controller steps at a time
+    ref_chunks = [ch.reference.chunks(n_ctrl, every * dt, CHUNK_STEPS) for ch in channels]
+    columns = log_columns(plant, controller, channels, inst)
     identity = in_idx == list(range(n_in))
-    log_meas, log_u, log_gain, log_diag, log_sens, log_plant = [], [], [], [], [], []
     pick = sensors.picked if sensors is not None else None
     next_fault = faults.next_step() if faults is not None else None
     d_plant = d
+    chunks = []
+    emit = sink if sink is not None else chunks.append
+
+    # one list per step and per group: appending a reference is cheaper than copying the values
+    groups = [[], [], [], []] + ([[]] if pick is not None else []) + ([[]] if faults is not None else [])
+    log_meas, log_u, log_gain, log_diag = groups[:4]
+    log_sens = groups[4] if pick is not None else None
+    log_plant = groups[-1] if faults is not None else None
+
+    def next_refs():
+        per_ref = [next(c) for c in ref_chunks]
+        _coordinated(channels, per_ref)
+        return per_ref, (list(zip(*per_ref)) if per_ref else [()] * CHUNK_STEPS)
+
+    def flush(k0, per_ref):
+        """Hand rows ``k0 ..`` to the sink; return the first row of the next chunk."""
+        try:
+            n = min(map(len, groups))   # every logged row is complete
+            for g in groups:
+                del g[n:]
+            frame = _chunk_frame(columns, dt, every, k0, channels, per_ref, groups)
+            for g in groups:
+                g.clear()
+            emit(frame)
+        except Exception as exc:
+            raise _SinkError(exc) from exc
+        return k0 + n
+
+    k0 = 0
+    per_ref, refs_at = next_refs()
+    coord = [(i, ch.coordination) for i, ch in enumerate(channels) if getattr(ch, "coordination", None) is not None]
+    chunk_rows = CHUNK_STEPS * every
+    k_flush = chunk_rows
     status, reason, t_stop = "ok", None, n_steps * dt
     diag = []
     k = 0
+    # the log keeps one small list per step; the cyclic garbage collector would traverse them all
+    # again and again (about 30 % of the loop's time), and the loop creates no reference cycles
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
-        for k in range(n_steps + 1):
-            if not k & 1023 and take_interrupt():     # a deferred Ctrl-C / SIGTERM, polled every 1024 steps
-                raise KeyboardInterrupt
-            if k % every == 0:
-                uc = controller.update(meas, _reference_now(refs_at, k // every, coord, per_ref, meas))
-                if identity:
-                    u = uc if type(uc) is list else list(uc)
-                else:
-                    u = list(u)
-                    for j, v in zip(in_idx, uc):
-                        u[j] = v
-                diag = controller.diagnostics()
-                if varying_gain:
-                    b_true = true_gains(k * dt)
-            log_meas.append(true)
-            log_u.append(u)
-            log_gain.append(b_true)
-            log_diag.append(diag)
-            if pick is not None:
-                log_sens.append(pick(meas))
-            if faults is not None:
-                log_plant.append(d_plant)
-            if not (sum(map(abs, u)) <= max_abs_command and sum(map(abs, y)) <= max_abs_output):
-                bad = _first_bad(plant.input_names, u, max_abs_command, out_names, y, max_abs_output)
-                if bad is not None:
-                    name, v, bound = bad
-                    what = "is not finite" if not math.isfinite(v) else f"left the bound |{name}| <= {bound:g}"
-                    status, reason, t_stop = "stopped", f"{name} = {v:.6g} {what} at t = {k * dt:.4f} s", k * dt
+        try:
+            for k in range(n_steps + 1):
+                if not k & 1023 and take_interrupt():     # a deferred Ctrl-C / SIGTERM, polled every 1024 steps
+                    raise KeyboardInterrupt
+                if k == k_flush:
+                    k0 = flush(k0, per_ref)
+                    per_ref, refs_at = next_refs()
+                    k_flush += chunk_rows
+                if k % every == 0:
+                    uc = controller.update(meas, _reference_now(refs_at, (k - k0) // every, coord, per_ref, meas))
+                    if identity:
+                        u = uc if type(uc) is list else list(uc)
+                    else:
+                        u = list(u)
+                        for j, v in zip(in_idx, uc):
+                            u[j] = v
+                    diag = controller.diagnostics()
+                    if varying_gain:
+                        b_true = true_gains(k * dt)
+                log_meas.append(true)
+                log_u.append(u)
+                log_gain.append(b_true)
+                log_diag.append(diag)
+                if pick is not None:
+                    log_sens.append(pick(meas))
+                if faults is not None:
+                    log_plant.append(d_plant)
+                # fast path: the sum of |v| is finite and within the bound iff no term breaks it
+                if not (sum(map(abs, u)) <= max_abs_command and sum(map(abs, y)) <= max_abs_output):
+                    bad = _first_bad(plant.input_names, u, max_abs_command, out_names, y, max_abs_output)
+                    if bad is not None:
+                        name, v, bound = bad
+                        what = "is not finite" if not math.isfinite(v) else f"left the bound |{name}| <= {bound:g}"
+                        status, reason, t_stop = "stopped", f"{name} = {v:.6g} {what} at t = {k * dt:.4f} s", k * dt
+                        break
+                if k == n_steps:
                     break
-            if k == n_steps:
-                break
-            if k == next_fault:
-                faults.fire(k)
-                b_true = true_gains(k * dt)   # matrix faults change the plant, input faults its inputs
-                next_fault = faults.next_step()
-            d = [a.step(v) for a, v in zip(actuators, u)]
-            if faults is not None:
-                d_plant, d = faults.transform(d)
-            else:
-                d_plant = d
-            y = plant.step(d_plant)
-            true = y + d
-            meas = sensors.measure(true) if sensors is not None else true
-    except (ArithmeticError, ValueError, KeyboardInterrupt) as exc:
-        t = k * dt
-        status, reason, t_stop = _stop_reason(exc, t)
-        groups = [log_meas, log_u, log_gain, log_diag] + ([log_sens] if pick is not None else []) \
-            + ([log_plant] if faults is not None else [])
-        n_ok = min(map(len, groups))
-        for g in groups:
-            del g[n_ok:]
+                if k == next_fault:
+                    faults.fire(k)
+                    b_true = true_gains(k * dt)   # matrix faults change the plant, input faults its inputs
+                    next_fault = faults.next_step()
+                d = [a.step(v) for a, v in zip(actuators, u)]
+                if faults is not None:
+                    d_plant, d = faults.transform(d)
+                else:
+                    d_plant = d
+                y = plant.step(d_plant)
+                true = y + d
+                meas = sensors.measure(true) if sensors is not None else true
+        except (ArithmeticError, ValueError, KeyboardInterrupt) as exc:  # e.g. a division by a b_hat at zero
+            # rows are appended together, so every logged row is complete: a controller that raised at
+            # step k left no row k; a plant that raised while advancing from k kept row k (flush trims)
+            status, reason, t_stop = _stop_reason(exc, k * dt)
+        flush(k0, per_ref)
+    except _SinkError as exc:
+        raise exc.__cause__ from None
     finally:
         if gc_was_enabled:
             gc.enable()
 
-    extra = []
-    if sensors is not None:
-        extra.append(([f"{n}_meas" for n in sensors.measured_names], log_sens))
-    if faults is not None:
-        extra.append(([f"{n}_plant" for n in plant.input_names], log_plant))
-    log = _log_frame(plant, controller, channels, dt, every, per_ref, derivs, log_meas, log_u, log_gain, log_diag,
-                     extra)
+    log = None
+    if sink is None:
+        log = chunks[0] if len(chunks) == 1 else pd.concat(chunks, ignore_index=True)
     meta = {}
     if faults is not None:
         meta["faults_fired"] = [(int(kf), t) for kf, t in faults.fired]
     return RunResult(log=log, status=status, reason=reason, t_stop_s=t_stop, meta=meta)
+
+
+def _chunk_frame(columns, dt, every, k0, channels, per_ref, groups):
+    """One chunk of the log: rows ``k0 ..`` from the per-step lists of ``groups``, in the order of ``columns``.
+
+    ``per_ref`` holds the chunk's reference samples (controller steps from ``k0 // every`` on).
+    """
+    n = len(groups[0])
+    kk = np.arange(k0, k0 + n, dtype=np.int64)
+    if n == 0:
+        frame = pd.DataFrame(np.zeros((0, len(columns))), columns=columns)
+        frame["k"] = kk
+        return frame
+    blocks = [(kk * dt)[:, None], kk[:, None].astype(float)]
+    meas, u, gain, diag = groups[:4]
+    extra = groups[4:]
+    for rows in [meas, u] + list(extra):
+        blocks.append(np.array(rows, dtype=float).reshape(n, -1))
+    held = kk // every - k0 // every
+    for ch, samples in zip(channels, per_ref):
+        traj = np.array(samples, dtype=float).reshape(-1, 3)[held]
+        blocks.append(traj if ch.yddot else traj[:, :2])
+    for rows in (gain, diag):
+        blocks.append(np.array(rows, dtype=float).reshape(n, -1))
+    data = np.concatenate(blocks, axis=1)
+    if data.shape[1] != len(columns):
+        raise ValueError(f"the log chunk has {data.shape[1]} columns, log_columns names {len(columns)}")
+    frame = pd.DataFrame(data, columns=columns)
+    frame["k"] = kk
+    return frame

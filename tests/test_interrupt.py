@@ -24,9 +24,15 @@ def test_signal_stops_the_run_and_keeps_its_log(tmp_path, sig):
                           "--set", "run.max_abs_command=1e12", "--no-figures", "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    # measured on 2 cores: imports about 1 s, building 1 s, the loop about 4 s: the signal lands
-    # while building or in the loop, where it is taken at the next multiple of 1024 steps
-    time.sleep(3.0)
+    # the log streams to disk a chunk at a time: once its first rows are there, the loop runs (on a
+    # loaded machine the imports and the build alone can take longer than any fixed sleep); the
+    # signal is taken at the next multiple of 1024 steps
+    log_file = out / "log.csv"
+    deadline = time.monotonic() + 120.0
+    while not (log_file.is_file() and log_file.stat().st_size > 10_000) and p.poll() is None \
+            and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert p.poll() is None, "the run ended before its log reached disk"
     p.send_signal(sig)
     stdout, stderr = p.communicate(timeout=120)
     assert p.returncode == 130, (stdout, stderr)

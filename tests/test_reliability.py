@@ -192,6 +192,21 @@ def test_a_write_that_fails_names_the_file(capsys, tmp_path, monkeypatch):
     def full(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device")
 
+    class FullWriter:          # the streaming writer of 'flightmfsmc run': the disk fills at the first chunk
+        def __init__(self, *a, **k):
+            pass
+
+        write_table = full
+
+        def close(self):
+            pass
+
     monkeypatch.setattr(pacsv, "write_csv", full)
+    monkeypatch.setattr(pacsv, "CSVWriter", FullWriter)
     code, err = _cli(capsys, "run", ROLL, "--set", "run.t_final_s=0.2", "--out", tmp_path / "o", "--no-figures")
     assert code == 2 and str(tmp_path / "o" / "log.csv") in err and "No space left" in err
+    # the whole-log writer of the Python API names the file too
+    from flightmfsmc.runner import run_scenario
+
+    with pytest.raises(OSError, match="log.csv"):
+        run_scenario(ROLL, ["run.t_final_s=0.2"], out_dir=tmp_path / "p", figures=False)
