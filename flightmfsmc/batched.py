@@ -4,7 +4,7 @@ Owns :func:`simulate_batched` (N runs of a linear state-space plant, first-order
 position limits and one :class:`~flightmfsmc.controllers.mfsmc.SisoMfsmcLaw` per channel, estimator and
 online identification off, stepped together with the run axis last), the per-run description
 :class:`RunSpec` read from a resolved scenario configuration (:func:`run_spec`), the rule that scales a
-plant's input matrix per run (:func:`scale_input_matrices`), the on-the-fly metrics of ``summary.json``
+plant's input matrix per run (:func:`~flightmfsmc.plants.linear.scale_input_matrices`), the on-the-fly metrics of ``summary.json``
 and the test :func:`unsupported` that says which scenarios it cannot reproduce.  It reproduces
 :func:`flightmfsmc.simulation.simulate` operation by operation (same discretization, step order,
 timing, stop rules and messages), keeps no time histories unless asked, and must not change the
@@ -26,10 +26,11 @@ from .actuators import Actuator
 from .controllers.mfsmc import SisoMfsmcLaw, law_kwargs
 from .discretize import zoh
 from .errors import ScenarioError
+from .plants.linear import load_linear_model, output_derivative_rows, scale_input_matrices
 
 
 __all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "TOP_KEYS", "NEUTRAL",
-           "METRICS", "INACTIVE", "unsupported", "scale_input_matrices", "ChannelSpec", "RunSpec", "run_spec",
+           "METRICS", "INACTIVE", "unsupported", "ChannelSpec", "RunSpec", "run_spec",
            "BatchResult", "simulate_batched"]
 
 
@@ -156,93 +157,11 @@ def _short(v):
 
 
 # ---------------------------------------------------------------- plant matrices
-def _output_derivative_rows(A, B, C, D, state_names=None, output_names=None):
-    """For each output row, the state whose time derivative it is, else -1.
-
-    Output ``Xdot_<unit>`` is the derivative of state ``X_<unit>`` when its ``C`` and ``D`` rows equal
-    that state's ``A`` and ``B`` rows (the rule of ``flightmfsmc.plants.linear.derivative_outputs``).
-    Without names, the numbers alone decide.
-    """
-    q = C.shape[0]
-    rows = [-1] * q
-    if state_names is not None and output_names is not None:
-        prefix = [n.split("_", 1)[0] for n in state_names]
-        for r, name in enumerate(output_names):
-            head = name.split("_", 1)[0]
-            if not head.endswith("dot") or head[:-3] not in prefix:
-                continue
-            i = prefix.index(head[:-3])
-            if np.array_equal(C[r], A[i]) and np.array_equal(D[r], B[i]):
-                rows[r] = i
-        return rows
-    for r in range(q):
-        if np.any(C[r] != 0.0) or np.any(D[r] != 0.0):
-            for i in range(A.shape[0]):
-                if np.array_equal(C[r], A[i]) and np.array_equal(D[r], B[i]):
-                    rows[r] = i
-                    break
-    return rows
-
-
-def scale_input_matrices(A, B, C, D, scale, state_names=None, output_names=None):
-    """``B`` and ``D`` of a linear model whose input matrix is scaled elementwise.
-
-    ``B' = B * S`` elementwise, with ``S`` a number, a list of ``m`` numbers (one per input column) or
-    an ``n x m`` matrix.  An output that is the derivative of a state (its ``C`` row equals that
-    state's ``A`` row and its ``D`` row that state's ``B`` row, as ``pdot_radps2`` in
-    ``aircraft/thesis_lateral.toml``, whose name is the state's with ``dot``) takes the scaled ``B``
-    row as its ``D`` row, so measured accelerations stay consistent with the dynamics; every other
-    ``D`` row is unchanged.
-
-    Parameters
-    ----------
-    A, B, C, D : array_like
-        Continuous model, shapes (n, n), (n, m), (q, n), (q, m).
-    scale : float or array_like
-        The factor(s) ``S``, dimensionless.
-    state_names, output_names : sequence of str, optional
-        Names with units; with them an output must also be named ``<state>dot_...`` to follow ``B``.
-
-    Returns
-    -------
-    B_scaled : ndarray, shape (n, m)
-    D_scaled : ndarray, shape (q, m)
-
-    Raises
-    ------
-    ValueError
-        ``scale`` has another shape, or is not finite.
-    """
-    A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C, D))
-    n, m = B.shape
-    try:
-        S = np.asarray(scale, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"B_scale must be a number, {m} numbers or a {n} x {m} matrix, got {scale!r}") from None
-    if S.ndim == 0:
-        S = np.full((n, m), float(S))
-    elif S.shape == (m,):
-        S = np.tile(S, (n, 1))
-    elif S.shape != (n, m):
-        raise ValueError(f"B_scale must be a number, {m} numbers or a {n} x {m} matrix, got shape {S.shape}")
-    if not np.all(np.isfinite(S)):
-        raise ValueError(f"B_scale must be finite, got {scale!r}")
-    with np.errstate(over="ignore", invalid="ignore"):     # an overflow is refused by the plant, by name
-        Bs = B * S
-    Ds = D.copy()
-    for r, i in enumerate(_output_derivative_rows(A, B, C, D, state_names, output_names)):
-        if i >= 0:
-            Ds[r] = Bs[i]
-    return Bs, Ds
-
-
 _MODEL_CACHE = {}
 _MODEL_LOCK = threading.Lock()
 
 
 def _load_model(path):
-    from .plants.linear import load_linear_model
-
     key = str(Path(path).resolve())
     st = Path(key).stat()
     stamp = (st.st_mtime_ns, st.st_size)
@@ -316,14 +235,14 @@ class RunSpec:
     meta: dict = field(default_factory=dict)
 
     def with_B(self, B, D=None):
-        """A copy with another continuous input matrix ``B`` (and ``D``; by default :func:`scale_input_matrices`'s
-        rule: derivative outputs follow ``B``)."""
+        """A copy with another continuous input matrix ``B`` (and ``D``; by default the rule of
+        :func:`~flightmfsmc.plants.linear.scale_input_matrices`: derivative outputs follow ``B``)."""
         B = np.atleast_2d(np.asarray(B, dtype=float))
         if B.shape != self.B.shape:
             raise ValueError(f"B must have shape {self.B.shape}, got {B.shape}")
         if D is None:
             D = self.D.copy()
-            for r, i in enumerate(_output_derivative_rows(self.A, self.B, self.C, self.D, self.state_names,
+            for r, i in enumerate(output_derivative_rows(self.A, self.B, self.C, self.D, self.state_names,
                                                           self.output_names)):
                 if i >= 0:
                     D[r] = B[i]

@@ -21,7 +21,7 @@ def single_run_scaled(scenario, overrides=(), scale=None):
     ``(RunResult, summary)``.
     """
     from flightmfsmc import scenario as scn
-    from flightmfsmc.batched import scale_input_matrices
+    from flightmfsmc.plants.linear import scale_input_matrices
     from flightmfsmc.metrics import summarize
     from flightmfsmc.plants.linear import LinearPlant
     from flightmfsmc.simulation import simulate

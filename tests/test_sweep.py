@@ -24,7 +24,8 @@ import pytest
 
 from conftest import SCENARIOS, THESIS, single_run_scaled
 from flightmfsmc import scenario as scn
-from flightmfsmc.batched import METRICS, run_spec, scale_input_matrices, simulate_batched
+from flightmfsmc.batched import METRICS, run_spec, simulate_batched
+from flightmfsmc.plants.linear import scale_input_matrices
 from flightmfsmc.errors import ScenarioError
 from flightmfsmc.simulation import simulate
 from flightmfsmc.sweep import Plan, add_sweep_parser, choose_engine, load_sweep, main_sweep, run_sweep

@@ -16,7 +16,8 @@ from ..discretize import zoh
 from ..errors import ScenarioError
 from ..textfiles import read_toml_file
 
-__all__ = ["MODEL_KEYS", "LinearPlant", "derivative_outputs", "load_linear_model", "SCHEMA", "from_config"]
+__all__ = ["MODEL_KEYS", "LinearPlant", "derivative_outputs", "output_derivative_rows", "scale_input_matrices",
+           "load_linear_model", "SCHEMA", "from_config"]
 
 
 MODEL_KEYS = {
@@ -140,6 +141,86 @@ def derivative_outputs(A, B, C, D, state_names, output_names):
         if np.array_equal(C[q], A[i]) and np.array_equal(D[q], B[i]):
             out[q] = i
     return out
+
+
+def output_derivative_rows(A, B, C, D, state_names=None, output_names=None):
+    """For each output row, the state whose time derivative it is, else -1.
+
+    Output ``Xdot_<unit>`` is the derivative of state ``X_<unit>`` when its ``C`` and ``D`` rows equal
+    that state's ``A`` and ``B`` rows (the rule of :func:`derivative_outputs`).
+    Without names, the numbers alone decide.
+    """
+    q = C.shape[0]
+    rows = [-1] * q
+    if state_names is not None and output_names is not None:
+        prefix = [n.split("_", 1)[0] for n in state_names]
+        for r, name in enumerate(output_names):
+            head = name.split("_", 1)[0]
+            if not head.endswith("dot") or head[:-3] not in prefix:
+                continue
+            i = prefix.index(head[:-3])
+            if np.array_equal(C[r], A[i]) and np.array_equal(D[r], B[i]):
+                rows[r] = i
+        return rows
+    for r in range(q):
+        if np.any(C[r] != 0.0) or np.any(D[r] != 0.0):
+            for i in range(A.shape[0]):
+                if np.array_equal(C[r], A[i]) and np.array_equal(D[r], B[i]):
+                    rows[r] = i
+                    break
+    return rows
+
+
+def scale_input_matrices(A, B, C, D, scale, state_names=None, output_names=None):
+    """``B`` and ``D`` of a linear model whose input matrix is scaled elementwise.
+
+    ``B' = B * S`` elementwise, with ``S`` a number, a list of ``m`` numbers (one per input column) or
+    an ``n x m`` matrix.  An output that is the derivative of a state (its ``C`` row equals that
+    state's ``A`` row and its ``D`` row that state's ``B`` row, as ``pdot_radps2`` in
+    ``aircraft/thesis_lateral.toml``, whose name is the state's with ``dot``) takes the scaled ``B``
+    row as its ``D`` row, so measured accelerations stay consistent with the dynamics; every other
+    ``D`` row is unchanged.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        Continuous model, shapes (n, n), (n, m), (q, n), (q, m).
+    scale : float or array_like
+        The factor(s) ``S``, dimensionless.
+    state_names, output_names : sequence of str, optional
+        Names with units; with them an output must also be named ``<state>dot_...`` to follow ``B``.
+
+    Returns
+    -------
+    B_scaled : ndarray, shape (n, m)
+    D_scaled : ndarray, shape (q, m)
+
+    Raises
+    ------
+    ValueError
+        ``scale`` has another shape, or is not finite.
+    """
+    A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C, D))
+    n, m = B.shape
+    try:
+        S = np.asarray(scale, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"B_scale must be a number, {m} numbers or a {n} x {m} matrix, got {scale!r}") from None
+    if S.ndim == 0:
+        S = np.full((n, m), float(S))
+    elif S.shape == (m,):
+        S = np.tile(S, (n, 1))
+    elif S.shape != (n, m):
+        raise ValueError(f"B_scale must be a number, {m} numbers or a {n} x {m} matrix, got shape {S.shape}")
+    if not np.all(np.isfinite(S)):
+        raise ValueError(f"B_scale must be finite, got {scale!r}")
+    with np.errstate(over="ignore", invalid="ignore"):     # an overflow is refused by the plant, by name
+        Bs = B * S
+    Ds = D.copy()
+    for r, i in enumerate(output_derivative_rows(A, B, C, D, state_names, output_names)):
+        if i >= 0:
+            Ds[r] = Bs[i]
+    return Bs, Ds
 
 
 def _finite_zoh(A, B, C, D, dt):
@@ -300,8 +381,6 @@ def from_config(cfg, dt, ctx):
     if cfg["positive_B"]:
         B, D = np.abs(B), np.abs(D)
     if cfg["B_scale"] != 1.0:
-        from ..batched import scale_input_matrices   # the one rule, shared with the batched engine
-
         try:
             B, D = scale_input_matrices(model["A"], B, model["C"], D, cfg["B_scale"], model["states"],
                                         model["outputs"])
