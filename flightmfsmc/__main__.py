@@ -3,4 +3,6 @@ import sys
 
 from .cli import main
 
+__all__ = []      # a script: it exports nothing
+
 sys.exit(main())

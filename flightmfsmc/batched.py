@@ -27,6 +27,7 @@ from .controllers.mfsmc import SisoMfsmcLaw, law_kwargs
 from .discretize import zoh
 from .errors import ScenarioError
 from .plants.linear import load_linear_model, output_derivative_rows, scale_input_matrices
+from .units import unit_suffix
 
 
 __all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "TOP_KEYS", "NEUTRAL",
@@ -1501,7 +1502,7 @@ class _Engine:
             df = {c: data[:, i] for i, c in enumerate(cols)}
             df["k"] = data[:, 1].astype(np.int64)
             chans = self.specs[0].channels
-            gain_cols = [f"{ch.name}_b_true_{_unit(ch.yddot or ch.ydot)}_per_{_unit(ch.input)}" for ch in chans]
+            gain_cols = [f"{ch.name}_b_true_{unit_suffix(ch.yddot or ch.ydot)}_per_{unit_suffix(ch.input)}" for ch in chans]
             if len(chans) > 1:
                 derivs = [ch.yddot or ch.ydot for ch in chans]
                 gain_cols += [f"B_true_{o}_by_{ch.input}" for o in derivs for ch in chans]
@@ -1795,10 +1796,6 @@ def _chatter(tv, tv_lp):
     if tv_lp == 0.0:
         return 1.0 if tv == 0.0 else math.inf
     return tv / tv_lp
-
-
-def _unit(name):
-    return name.split("_", 1)[1] if "_" in name else "nd"
 
 
 def simulate_batched(specs, keep=(), history_every=0):

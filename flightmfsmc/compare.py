@@ -28,7 +28,7 @@ from .runner import run_scenario
 from .tables import fmt_cell
 from .schema import Field, ListOf, validate
 
-__all__ = ["OWN_CONTROLLER", "own_bounds", "REPLACEABLE", "RUN_SCHEMA",
+__all__ = ["slug", "OWN_CONTROLLER", "own_bounds", "REPLACEABLE", "RUN_SCHEMA",
            "COMPARE_SCHEMA", "METRICS", "load_compare", "PRESET_PATTERN", "preset_controller",
            "scenario_comparison", "run_variants", "run_compare", "markdown", "write_tables"]
 
@@ -171,7 +171,8 @@ def scenario_comparison(scenario, controllers, mismatch=(1.0,), hq=False):
     return cfg, scenario
 
 
-def _slug(label):
+def slug(label):
+    """``label`` as a directory name: runs of other characters than letters, digits, ``_.-`` become ``_``."""
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", label).strip("_") or "run"
 
 
@@ -267,7 +268,7 @@ def run_variants(cfg, cpath, out_dir, progress=print, overrides=()):
                 ovr.append(f"run.t_final_s={cfg['t_final_s']!r}")
             ovr += list(overrides)
             label = entry["label"] if factor == 1.0 else f"{entry['label']} (model x{factor:g})"
-            out = run_scenario(doc, ovr, out_dir=out_dir / _slug(label), figures=False, source=spath)
+            out = run_scenario(doc, ovr, out_dir=out_dir / slug(label), figures=False, source=spath)
             s = out.summary
             if factor == 1.0 or len(factors) == 1:
                 logs[label] = out.log

@@ -18,7 +18,7 @@ import csv
 import json
 from pathlib import Path
 
-from .compare import _slug, load_compare, run_compare
+from .compare import load_compare, slug, run_compare
 from .resources import resource_dir
 from .tables import fmt_cell, replace_block
 
@@ -65,7 +65,7 @@ def run_study(files=None, out_dir="runs/robustness", overrides=(), progress=prin
         for entry in cfg["runs"]:
             label = entry["label"]
             ctrl, _, cond = label.partition(" / ")
-            summary = json.loads((d / _slug(label) / "summary.json").read_text())
+            summary = json.loads((d / slug(label) / "summary.json").read_text())
             for out, m in summary["channels"].items():
                 if outputs and out not in outputs:
                     continue

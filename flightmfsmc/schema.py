@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from .errors import ScenarioError
 
-__all__ = ["REQUIRED", "Field", "MapOf", "ListOf", "validate"]
+__all__ = ["REQUIRED", "Field", "MapOf", "ListOf", "validate", "one_or_m"]
 
 
 REQUIRED = object()
@@ -169,3 +169,34 @@ def validate(table, schema, file=None, prefix=""):
         else:
             out[name] = validate(table.get(name, {}), spec, file, key)
     return out
+
+
+def one_or_m(vals, m, file, key):
+    """A validated list of one value or ``m`` values (one per channel), as ``m`` values.
+
+    Parameters
+    ----------
+    vals : list
+        The value of ``key``.
+    m : int
+        Number of channels.
+    file : str or Path or None
+        The file named in the error.
+    key : str
+        The dotted key named in the error.
+
+    Returns
+    -------
+    list
+        ``vals`` repeated ``m`` times when it holds one value, else ``vals``.
+
+    Raises
+    ------
+    flightmfsmc.errors.ScenarioError
+        ``vals`` holds neither one nor ``m`` values.
+    """
+    if len(vals) == 1:
+        return vals * m
+    if len(vals) != m:
+        raise ScenarioError(file, key, f"one value or {m} (one per channel)", vals)
+    return vals

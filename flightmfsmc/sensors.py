@@ -46,7 +46,9 @@ from collections import deque
 
 import numpy as np
 
-__all__ = ["DEG", "TACTICAL_GYRO", "SOURCES", "LEVANT_LAMBDA1", "LEVANT_LAMBDA0", "LEVANT_BOUND_FACTOR",
+from .units import unit_suffix
+
+__all__ = ["Normals", "DEG", "TACTICAL_GYRO", "SOURCES", "LEVANT_LAMBDA1", "LEVANT_LAMBDA0", "LEVANT_BOUND_FACTOR",
            "signal_rng", "Sensor", "Difference", "LowPass", "FilteredDifference", "LevantDifferentiator",
            "Synchronizer", "SensorSuite", "SENSOR_SCHEMA", "build_suite"]
 
@@ -76,10 +78,6 @@ LEVANT_BOUND_FACTOR = 3.0
 _BLOCK = 4096
 
 
-def _unit(name):
-    return name.split("_", 1)[1] if "_" in name else "nd"
-
-
 def signal_rng(seed, name):
     """The numpy Generator of signal ``name`` in a run with ``seed``.
 
@@ -93,7 +91,7 @@ def signal_rng(seed, name):
     return np.random.default_rng(np.random.SeedSequence([s, zlib.crc32(name.encode("utf-8"))]))
 
 
-class _Normals:
+class Normals:
     """Standard normal draws of one Generator, drawn in blocks (a scalar draw costs ~1 us)."""
 
     def __init__(self, rng):
@@ -167,7 +165,7 @@ class Sensor:
 
     def reset(self, seed=None):
         """Restart: bias back to ``bias``, empty delay line, noise stream of ``(seed, name)``."""
-        self._n = _Normals(signal_rng(seed, self.name))
+        self._n = Normals(signal_rng(seed, self.name))
         self.b = self.bias0
         self.k = 0
         self.held = 0.0
@@ -556,7 +554,7 @@ def _every(rate_hz, dt, file, key):
 def _gyro_default(value, name, what):
     if value is not None:
         return value
-    if _unit(name) == "radps":
+    if unit_suffix(name) == "radps":
         return TACTICAL_GYRO["noise_density_radps_per_rthz" if what == "noise" else "bias_walk_radps_per_rts"]
     return 0.0
 
@@ -623,7 +621,7 @@ def build_suite(tables, names, channels, dt, plant=None, file=None):
             raise ScenarioError(file, key, str(exc)) from None
         rate_every[name], rate_delay[name] = every, t["delay_samples"]
         s = direct[name]
-        describe[name] = (f"{src}: noise {noise:.3g} {_unit(name)}/sqrt(Hz) (sigma {s.sigma:.3g} at {s.fs_hz:g} Hz), "
+        describe[name] = (f"{src}: noise {noise:.3g} {unit_suffix(name)}/sqrt(Hz) (sigma {s.sigma:.3g} at {s.fs_hz:g} Hz), "
                           f"bias {t['bias']:g}, bias walk {walk:.3g}/sqrt(s), quantum {t['quantum']:g}, "
                           f"delay {t['delay_samples']} samples")
     for name, t in tables.items():

@@ -198,9 +198,9 @@ class DrydenGust:
                                         * math.pi ** 2 / (8.0 * self.b * self.L_w))
 
     def reset(self, seed=None):
-        from .sensors import _Normals, signal_rng
+        from .sensors import Normals, signal_rng
 
-        self._n = n = _Normals(signal_rng(seed, "turbulence"))
+        self._n = n = Normals(signal_rng(seed, "turbulence"))
         L = self._Lp_v
         n0, n1 = n(), n()
         self.xv = [L[0][0] * n0, L[1][0] * n0 + L[1][1] * n1]

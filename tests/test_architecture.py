@@ -30,10 +30,14 @@ import flightmfsmc
 PKG = "flightmfsmc"
 ROOT = Path(flightmfsmc.__file__).resolve().parent
 
-# Modules exempt from the private-name and __all__ rules only, each with its reason.  Clear an entry once its
-# reason is gone.  The import-cycle rule has no exemptions.
+# Modules exempt from the private-name and __all__ rules only (paths relative to the package), each with its
+# reason.  An entry covers the module's own problems and the use of its private names by other modules.  The
+# import-cycle rule has no exemptions, and test_allowlist_entries_are_still_needed fails on a stale entry.
 PRIVATE_AND_ALL_ALLOWLIST = {
-    # being split into packages by another branch; its internals are left as they are until the split lands
+    # hq.py is being split into a package on another branch, which must not see edits to it meanwhile; cli.py
+    # validates --class and --category with its private _class and _category.  To clear after the split: make
+    # those two public in the new package and import them from there.
+    "hq.py",
 }
 
 
@@ -287,8 +291,9 @@ def private_uses(parsed):
 
     Returns
     -------
-    list of str
-        ``"path:line: ..."`` per ``from X import _name`` and per ``X._name`` attribute, ``X`` a package module.
+    list of (Path, int, str, str)
+        ``(file, line, X, _name)`` per ``from X import _name`` and per ``X._name`` attribute, ``X`` another
+        package module.
     """
     out = []
     for name, (tree, is_pkg, path) in parsed.items():
@@ -296,11 +301,11 @@ def private_uses(parsed):
         for node in walk_runtime(tree):
             if isinstance(node, ast.ImportFrom):
                 src = resolve_from(name, is_pkg, node)
-                if src not in parsed and f"{src}" != PKG:
+                if src not in parsed:
                     continue
                 for alias in node.names:
                     if _private(alias.name) and src != name:
-                        out.append(f"{path}:{node.lineno}: from {src} import {alias.name}")
+                        out.append((path, node.lineno, src, alias.name))
             elif isinstance(node, ast.Attribute) and _private(node.attr):
                 dotted = _dotted(node.value)
                 if dotted is None:
@@ -310,7 +315,7 @@ def private_uses(parsed):
                     continue
                 target = bound[head] + ("." + rest if rest else "")
                 if target in parsed and target != name:
-                    out.append(f"{path}:{node.lineno}: {target}.{node.attr}")
+                    out.append((path, node.lineno, target, node.attr))
     return out
 
 
@@ -415,9 +420,13 @@ def all_problems(parsed):
     return out
 
 
-def _allowed(problem):
-    rel = problem.split(":", 1)[0]
-    return any(Path(rel) == ROOT / p for p in PRIVATE_AND_ALL_ALLOWLIST)
+def _allowed_file(path, allow=PRIVATE_AND_ALL_ALLOWLIST):
+    return any(Path(path) == ROOT / p for p in allow)
+
+
+def _allowed_private(use, parsed, allow=PRIVATE_AND_ALL_ALLOWLIST):
+    path, _, target, _ = use
+    return _allowed_file(path, allow) or _allowed_file(parsed[target][2], allow)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -450,6 +459,26 @@ def test_no_module_imports_the_package_init(parsed):
     graph = import_graph(parsed)
     back = [f"{m} (line {graph[m][PKG]})" for m in graph if PKG in graph[m]]
     assert not back, "import the defining module instead of the package: " + ", ".join(back)
+
+
+def test_no_private_name_across_modules(parsed):
+    bad = [f"{path}:{line}: {target}.{attr}" for path, line, target, attr in private_uses(parsed)
+           if not _allowed_private((path, line, target, attr), parsed)]
+    assert not bad, "private names used across modules (make them public and list them in __all__):\n" + \
+        "\n".join(bad)
+
+
+def test_every_module_has_an_honest_all(parsed):
+    bad = [p for p in all_problems(parsed) if not _allowed_file(p.split(":", 1)[0])]
+    assert not bad, "\n".join(bad)
+
+
+def test_allowlist_entries_are_still_needed(parsed):
+    # an entry whose module now obeys the rules is to be removed, so the list cannot outlive its reason
+    stale = [p for p in PRIVATE_AND_ALL_ALLOWLIST
+             if not any(_allowed_private(u, parsed, {p}) for u in private_uses(parsed))
+             and not any(_allowed_file(q.split(":", 1)[0], {p}) for q in all_problems(parsed))]
+    assert not stale, f"remove from PRIVATE_AND_ALL_ALLOWLIST: {stale}"
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -497,3 +526,29 @@ def test_type_checking_imports_close_no_cycle(tmp_path):
                                "b.py": "import typing\nif typing.TYPE_CHECKING:\n    from .a import X\n"
                                        "else:\n    pass\n"})
     assert cycles(import_graph(parsed)) == []
+
+
+def test_private_uses_are_found(tmp_path):
+    parsed = _write(tmp_path, {
+        "__init__.py": "",
+        "a.py": "_x = 1\n__all__ = []\nfrom .a import _x as y\n",        # its own private name: fine
+        "b.py": "from .a import _x\nfrom . import a\nimport flightmfsmc.a as m\nimport flightmfsmc.sub\n"
+                "a._x; m._x; a.__name__; flightmfsmc.sub._y\n",
+        "sub.py": "_y = 2\n",
+    })
+    found = sorted((path.name, line, target, attr) for path, line, target, attr in private_uses(parsed))
+    assert found == [("b.py", 1, "flightmfsmc.a", "_x"), ("b.py", 5, "flightmfsmc.a", "_x"),
+                     ("b.py", 5, "flightmfsmc.a", "_x"), ("b.py", 5, "flightmfsmc.sub", "_y")]
+
+
+def test_all_problems_are_found(tmp_path):
+    parsed = _write(tmp_path, {
+        "__init__.py": "from .a import f\n__all__ = ['f']\n",
+        "a.py": "def f(): pass\ntry:\n    import numpy as np\nexcept ImportError:\n    np = None\n"
+                "__all__ = ['f', 'np']\n__all__ += ['g']\n",
+        "b.py": "x = 1\n",
+        "c.py": "__all__ = [n for n in dir()]\n",
+    })
+    found = sorted(p.split(": ", 1)[1].split(":", 1)[0] if "line" in p else p.split(": ", 1)[1]
+                   for p in all_problems(parsed))
+    assert found == ["__all__ lists undefined g", "line 1", "no __all__"]

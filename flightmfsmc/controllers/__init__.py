@@ -14,6 +14,8 @@ from types import SimpleNamespace
 
 from . import indi, lqr, mfsmc, mfsmc_mimo, pid, smc
 
+__all__ = ["CONTROLLERS"]
+
 
 def _entry(module, doc, per_channel=True, model_based=False):
     return SimpleNamespace(schema=module.SCHEMA, channel_schema=module.CHANNEL_SCHEMA if per_channel else None,

@@ -25,9 +25,9 @@ import numpy as np
 
 from .. import identification
 from ..errors import ScenarioError
-from ..schema import Field
-from .mfsmc import _unit
-from .mfsmc_mimo import _one_or_m, check_conditioning
+from ..schema import Field, one_or_m
+from ..units import unit_suffix
+from .mfsmc_mimo import check_conditioning
 
 
 __all__ = ["plant_effectiveness", "IndiController", "SCHEMA", "CHANNEL_SCHEMA", "from_config"]
@@ -115,7 +115,7 @@ class IndiController:
         self.ix = [idx(s, "identification state") for s in id_states]
         diag = []
         for ch in channels:
-            p, yu, ydu, iu = ch["name"], _unit(ch["y"]), _unit(ch["ydot"]), _unit(ch["input"])
+            p, yu, ydu, iu = ch["name"], unit_suffix(ch["y"]), unit_suffix(ch["ydot"]), unit_suffix(ch["input"])
             diag += [f"{p}_e_{yu}", f"{p}_e_int_{yu}s", f"{p}_nu_{ydu}", f"{p}_b_hat_{ydu}_per_{iu}"]
         deriv = [ch["ydot"] for ch in channels]
         ins = [ch["input"] for ch in channels]
@@ -204,8 +204,8 @@ def from_config(cfg, channels, measurement_names, dt, file=None, plant=None, act
             raise ScenarioError(file, "controller.B_hat", f"a {m} x {m} matrix (one row and column per channel)",
                                 cfg["B_hat"])
     B = B * cfg["model_scale"]
-    K_p = _one_or_m(cfg["K_p"], m, file, "controller.K_p")
-    K_i = _one_or_m(cfg["K_i"], m, file, "controller.K_i")
+    K_p = one_or_m(cfg["K_p"], m, file, "controller.K_p")
+    K_i = one_or_m(cfg["K_i"], m, file, "controller.K_i")
     idc = cfg["identification"]
     identifier, dither = None, None
     if cfg["adaptive"] == "rls":

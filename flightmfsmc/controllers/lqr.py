@@ -38,9 +38,8 @@ import numpy as np
 
 from ..discretize import zoh
 from ..errors import ScenarioError
-from ..schema import Field
-from .mfsmc import _unit
-from .mfsmc_mimo import _one_or_m
+from ..schema import Field, one_or_m
+from ..units import unit_suffix
 
 
 # ---------------------------------------------------------------- the linear model of a plant
@@ -304,10 +303,10 @@ class LqrController:
         self.b_design = [float(b) for b in b_design]
         diag = []
         for ch in channels:
-            yu = _unit(ch["y"])
+            yu = unit_suffix(ch["y"])
             p = ch["name"]
-            diag += [f"{p}_e_{yu}", f"{p}_e_int_{yu}s", f"{p}_u_ff_{_unit(ch['input'])}",
-                     f"{p}_b_hat_{_unit(ch['ydot'])}_per_{_unit(ch['input'])}"]
+            diag += [f"{p}_e_{yu}", f"{p}_e_int_{yu}s", f"{p}_u_ff_{unit_suffix(ch['input'])}",
+                     f"{p}_b_hat_{unit_suffix(ch['ydot'])}_per_{unit_suffix(ch['input'])}"]
         self.diagnostic_names = tuple(diag)
         self.reset()
 
@@ -411,9 +410,9 @@ def from_config(cfg, channels, measurement_names, dt, file=None, plant=None, act
     if len(Qs) != n:
         raise ScenarioError(file, "controller.Q_states", f"one value or {n} (one per design state {states})",
                             cfg["Q_states"])
-    Qa = _one_or_m(cfg["Q_actuators"], m, file, "controller.Q_actuators")
-    Qi = _one_or_m(cfg["Q_integrators"], m, file, "controller.Q_integrators")
-    R = _one_or_m(cfg["R"], m, file, "controller.R")
+    Qa = one_or_m(cfg["Q_actuators"], m, file, "controller.Q_actuators")
+    Qi = one_or_m(cfg["Q_integrators"], m, file, "controller.Q_integrators")
+    R = one_or_m(cfg["R"], m, file, "controller.R")
     Q = Qs + [Qa[j] for j in lagged] + Qi
     try:
         design = design_lqr(A, B, Cy, h, q, taus, Q, R, cfg["feedforward"])

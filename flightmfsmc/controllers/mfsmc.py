@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import math
 
+from ..units import unit_suffix
+
 __all__ = ["MEMORY_READINGS", "ESTIMATOR_SIGNS", "INSIDE_LAYER", "SisoMfsmcLaw", "MfsmcSiso", "ESTIMATOR_SCHEMA",
            "CHANNEL_SCHEMA", "law_kwargs", "SCHEMA", "check_sign", "from_config"]
 
@@ -30,11 +32,6 @@ __all__ = ["MEMORY_READINGS", "ESTIMATOR_SIGNS", "INSIDE_LAYER", "SisoMfsmcLaw",
 MEMORY_READINGS = ("command2", "command1", "actuator2", "actuator1")
 ESTIMATOR_SIGNS = ("printed", "reversed")
 INSIDE_LAYER = ("as_is", "zero", "negate")
-
-
-def _unit(name):
-    """Unit suffix of a signal name (``'p_radps'`` -> ``'radps'``)."""
-    return name.split("_", 1)[1] if "_" in name else "nd"
 
 
 class SisoMfsmcLaw:
@@ -228,12 +225,12 @@ class SisoMfsmcLaw:
 
     def diagnostic_names(self, prefix, y_name, ydot_name, yddot_name, input_name):
         """Column names, with units, of :meth:`update`'s diagnostics."""
-        e1u = _unit(y_name) if self.order == 1 else _unit(ydot_name)
-        e2u = _unit(ydot_name) if self.order == 1 else _unit(yddot_name)
-        e0u = f"{e1u}s" if self.order == 1 else _unit(y_name)
+        e1u = unit_suffix(y_name) if self.order == 1 else unit_suffix(ydot_name)
+        e2u = unit_suffix(ydot_name) if self.order == 1 else unit_suffix(yddot_name)
+        e0u = f"{e1u}s" if self.order == 1 else unit_suffix(y_name)
         return [f"{prefix}_s_{e1u}", f"{prefix}_sdot_{e2u}", f"{prefix}_phi_{e1u}",
                 f"{prefix}_phidot_{e2u}", f"{prefix}_K_{e2u}", f"{prefix}_Kbar_{e2u}",
-                f"{prefix}_b_hat_{e2u}_per_{_unit(input_name)}", f"{prefix}_P_nd",
+                f"{prefix}_b_hat_{e2u}_per_{unit_suffix(input_name)}", f"{prefix}_P_nd",
                 f"{prefix}_lambda_f_ps", f"{prefix}_sliding_ok_flag", f"{prefix}_eps_hat_{e2u}",
                 f"{prefix}_e0_{e0u}", f"{prefix}_inside_layer_flag"]
 

@@ -17,7 +17,8 @@ import math
 import numpy as np
 
 from .. import identification, zero_tuning
-from .mfsmc import MEMORY_READINGS, _unit
+from ..units import unit_suffix
+from .mfsmc import MEMORY_READINGS
 
 
 __all__ = ["bhat_beta", "check_conditioning", "MimoMfsmcLaw", "PER_CHANNEL", "MfsmcMimo", "SCHEMA", "from_config"]
@@ -303,12 +304,12 @@ class MfsmcMimo:
         deriv = [ch["yddot"] if law.order == 2 else ch["ydot"] for ch in channels]
         diag = []
         for ch, dn in zip(channels, deriv):
-            e1u = _unit(ch["y"]) if law.order == 1 else _unit(ch["ydot"])
-            e2u = _unit(dn)
-            e0u = f"{e1u}s" if law.order == 1 else _unit(ch["y"])
+            e1u = unit_suffix(ch["y"]) if law.order == 1 else unit_suffix(ch["ydot"])
+            e2u = unit_suffix(dn)
+            e0u = f"{e1u}s" if law.order == 1 else unit_suffix(ch["y"])
             p = ch["name"]
             diag += [f"{p}_s_{e1u}", f"{p}_sdot_{e2u}", f"{p}_phi_{e1u}", f"{p}_phidot_{e2u}", f"{p}_K_{e2u}",
-                     f"{p}_Kbar_{e2u}", f"{p}_b_hat_{e2u}_per_{_unit(ch['input'])}", f"{p}_sliding_ok_flag",
+                     f"{p}_Kbar_{e2u}", f"{p}_b_hat_{e2u}_per_{unit_suffix(ch['input'])}", f"{p}_sliding_ok_flag",
                      f"{p}_eps_hat_{e2u}", f"{p}_e0_{e0u}", f"{p}_inside_layer_flag"]
         ins = [ch["input"] for ch in channels]
         self.B_names = [f"B_hat_{o}_by_{i}" for o in deriv for i in ins]
@@ -394,7 +395,7 @@ class MfsmcMimo:
 
 # ---------------------------------------------------------------- scenario hook
 from ..errors import ScenarioError  # noqa: E402
-from ..schema import Field  # noqa: E402
+from ..schema import Field, one_or_m  # noqa: E402
 
 SCHEMA = {
     "order": Field("int", 1, choices=(1, 2), doc="1: rate law (3.237), 2: second-order law (3.101)"),
@@ -418,14 +419,6 @@ SCHEMA = {
 }
 
 
-def _one_or_m(vals, m, file, key):
-    if len(vals) == 1:
-        return vals * m
-    if len(vals) != m:
-        raise ScenarioError(file, key, f"one value or {m} (one per channel)", vals)
-    return vals
-
-
 def from_config(cfg, channels, measurement_names, dt, file=None, plant=None, actuators=None):
     """Build :class:`MfsmcMimo` from the validated ``[controller]`` table."""
     m = len(channels)
@@ -447,11 +440,11 @@ def from_config(cfg, channels, measurement_names, dt, file=None, plant=None, act
                                 cfg[key])
     kw = dict(order=cfg["order"], sigma_u=cfg["sigma_u"], memory=cfg["memory"], beta_mode=cfg["beta_mode"],
               boundary_layer=cfg["boundary_layer"],
-              phi_const=_one_or_m(cfg["phi_const"], m, file, "controller.phi_const"),
+              phi_const=one_or_m(cfg["phi_const"], m, file, "controller.phi_const"),
               switching=cfg["switching"], cond_max=cfg["cond_max"])
     try:
-        law = MimoMfsmcLaw(dt, cfg["B_upp"], cfg["B_low"], lam=_one_or_m(cfg["lambda"], m, file, "controller.lambda"),
-                           eta=_one_or_m(cfg["eta"], m, file, "controller.eta"),
+        law = MimoMfsmcLaw(dt, cfg["B_upp"], cfg["B_low"], lam=one_or_m(cfg["lambda"], m, file, "controller.lambda"),
+                           eta=one_or_m(cfg["eta"], m, file, "controller.eta"),
                            sign_preserving=cfg["sign_preserving"], **kw)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):

@@ -33,7 +33,7 @@ import math
 from ..errors import ScenarioError
 from ..schema import Field
 from .indi import plant_effectiveness
-from .mfsmc import _unit
+from ..units import unit_suffix
 
 
 __all__ = ["tuning_rule", "PidLaw", "PidController", "CHANNEL_SCHEMA", "SCHEMA", "from_config"]
@@ -150,9 +150,9 @@ class PidController:
                                  f"{names}")
             self.laws.append(ch["law"])
             self.iy.append(names.index(ch["y"]))
-            p, yu, iu = ch["name"], _unit(ch["y"]), _unit(ch["input"])
+            p, yu, iu = ch["name"], unit_suffix(ch["y"]), unit_suffix(ch["input"])
             diag += [f"{p}_e_{yu}", f"{p}_I_{iu}", f"{p}_P_{iu}", f"{p}_D_{iu}", f"{p}_u_ff_{iu}",
-                     f"{p}_clamped_flag", f"{p}_b_hat_{_unit(ch['ydot'])}_per_{iu}"]
+                     f"{p}_clamped_flag", f"{p}_b_hat_{unit_suffix(ch['ydot'])}_per_{iu}"]
         self.gains = {ch["name"]: dict(K_p=ch["law"].K_p, K_i=ch["law"].K_i, K_d=ch["law"].K_d, b=ch["law"].b)
                       for ch in channels}
         self.diagnostic_names = tuple(diag)

@@ -36,7 +36,7 @@ import numpy as np
 from ..errors import ScenarioError
 from ..schema import Field
 from .lqr import derivative_rows, input_columns, linear_model_for
-from .mfsmc import _unit
+from ..units import unit_suffix
 
 
 __all__ = ["SmcLaw", "COUPLINGS", "SmcController", "CHANNEL_SCHEMA", "SCHEMA", "from_config"]
@@ -197,7 +197,7 @@ class SmcController:
             self.laws.append(ch["law"])
             self.plan.append((names.index(ch["y"]), names.index(ch["ydot"]), [names.index(s) for s in ch["x"]],
                               [(names.index(u), b) for u, b in dist]))
-            p, yu, ydu, iu = ch["name"], _unit(ch["y"]), _unit(ch["ydot"]), _unit(ch["input"])
+            p, yu, ydu, iu = ch["name"], unit_suffix(ch["y"]), unit_suffix(ch["ydot"]), unit_suffix(ch["input"])
             diag += [f"{p}_e_{yu}", f"{p}_e_int_{yu}s", f"{p}_s_{yu}", f"{p}_sdot_{ydu}", f"{p}_phi_{yu}",
                      f"{p}_K_{ydu}", f"{p}_f_hat_{ydu}", f"{p}_sliding_ok_flag", f"{p}_inside_layer_flag",
                      f"{p}_b_hat_{ydu}_per_{iu}"]

@@ -11,6 +11,8 @@ from types import SimpleNamespace
 
 from . import aircraft, example_mimo, examples, jsbsim_plant, linear
 
+__all__ = ["PLANTS"]
+
 
 def _entry(module, doc):
     return SimpleNamespace(schema=module.SCHEMA, build=module.from_config, doc=doc)

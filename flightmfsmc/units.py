@@ -1,0 +1,33 @@
+"""Unit suffixes of signal names.
+
+Owns the naming rule every signal of the testbed follows: a name is a stem,
+an underscore and a unit suffix (``p_radps``, ``da_nd``, ``pdot_radps2``); a
+name without an underscore is dimensionless (``nd``).  Column names of logs
+and diagnostics are built from these suffixes.  It must hold nothing else.
+"""
+from __future__ import annotations
+
+__all__ = ["DIMENSIONLESS", "unit_suffix"]
+
+DIMENSIONLESS = "nd"
+
+
+def unit_suffix(name):
+    """Unit suffix of a signal name.
+
+    Parameters
+    ----------
+    name : str
+        A signal name such as ``'p_radps'``.
+
+    Returns
+    -------
+    str
+        The text after the first underscore (``'radps'``), or :data:`DIMENSIONLESS` for a name without one.
+
+    Examples
+    --------
+    >>> unit_suffix("pdot_radps2"), unit_suffix("beta_rad"), unit_suffix("k")
+    ('radps2', 'rad', 'nd')
+    """
+    return name.split("_", 1)[1] if "_" in name else DIMENSIONLESS
