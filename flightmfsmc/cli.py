@@ -95,9 +95,11 @@ def cmd_list(args):
     print("plants:")
     for k, v in PLANTS.items():
         print(f"  {k}  {v.doc}")
+    print("  package.module:Class  a plant class from outside the package (docs/extending.md)")
     print("controllers:")
     for k, v in CONTROLLERS.items():
         print(f"  {k}  {v.doc}")
+    print("  package.module:Class  a controller class from outside the package (docs/extending.md)")
     return EXIT_OK
 
 

@@ -21,7 +21,7 @@ import re
 from pathlib import Path
 
 from . import scenario as scn
-from .controllers import CONTROLLERS
+from .controllers import controller_entry
 from .errors import ScenarioError
 from .resources import resource_dir
 from .runner import run_scenario
@@ -280,7 +280,7 @@ def run_variants(cfg, cpath, out_dir, progress=print, overrides=()):
             for name, m in s["channels"].items():
                 ctype = out.setup.config["controller"]["type"]
                 row = {"label": entry["label"], "model_factor": factor, "scenario": entry["scenario"],
-                       "controller": ctype, "model_based": CONTROLLERS[ctype].model_based,
+                       "controller": ctype, "model_based": controller_entry(ctype).model_based,
                        "plant": out.setup.config["plant"]["type"], "output": name, "status": s["status"],
                        "t_stop_s": s["t_stop_s"] if s["status"] != "ok" else None, "reason": s["reason"]}
                 row.update({k: m.get(k) for k in METRICS})

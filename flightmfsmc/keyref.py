@@ -15,10 +15,24 @@ import math
 from . import compare, faults, scenario, sensors, sweep, turbulence
 from .commands import SIGNAL_TYPES
 from .controllers import CONTROLLERS
+from .controllers import EXTERNAL_FORM as EXTERNAL_CONTROLLER
+from .plants import EXTERNAL_FORM as EXTERNAL_PLANT
 from .plants import PLANTS
 from .schema import REQUIRED, Field, ListOf, MapOf
 
-__all__ = ["reference_markdown"]
+__all__ = ["TYPE_KEYS", "reference_markdown"]
+
+# the two keys that choose a registry entry: a shipped name, or an object outside the package
+TYPE_KEYS = {
+    "plant": {"type": Field("str", doc="the plant: a shipped type (the tables below) or " + EXTERNAL_PLANT
+                            + "; its SCHEMA gives the other keys of [plant], and the plant it builds must obey "
+                            "flightmfsmc.protocols.Plant")},
+    "controller": {"type": Field("str", doc="the controller: a shipped type (the tables below) or "
+                                 + EXTERNAL_CONTROLLER + "; its SCHEMA gives the other keys of [controller], its "
+                                 "optional CHANNEL_SCHEMA those of each [controller.<channel>] and its optional "
+                                 "MODEL_BASED (default false) its kind; the controller it builds must obey "
+                                 "flightmfsmc.protocols.Controller")},
+}
 
 
 def _default(f):
@@ -88,6 +102,11 @@ def reference_markdown():
              "## Scenario files", ""]
     lines += _table("[meta]", scenario.META_SCHEMA, "meta.")
     lines += _table("[run]", scenario.RUN_SCHEMA, "run.")
+    lines += _table("plant.type and controller.type", TYPE_KEYS, "",
+                    "A value with a colon names a class outside the package: the module before the colon is "
+                    "imported (from an installed package or a directory on `PYTHONPATH`) and the attribute after "
+                    "it is taken; a module that cannot be imported, a missing attribute or a class that does not "
+                    "conform is an error on this key that names what is missing.")
     for name, entry in PLANTS.items():
         lines += _table(f"[plant] type = \"{name}\"", entry.schema, "plant.", entry.doc)
     lines += _table("[actuator]", scenario.ACTUATOR_SCHEMA, "actuator.")

@@ -5,7 +5,9 @@ Owns the scenario schema (``[meta]``, ``[run]``, ``[plant]``, ``[actuator]``,
 ``[[faults]]``, ``[turbulence]``), ``extends`` (with ``replace = true``
 to swap a whole table), ``--set`` overrides, resolution of
 paths relative to the scenario file, and the construction of plant,
-actuators, references and controller through the registries.  Every problem
+actuators, references and controller through the registries (a shipped type,
+or ``"package.module:Class"`` from outside the package), each built plant and
+controller checked against :mod:`~flightmfsmc.protocols`.  Every problem
 raises :class:`~flightmfsmc.errors.ScenarioError` naming the file, the key and
 what was expected.  It must not run simulations or write files.
 """
@@ -20,10 +22,11 @@ from pathlib import Path
 
 from . import commands, coordination, faults, sensors, turbulence
 from .actuators import Actuator
-from .controllers import CONTROLLERS
+from .controllers import controller_entry
 from .errors import ScenarioError
 from .textfiles import read_toml_file
-from .plants import PLANTS
+from .plants import plant_entry
+from .protocols import ConformanceError, check_controller, check_plant
 from .resources import resource_dir
 from .schema import Field, ListOf, MapOf, validate
 from .simulation import Channel, Instrumentation
@@ -288,9 +291,7 @@ def resolve(doc, file=None):
     _check_run(cfg["run"], file)
     plant = doc["plant"]
     ptype = plant.get("type") if isinstance(plant, dict) else None
-    if not isinstance(ptype, str) or ptype not in PLANTS:
-        raise ScenarioError(file, "plant.type", "one of " + ", ".join(sorted(PLANTS)), ptype, has_got=True)
-    cfg["plant"] = validate(plant, PLANTS[ptype].schema, file, "plant")
+    cfg["plant"] = validate(plant, plant_entry(ptype, file).schema, file, "plant")
     cfg["actuator"] = validate(doc.get("actuator", {}), ACTUATOR_SCHEMA, file, "actuator")
     chans = doc["channels"]
     if not isinstance(chans, dict):
@@ -304,10 +305,7 @@ def resolve(doc, file=None):
                    cfg["run"]["t_final_s"], file)
     ctrl = doc["controller"]
     ctype = ctrl.get("type") if isinstance(ctrl, dict) else None
-    if not isinstance(ctype, str) or ctype not in CONTROLLERS:
-        raise ScenarioError(file, "controller.type", "one of " + ", ".join(sorted(CONTROLLERS)), ctype,
-                            has_got=True)
-    entry = CONTROLLERS[ctype]
+    entry = controller_entry(ctype, file)
     shared = entry.schema
     per_channel = entry.channel_schema
     valid = ["type", *shared] + (list(channels) if per_channel else [])
@@ -407,12 +405,14 @@ def build(cfg, file=None):
     dt = run["dt_s"]
     if run["t_final_s"] < dt:
         raise ScenarioError(file, "run.t_final_s", f"at least one step (>= dt_s = {dt:g} s)", run["t_final_s"])
+    ptype = cfg["plant"]["type"]
     try:
-        plant = PLANTS[cfg["plant"]["type"]].build(cfg["plant"], dt, ctx)
+        plant = plant_entry(ptype, file).build(cfg["plant"], dt, ctx)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
             raise
         raise ScenarioError(file, "plant", str(exc)) from None
+    _conforms(check_plant, plant, file, "plant.type", ptype, "flightmfsmc.protocols.Plant")
     if "turbulence" in cfg:
         plant = turbulence.apply(plant, cfg["turbulence"], dt, file)
     act = cfg["actuator"]
@@ -466,18 +466,27 @@ def build(cfg, file=None):
         ch.magnitude = magnitudes[ch.name]
     ctype = cfg["controller"]["type"]
     try:
-        controller = CONTROLLERS[ctype].build(cfg["controller"], channels, meas_names, cdt, file,
-                                              plant=plant, actuators=actuators)
+        controller = controller_entry(ctype, file).build(cfg["controller"], channels, meas_names, cdt, file,
+                                                         plant=plant, actuators=actuators)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
             raise
         raise ScenarioError(file, "controller", str(exc)) from None
+    _conforms(check_controller, controller, file, "controller.type", ctype, "flightmfsmc.protocols.Controller")
     suite = sensors.build_suite(cfg.get("sensors"), meas_names, channels, dt, plant, file)
     fset = faults.FaultSet(cfg["faults"], plant, actuators, dt, file) if cfg.get("faults") else None
     if suite is not None or fset is not None:
         # the simulation loop picks the instrumented variant from this attribute (runs without it pay nothing)
         plant.instrumentation = Instrumentation(suite, fset)
     return Setup(Path(file) if file else None, cfg, plant, actuators, controller, channels, magnitudes, suite, fset)
+
+
+def _conforms(check, obj, file, key, type_name, protocol):
+    """``check(obj)``, its :class:`~flightmfsmc.protocols.ConformanceError` turned into a :class:`ScenarioError`."""
+    try:
+        check(obj)
+    except ConformanceError as exc:
+        raise ScenarioError(file, key, f"a type whose objects obey {protocol} ({exc})", type_name) from None
 
 
 def _input_by_stem(name, input_names):

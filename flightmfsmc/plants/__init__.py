@@ -3,19 +3,27 @@
 Owns the mapping from a scenario's ``plant.type`` to the module that validates
 its ``[plant]`` table (``SCHEMA``) and builds it (``from_config(cfg, dt,
 ctx)``).  A new plant is one new module with those two names and one line
-here; nothing else changes.
+here; nothing else changes.  A plant from outside the package needs no line
+here: ``type = "package.module:Class"`` names any object with those two names
+(:func:`plant_entry`; the built plant must obey
+:class:`flightmfsmc.protocols.Plant`).
 """
 from __future__ import annotations
 
 from types import SimpleNamespace
 
+from ..errors import ScenarioError
+from ..plugins import PluginError, accepts, first_doc_line, is_external, load_object
+from ..schema import Field
 from . import aircraft, example_mimo, examples, jsbsim_plant, linear
 
-__all__ = ["PLANTS"]
+__all__ = ["PLANTS", "EXTERNAL_FORM", "plant_entry"]
+
+EXTERNAL_FORM = "'package.module:Class' (a class with SCHEMA and from_config(cfg, dt, ctx), importable from sys.path)"
 
 
 def _entry(module, doc):
-    return SimpleNamespace(schema=module.SCHEMA, build=module.from_config, doc=doc)
+    return SimpleNamespace(schema=module.SCHEMA, build=module.from_config, doc=doc, external=False)
 
 
 PLANTS = {
@@ -28,3 +36,55 @@ PLANTS = {
     "aircraft": _entry(aircraft, "any aircraft by name: a linear-model file, a JSBSim aircraft file or a model of "
                                  "the installed jsbsim package; the type follows from what it names"),
 }
+
+
+def plant_entry(type_name, file=None):
+    """The registry entry of a scenario's ``plant.type``: a shipped name, or ``"package.module:Class"``.
+
+    An external object must have ``SCHEMA`` (a dict of
+    :class:`~flightmfsmc.schema.Field` and friends for the keys of its
+    ``[plant]`` table; ``type`` is added when it lacks one) and a callable
+    ``from_config(cfg, dt, ctx)`` returning the plant, as a shipped plant
+    module has.
+
+    Parameters
+    ----------
+    type_name : object
+        The value of ``plant.type``.
+    file : str or Path, optional
+        The scenario file named in errors.
+
+    Returns
+    -------
+    types.SimpleNamespace
+        ``schema``, ``build``, ``doc`` (as the values of :data:`PLANTS`) and ``external``.
+
+    Raises
+    ------
+    flightmfsmc.errors.ScenarioError
+        On key ``plant.type``: an unknown name, a module that cannot be imported, a missing attribute, or an
+        object without ``SCHEMA`` or ``from_config`` (named).
+    """
+    if isinstance(type_name, str) and type_name in PLANTS:
+        return PLANTS[type_name]
+    if not is_external(type_name):
+        raise ScenarioError(file, "plant.type", "one of " + ", ".join(sorted(PLANTS)) + ", or " + EXTERNAL_FORM,
+                            type_name, has_got=True)
+    try:
+        obj = load_object(type_name)
+    except PluginError as exc:
+        raise ScenarioError(file, "plant.type", str(exc), type_name) from None
+    missing = [n for n in ("SCHEMA", "from_config") if not hasattr(obj, n)]
+    if missing:
+        raise ScenarioError(file, "plant.type", f"a plant class with SCHEMA and from_config(cfg, dt, ctx) "
+                            f"({type_name} has no {' and no '.join(missing)})", type_name)
+    what = None
+    if not isinstance(obj.SCHEMA, dict):
+        what = "SCHEMA must be a dict of the [plant] keys"
+    elif not callable(obj.from_config) or accepts(obj.from_config, 3) is False:
+        what = "from_config must accept (cfg, dt, ctx)"
+    if what:
+        raise ScenarioError(file, "plant.type", f"a plant class with SCHEMA and from_config(cfg, dt, ctx) ({what})",
+                            type_name)
+    schema = {"type": Field("str", doc=f"'{type_name}'"), **obj.SCHEMA}
+    return SimpleNamespace(schema=schema, build=obj.from_config, doc=first_doc_line(obj), external=True)
