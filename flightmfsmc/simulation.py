@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from .interrupts import take_interrupt
+from .units import unit_suffix
 
 
 __all__ = ["CHUNK_STEPS", "Channel", "Instrumentation", "RunResult", "log_columns", "simulate"]
@@ -30,10 +31,6 @@ __all__ = ["CHUNK_STEPS", "Channel", "Instrumentation", "RunResult", "log_column
 
 # controller steps per log chunk: the rows of a chunk (times controller_every) are the most the loop holds
 CHUNK_STEPS = 16384
-
-
-def _unit(name):
-    return name.split("_", 1)[1] if "_" in name else "nd"
 
 
 def _first_bad(in_names, u, bound_u, out_names, y, bound_y):
@@ -160,7 +157,7 @@ def log_columns(plant, controller, channels, instrumentation=None):
 
 def _gain_columns(channels):
     derivs = [ch.yddot or ch.ydot for ch in channels]
-    cols = [f"{ch.name}_b_true_{_unit(ch.yddot or ch.ydot)}_per_{_unit(ch.input)}" for ch in channels]
+    cols = [f"{ch.name}_b_true_{unit_suffix(ch.yddot or ch.ydot)}_per_{unit_suffix(ch.input)}" for ch in channels]
     if len(channels) > 1:  # the whole matrix, for the B_hat figures
         cols += [f"B_true_{o}_by_{ch.input}" for o in derivs for ch in channels]
     return cols
