@@ -244,10 +244,10 @@ def cmd_linearize(args):
 def cmd_hq(args):
     from .hq import hq_report
 
-    from .hq import _category, _class
+    from .hq import check_category, check_class
 
     out_dir = Path(args.out or (Path("runs") / ("hq_" + Path(args.target).stem)))
-    for key, check, value in (("--class", _class, args.cls), ("--category", _category, args.category)):
+    for key, check, value in (("--class", check_class, args.cls), ("--category", check_category, args.category)):
         try:
             check(value)
         except ValueError as exc:
