@@ -17,7 +17,7 @@ Oracles:
 
 Tables are compared with ``check_exact=True``: the rows are bit-identical, not merely close.
 
-The crash is injected from here only: the tests replace ``flightmfsmc.sweep.run_job`` (the function
+The crash is injected from here only: the tests replace ``flightmfsmc.sweep.backends.run_job`` (the function
 the backends send to their workers, pickled by reference) with :func:`_crashing_run_job`, which the
 worker processes import from this module, and ``flightmfsmc.workerpool._worker_main`` (the target of
 the spawned workers) with :func:`_scripted_worker_main`; production code has no hook.
@@ -118,7 +118,7 @@ def test_processes_backend_records_a_run_that_kills_its_worker(tmp_path, monkeyp
     ref = run_sweep(p, tmp_path / "ref", progress=False, figures=False)
     assert ref.loc[CRASH, "status"] == "ok"
     monkeypatch.setenv(CRASH_ENV, str(CRASH))
-    monkeypatch.setattr(sweep, "run_job", _crashing_run_job)
+    monkeypatch.setattr(sweep.backends, "run_job", _crashing_run_job)
     notes = []
     got = run_sweep(p, tmp_path / "crash", backend="processes", workers=2, progress=False, figures=False,
                     log=notes.append)
@@ -141,7 +141,7 @@ def test_processes_backend_single_engine_crash(tmp_path, monkeypatch):
     p = _sweep_file(tmp_path, runs=5, extra='engine = "single"')
     ref = run_sweep(p, tmp_path / "ref", progress=False, figures=False)
     monkeypatch.setenv(CRASH_ENV, str(CRASH))
-    monkeypatch.setattr(sweep, "run_job", _crashing_run_job)
+    monkeypatch.setattr(sweep.backends, "run_job", _crashing_run_job)
     notes = []
     got = run_sweep(p, tmp_path / "crash", backend="processes", workers=2, progress=False, figures=False,
                     log=notes.append)
@@ -157,7 +157,7 @@ def test_dask_backend_records_a_killed_worker(tmp_path, monkeypatch):
     p = _sweep_file(tmp_path)
     ref = run_sweep(p, tmp_path / "ref", progress=False, figures=False)
     monkeypatch.setenv(CRASH_ENV, str(CRASH))       # before the cluster spawns its workers
-    monkeypatch.setattr(sweep, "run_job", _crashing_run_job)
+    monkeypatch.setattr(sweep.backends, "run_job", _crashing_run_job)
     # no retries on other workers (each costs a worker restart), and a worker holds only its running task
     notes = []
     with dask.config.set({"distributed.scheduler.allowed-failures": 0,
@@ -365,11 +365,11 @@ def _pool(monkeypatch, tmp_path, jobs, n, run_job=_echo_run_job, mode=None, got=
     """Run ``jobs`` on the ``processes`` pool with ``n`` workers; return the results and the notes."""
     got = [] if got is None else got
     notes = [] if notes is None else notes
-    monkeypatch.setattr(sweep, "run_job", run_job)
+    monkeypatch.setattr(sweep.backends, "run_job", run_job)
     if mode is not None:
         monkeypatch.setenv(WORKER_ENV, f"{mode}:{tmp_path / 'worker.flag'}")
         monkeypatch.setattr(workerpool, "_worker_main", _scripted_worker_main)
-    sweep._run_processes(jobs, n, got.append, notes.append)
+    sweep.backends._run_processes(jobs, n, got.append, notes.append)
     return got, notes
 
 
