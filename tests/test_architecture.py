@@ -33,12 +33,7 @@ ROOT = Path(flightmfsmc.__file__).resolve().parent
 # Modules exempt from the private-name and __all__ rules only (paths relative to the package), each with its
 # reason.  An entry covers the module's own problems and the use of its private names by other modules.  The
 # import-cycle rule has no exemptions, and test_allowlist_entries_are_still_needed fails on a stale entry.
-PRIVATE_AND_ALL_ALLOWLIST = {
-    # hq.py is being split into a package on another branch, which must not see edits to it meanwhile; cli.py
-    # validates --class and --category with its private _class and _category.  To clear after the split: make
-    # those two public in the new package and import them from there.
-    "hq.py",
-}
+PRIVATE_AND_ALL_ALLOWLIST = set()    # modules exempt from the private-name and __all__ rules: none
 
 
 # ---------------------------------------------------------------------------------------------------------------

@@ -53,6 +53,3 @@ __all__ = ["CLASSES", "CATEGORIES", "LEVEL_WORSE_THAN_3", "ROLL_TAU_MAX_S", "DUT
            "open_loop_hq", "frequency_response_from_ss", "frequency_response_from_log", "fit_roll_loes",
            "fit_second_order_loes", "time_to_bank", "closed_loop_hq_from_run", "closed_loop_time_to_bank",
            "HQReport", "ROW_KEYS", "write_hq_files", "hq_report", "check_class", "check_category"]
-
-# the names these checks had when hq was one module (flightmfsmc.hq._class, ._category)
-_class, _category = check_class, check_category
