@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+from .kernels.actuator import actuator_alpha, actuator_step
 
 __all__ = ["Actuator"]
 
@@ -46,7 +47,7 @@ class Actuator:
             raise ValueError(f"actuator position_limit must be positive, got {position_limit!r}")
         self.dt, self.tau_s = float(dt), float(tau_s)
         self.rate_limit_ps, self.position_limit = float(rate_limit_ps), float(position_limit)
-        self.alpha = 1.0 if tau_s == 0 else -math.expm1(-dt / tau_s)
+        self.alpha = actuator_alpha(self.dt, self.tau_s)
         self.max_step = self.rate_limit_ps * dt
         self.d0 = float(d0)
         self.reset()
@@ -55,19 +56,7 @@ class Actuator:
         self.d = self.d0
 
     def step(self, u):
-        """Advance one plant step under command ``u``; return the new position ``d[k+1]``."""
-        d = self.d
-        inc = self.alpha * (u - d)
-        ms = self.max_step
-        if inc > ms:
-            inc = ms
-        elif inc < -ms:
-            inc = -ms
-        d += inc
-        lim = self.position_limit
-        if d > lim:
-            d = lim
-        elif d < -lim:
-            d = -lim
-        self.d = d
+        """Advance one plant step under command ``u``; return the new position ``d[k+1]``
+        (:func:`flightmfsmc.kernels.actuator.actuator_step`)."""
+        self.d = d = actuator_step(self.d, u, self.alpha, self.max_step, self.position_limit)
         return d

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .discretize import zoh
+from .kernels.filters import first_order_run, first_order_step, second_order_run, second_order_step
 
 
 # --------------------------------------------------------------------------
@@ -269,20 +270,19 @@ class FirstOrderFilter:
     def run(self, u, udot):
         """Desired value and its derivatives at each step of the inputs ``u``, ``udot`` (sequences).
 
-        Returns a list of ``(y, ydot, yddot)``; the filter state advances by ``len(u)`` steps.
+        Returns a list of ``(y, ydot, yddot)``; the filter state advances by ``len(u)`` steps
+        (:func:`flightmfsmc.kernels.filters.first_order_run`).
         """
-        y, g, tau, a, b = self.y, self.gain, self.tau_s, self._a, self._b
-        out = []
-        for uk, udk in zip(u, udot):
-            ydot = (g * uk - y) / tau
-            out.append((y, ydot, (g * udk - ydot) / tau))
-            y = a * y + b * uk
-        self.y = y
-        return out
+        u = np.asarray(u, dtype=float).reshape(-1)
+        out = np.empty((u.shape[0], 3))
+        self.y = float(first_order_run(self.y, u, np.asarray(udot, dtype=float).reshape(-1), self.gain, self.tau_s,
+                                       self._a, self._b, out))
+        return list(zip(*out.T.tolist()))
 
     def step(self, u, udot=0.0):
         """Desired value, its first and second derivative now; then advance one step."""
-        return self.run((u,), (udot,))[0]
+        y, ydot, yddot, self.y = first_order_step(self.y, u, udot, self.gain, self.tau_s, self._a, self._b)
+        return y, ydot, yddot
 
 
 class SecondOrderFilter:
@@ -328,22 +328,23 @@ class SecondOrderFilter:
         self.y = self.dc_gain * u0
         self.ydot = 0.0
 
+    def coefficients(self):
+        """``(w_n^2, 2 zeta w_n, dc_gain, a0, a1, a2, a3, b0, b1)``: the constants of the compiled step."""
+        return (self.wn * self.wn, 2.0 * self.zeta * self.wn, self.dc_gain) + self._a + self._b
+
     def run(self, u, udot):
-        """As :meth:`FirstOrderFilter.run`; ``udot`` is not needed (the numerator is a constant)."""
-        y, ydot = self.y, self.ydot
-        w2, c, g = self.wn * self.wn, 2.0 * self.zeta * self.wn, self.dc_gain
-        a0, a1, a2, a3 = self._a
-        b0, b1 = self._b
-        out = []
-        for uk in u:
-            out.append((y, ydot, w2 * (g * uk - y) - c * ydot))
-            y, ydot = a0 * y + a1 * ydot + b0 * uk, a2 * y + a3 * ydot + b1 * uk
-        self.y, self.ydot = y, ydot
-        return out
+        """As :meth:`FirstOrderFilter.run`; ``udot`` is not needed (the numerator is a constant)
+        (:func:`flightmfsmc.kernels.filters.second_order_run`)."""
+        u = np.asarray(u, dtype=float).reshape(-1)
+        out = np.empty((u.shape[0], 3))
+        y, ydot = second_order_run(self.y, self.ydot, u, *self.coefficients(), out)
+        self.y, self.ydot = float(y), float(ydot)
+        return list(zip(*out.T.tolist()))
 
     def step(self, u, udot=0.0):
         """Desired value, its first and second derivative now; then advance one step."""
-        return self.run((u,), (udot,))[0]
+        y, ydot, yddot, self.y, self.ydot = second_order_step(self.y, self.ydot, u, *self.coefficients())
+        return y, ydot, yddot
 
 
 class Reference:

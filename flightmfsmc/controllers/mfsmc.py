@@ -23,6 +23,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from ..kernels.mfsmc import (N_DIAG, P_BETA, P_C_B, S_D_PREV, S_E_INT, S_G_HAT, S_HAS_D_PREV, S_M1, S_M2,
+                              S_P, S_PHI, STEP_OK, law_initial_state, law_parameters, siso_mfsmc_step)
+
 __all__ = ["MEMORY_READINGS", "ESTIMATOR_SIGNS", "INSIDE_LAYER", "SisoMfsmcLaw", "MfsmcSiso", "ESTIMATOR_SCHEMA",
            "CHANNEL_SCHEMA", "law_kwargs", "SCHEMA", "check_sign", "from_config"]
 
@@ -119,34 +124,57 @@ class SisoMfsmcLaw:
         self.inside_layer = inside_layer
         self.P0, self.lambda0, self.k0 = float(P0), float(lambda0), float(k0)
         self.bounded_forgetting = forgetting == "bounded"
-        # running beta = sqrt(b_upp/b_low) = sqrt((1+g_upp)/(1-g_low)) is constant
-        self.beta = math.sqrt((1.0 + g_upp) / (1.0 - g_low))
-        # b_hat = sqrt(b_upp b_low) = g_hat sqrt((1+g_upp)(1-g_low))
-        self.c_b = math.sqrt((1.0 + g_upp) * (1.0 - g_low))
         self.double_memory = memory in ("command2", "actuator2")
         self.use_actuator = memory.startswith("actuator")
-        # constants of update(), unpacked once per step (attribute loads dominate its cost)
-        self._const = (self.lam, self.dt, self.beta, self.c_b, abs(self.beta * (1.0 + self.sigma_u) - 1.0),
-                       abs(self.beta - 1.0), self.beta * self.eta, self.eta, order == 1, self.use_actuator,
-                       self.double_memory, self.varying_bl, self.use_sign, self.estimator, self.est_sign,
-                       INSIDE_LAYER.index(inside_layer), self.lambda0, self.k0, self.bounded_forgetting)
+        # the constants of the compiled step (flightmfsmc.kernels.mfsmc), once
+        self.params = law_parameters(self.dt, order, self.lam, self.eta, self.sigma_u, self.g_upp, self.g_low,
+                                     memory, self.varying_bl, self.use_sign, self.estimator, self.est_sign,
+                                     INSIDE_LAYER.index(inside_layer), self.lambda0, self.k0,
+                                     self.bounded_forgetting)
+        # running beta = sqrt(b_upp/b_low) = sqrt((1+g_upp)/(1-g_low)) is constant
+        self.beta = float(self.params[P_BETA])
+        # b_hat = sqrt(b_upp b_low) = g_hat sqrt((1+g_upp)(1-g_low))
+        self.c_b = float(self.params[P_C_B])
+        self._diag = np.zeros(N_DIAG)
         self.reset()
+
+    def initial_state(self):
+        """The state array of the compiled step at reset (:func:`flightmfsmc.kernels.mfsmc.law_initial_state`)."""
+        return law_initial_state(self.lam, self.eta, self.b_upp0, self.b_low0, self.P0, self.varying_bl,
+                                 self.phi_const)
 
     def reset(self):
         """Recreate all state: integral, memory, boundary layer, estimator."""
-        g0 = math.copysign(math.sqrt(self.b_upp0 * self.b_low0), self.b_upp0)
-        beta0 = math.sqrt(self.b_upp0 / self.b_low0)
-        self.g_hat = g0
-        self.P = self.P0
-        self.e_int = 0.0
-        self.m1 = self.m2 = 0.0
-        self.d_prev = None
         # 3.153 with K_d(0) = beta0 eta (appendix Kd0 = gammaD*N, phi0 = gammaD*Kd0/lambda)
-        self.phi = beta0 * beta0 * self.eta / self.lam if self.varying_bl else self.phi_const
-        self.diag = [0.0] * 13
+        self.state = self.initial_state()
+        self._diag[:] = 0.0
+
+    # the state, by name (views of the state array the compiled step advances)
+    g_hat = property(lambda self: float(self.state[S_G_HAT]),
+                     lambda self, v: self.state.__setitem__(S_G_HAT, v), doc="g_hat (b_hat = g_hat c_b)")
+    P = property(lambda self: float(self.state[S_P]), lambda self, v: self.state.__setitem__(S_P, v),
+                 doc="estimator gain")
+    e_int = property(lambda self: float(self.state[S_E_INT]), lambda self, v: self.state.__setitem__(S_E_INT, v),
+                     doc="error integral (order 1)")
+    m1 = property(lambda self: float(self.state[S_M1]), lambda self, v: self.state.__setitem__(S_M1, v),
+                  doc="command memory u[k-2]")
+    m2 = property(lambda self: float(self.state[S_M2]), lambda self, v: self.state.__setitem__(S_M2, v),
+                  doc="command memory u[k-1] (what was sent)")
+    phi = property(lambda self: float(self.state[S_PHI]), lambda self, v: self.state.__setitem__(S_PHI, v),
+                   doc="boundary-layer thickness (units of s)")
+
+    @property
+    def d_prev(self):
+        """The applied position of the previous step, ``None`` before the first."""
+        return float(self.state[S_D_PREV]) if self.state[S_HAS_D_PREV] != 0.0 else None
+
+    @property
+    def diag(self):
+        """The diagnostics of the last :meth:`update` (a new list; names in :meth:`diagnostic_names`)."""
+        return self._diag.tolist()
 
     def update(self, y, ydot, yddot, d, yd, ydotd, yddotd):
-        """One step of the law.
+        """One step of the law (:func:`flightmfsmc.kernels.mfsmc.siso_mfsmc_step`).
 
         Parameters
         ----------
@@ -161,69 +189,15 @@ class SisoMfsmcLaw:
         -------
         float
             The actuator command ``u[k]``.
+
+        Raises
+        ------
+        ZeroDivisionError
+            The boundary layer or ``b_hat`` is exactly zero.
         """
-        (lam, dt, beta, c_b, c_eps, c_beta1, beta_eta, eta, order1, use_act, double, varying, use_sign,
-         estimate, est_sign, inside_mode, lambda0, k0, bounded) = self._const
-        if order1:
-            e1 = y - yd
-            e0 = self.e_int
-            e2 = ydot - ydotd
-        else:
-            e0 = y - yd
-            e1 = ydot - ydotd
-            e2 = yddot - yddotd
-        s = e1 + lam * e0                      # 3.237 / 3.101
-        sdot = e2 + lam * e1                   # 3.238 / 3.102
-        if use_act:
-            m2 = d
-            m1 = d if self.d_prev is None else self.d_prev
-            self.d_prev = d
-        else:
-            m1, m2 = self.m1, self.m2
-        b_hat = self.g_hat * c_b
-        eps_hat = b_hat * (m2 - m1)            # 3.99
-        a_eps = c_eps * abs(eps_hat)           # |beta(1 + sigma_u) - 1| |eps_hat|
-        K = c_beta1 * (abs(e2) + abs(lam * e1)) + a_eps + beta_eta   # 3.149
-        Kd = a_eps + beta_eta                                        # 3.150 (beta_d = beta)
-        phi = self.phi
-        if varying:
-            # branch test as derived in 3.139-3.146 (printed 3.151/3.152 swap it)
-            if Kd >= lam * phi / beta:
-                phidot = beta * Kd - lam * phi
-                Kbar = K - phidot / beta
-            else:
-                phidot = Kd / beta - lam * phi / (beta * beta)
-                Kbar = K - beta * phidot
-        else:
-            phidot = 0.0
-            Kbar = K
-        if use_sign:
-            sw = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
-        else:
-            sw = s / phi
-            if sw > 1.0:
-                sw = 1.0
-            elif sw < -1.0:
-                sw = -1.0
-        memory = 2.0 * m2 - m1 if double else m2
-        u = (-e2 - lam * e1 - Kbar * sw) / b_hat + memory                          # 3.148
-        abs_s = abs(s)
-        margin = (phidot - eta) * abs_s
-        ok = 1.0 if s * sdot <= margin else 0.0                                   # 3.231
-        inside = abs_s < phi
-        P = self.P
-        lam_f = lambda0 * (1.0 - abs(P) / k0) if bounded else lambda0
-        self.diag = [s, sdot, phi, phidot, K, Kbar, b_hat, P, lam_f, ok, eps_hat, e0, 1.0 if inside else 0.0]
-        if estimate:
-            e_l = margin - s * sdot                                               # 3.232
-            if inside and inside_mode:
-                e_l = 0.0 if inside_mode == 1 else -e_l                           # 3.234 (negate)
-            self.g_hat += est_sign * dt * P * abs_s * e_l                         # 3.230, W = |s| (3.235)
-            self.P = P + dt * (lam_f * P - P * P * abs_s * abs_s)                 # 3.236
-        self.phi = phi + dt * phidot
-        if order1:
-            self.e_int = e0 + dt * e1
-        self.m1, self.m2 = m2, u
+        u, status = siso_mfsmc_step(self.params, self.state, self._diag, y, ydot, yddot, d, yd, ydotd, yddotd)
+        if status != STEP_OK:
+            raise ZeroDivisionError("float division by zero")
         return u
 
     def diagnostic_names(self, prefix, y_name, ydot_name, yddot_name, input_name):

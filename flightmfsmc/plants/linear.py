@@ -14,6 +14,7 @@ import numpy as np
 
 from ..discretize import zoh
 from ..errors import ScenarioError
+from ..kernels.linear import linear_output, linear_step
 from ..textfiles import read_toml_file
 
 __all__ = ["MODEL_KEYS", "LinearPlant", "derivative_outputs", "load_linear_model", "SCHEMA", "from_config"]
@@ -74,22 +75,38 @@ class LinearPlant:
         self.output_names = tuple(output_names)
         self.x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n)
         self.Ad, self.Bd = _finite_zoh(A, B, C, D, dt)
-        self._step_fn, self._out_fn = _compile(self.Ad, self.Bd, C, D)
+        self._xn = np.empty(n)
         self.gains_time_varying = False
         self.reset()
 
+    @property
+    def x(self):
+        """The state now (a list of floats, model units)."""
+        return self._x.tolist()
+
+    @x.setter
+    def x(self, values):
+        self._x = np.array(values, dtype=float).reshape(self.A.shape[0])
+
     def reset(self, seed=None):
         """Restore the initial state; return the outputs at ``t = 0`` with zero input."""
-        self.x = [float(v) for v in self.x0]
+        self._x = np.array(self.x0, dtype=float)
         self.t = 0.0
         self.k = 0
-        return self._out_fn(self.x, [0.0] * len(self.input_names))
+        y = np.empty(self.C.shape[0])
+        linear_output(self.C, self.D, self._x, np.zeros(self.B.shape[1]), y)
+        return y.tolist()
 
     def step(self, d):
-        self.x = x = self._step_fn(self.x, d)
+        """Advance one step with the input ``d`` held over it (:func:`flightmfsmc.kernels.linear.linear_step`);
+        return the outputs at the new time (a list)."""
+        y = np.empty(self.C.shape[0])
+        xn = self._xn
+        linear_step(self.Ad, self.Bd, self.C, self.D, self._x, np.asarray(d, dtype=float), xn, y)
+        self._xn, self._x = self._x, xn
         self.k += 1
         self.t = self.k * self.dt
-        return self._out_fn(x, d)
+        return y.tolist()
 
     def input_gain(self, output, input, t=0.0):
         """``D[output, input]``: the direct effect of ``input`` on ``output``."""
@@ -112,7 +129,6 @@ class LinearPlant:
             C[q], D[q] = A_new[i], B_new[i]
         self.A, self.B, self.C, self.D = A_new, B_new, C, D
         self.Ad, self.Bd = _finite_zoh(A_new, B_new, C, D, self.dt)
-        self._step_fn, self._out_fn = _compile(self.Ad, self.Bd, C, D)
 
     def state_space(self):
         """The continuous model as a python-control ``StateSpace``."""
@@ -153,35 +169,6 @@ def _finite_zoh(A, B, C, D, dt):
         raise ValueError(f"the model discretized at dt = {dt:g} s overflows (largest |A| {np.max(np.abs(A)):.3g}, "
                          f"|B| {np.max(np.abs(B)):.3g})")
     return Ad, Bd
-
-
-def _affine_source(name, M, N):
-    """Python source of ``name(x, d) -> M x + N d`` unrolled, exact zeros skipped."""
-    lines = [f"def {name}(x, d):"]
-    terms_all = []
-    def term(v, ref):
-        v = float(v)
-        return ref if v == 1.0 else (f"-{ref}" if v == -1.0 else f"{v!r} * {ref}")
-
-    for i in range(M.shape[0]):
-        terms = [term(v, f"x[{j}]") for j, v in enumerate(M[i]) if v != 0.0]
-        terms += [term(v, f"d[{j}]") for j, v in enumerate(N[i]) if v != 0.0]
-        terms_all.append(" + ".join(terms) if terms else "0.0")
-    lines.append("    return [" + ", ".join(terms_all) + "]")
-    return "\n".join(lines)
-
-
-def _compile(Ad, Bd, C, D):
-    """Unrolled plain-float step and output functions.
-
-    A 4-state model costs about 1 us per step this way against about 15 us for
-    loops over small numpy arrays; coefficients are written with ``repr`` so
-    they round-trip exactly, and exact zeros are skipped (``0 * x`` terms add
-    nothing for finite ``x``).
-    """
-    namespace = {}
-    exec(_affine_source("step", Ad, Bd) + "\n" + _affine_source("out", C, D), namespace)
-    return namespace["step"], namespace["out"]
 
 
 def _matrix(data, key, file, shape=None):
