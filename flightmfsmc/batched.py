@@ -982,15 +982,15 @@ class _Engine:
                 # equal in every run: one column, broadcast (less memory traffic, same products)
                 return a[:, :1].copy() if N > 1 and np.all(a == a[:, :1]) else a
 
-            g["lam"] = arr(lambda w: w._const[0])
+            g["lam"] = arr(lambda w: float(w.params[0]))
             g["dt"] = cdt
-            g["beta"] = arr(lambda w: w._const[2])
+            g["beta"] = arr(lambda w: float(w.params[2]))
             g["bb"] = g["beta"] * g["beta"]       # the beta * beta of lam phi / (beta * beta)
-            g["c_eps"] = arr(lambda w: w._const[4])
-            g["c_beta1"] = arr(lambda w: w._const[5])
-            g["beta_eta"] = arr(lambda w: w._const[6])
-            g["eta"] = arr(lambda w: w._const[7])
-            g["b_hat"] = arr(lambda w: w.g_hat * w._const[3])
+            g["c_eps"] = arr(lambda w: float(w.params[4]))
+            g["c_beta1"] = arr(lambda w: float(w.params[5]))
+            g["beta_eta"] = arr(lambda w: float(w.params[6]))
+            g["eta"] = arr(lambda w: float(w.params[7]))
+            g["b_hat"] = arr(lambda w: w.g_hat * float(w.params[3]))
             g["phi"] = np.array([[laws[c][r].phi for r in range(N)] for c in idx])   # state: one per run
             g["P"] = arr(lambda w: w.P)
             g["lam_f"] = arr(lambda w: w.lambda0 * (1.0 - abs(w.P) / w.k0) if w.bounded_forgetting else w.lambda0)
