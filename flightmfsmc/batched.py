@@ -12,7 +12,6 @@ single-run loop, the plants, the controllers or the scenario files it reads.
 """
 from __future__ import annotations
 
-import gc
 import json
 import math
 import threading
@@ -26,11 +25,21 @@ from .actuators import Actuator
 from .controllers.mfsmc import SisoMfsmcLaw, law_kwargs
 from .discretize import zoh
 from .errors import ScenarioError
+from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND, MF_DU2, MF_HI, MF_LO, MF_MAXDU,
+                                  MF_MAXDU_LATE, MF_MAXE, MF_MAXU, MF_PHIMAX, MF_PHIMIN, MF_POS_THR, MF_RATE_THR,
+                                  MF_SGN, MF_SUM_E2, MF_TV, MF_TV_AFTER, MF_TV_LP, MF_TV_LPA, MF_Y_OS, MF_YF,
+                                  MI_ANY90, MI_CNT, MI_CNT_E, MI_DU_FIN, MI_K_HI, MI_K_LAST, MI_K_LO, MI_K_OUT,
+                                  MI_N_IN, MI_N_OK, MI_N_OK_IN, MI_POS_HIT, MI_POS_HIT_AFTER, MI_RATE_HIT,
+                                  MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
+                                  RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, closed_loop_chunk,
+                                  closed_loop_chunk_parallel, filter_max_abs, log_width)
+from .kernels.linear import linear_output
+from .kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 
 
 __all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "TOP_KEYS", "NEUTRAL",
            "METRICS", "INACTIVE", "unsupported", "scale_input_matrices", "ChannelSpec", "RunSpec", "run_spec",
-           "BatchResult", "simulate_batched"]
+           "BatchResult", "simulate_batched", "simulate_spec", "log_columns"]
 
 
 def _zero_division_reason():
@@ -496,23 +505,16 @@ class _CommonRef:
         self.auto_magnitude = max(abs(r[0]) for r in mag) if mag is not None else \
             max(abs(float(v)) for v in self.traj[:, 0])
 
-    def at(self, kc):
-        return self.traj[kc]
-
-    def compress(self, keep):
-        pass
-
 
 class _VectorRef:
-    """Runs differ only in their signals' amplitudes: the single-run signal and filter code on amplitude arrays.
+    """Runs differ only in their signals' amplitudes: the single-run signal code on amplitude arrays, the
+    filter step of :mod:`flightmfsmc.kernels.filters` in the compiled loop.
 
     Signals are evaluated on chunks of controller steps with the amplitudes as arrays (the
-    broadcasting does the same float operations as the scalar code); the filter recursion is that of
-    :meth:`flightmfsmc.commands.FirstOrderFilter.run` / ``SecondOrderFilter.run`` on arrays.
+    broadcasting does the same float operations as the scalar code).
     """
 
     vector = True
-    CHUNK = 128
 
     def __init__(self, cmds, cdt, file, key):
         base = cmds[0]
@@ -524,273 +526,47 @@ class _VectorRef:
             kw[amp] = np.array([float(c["signals"][p][amp]) for c in cmds])
             comps.append(cls(**kw))
         self.signal = commands.SignalSum(comps)
-        self.filter = _reference(base, cdt, file, key).filter
+        f = _reference(base, cdt, file, key).filter
         self.cdt = cdt
         self.n = len(cmds)
-        self.reset()
+        self.kind, self.fpar = _filter_constants(f)
+        u0 = np.broadcast_to(np.asarray(self.signal.value_before(0.0), dtype=float), (self.n,))
+        self.fst0 = np.zeros((self.n, 2))
+        if self.kind == FILTER_FIRST:
+            self.fst0[:, 0] = f.gain * u0
+        elif self.kind == FILTER_SECOND:
+            self.fst0[:, 0] = f.dc_gain * u0
 
-    def reset(self):
-        f = self.filter
-        u0 = self.signal.value_before(0.0)
-        u0 = np.broadcast_to(np.asarray(u0, dtype=float), (self.n,)).copy()
-        if f.order == 1:
-            self.y = f.gain * u0
-        elif f.order == 2:
-            self.y = f.dc_gain * u0
-            self.ydot = np.zeros(self.n)
-        self._chunk_start, self._u, self._ud, self._udd = 0, None, None, None
-
-    def _load(self, kc):
-        k0 = kc
-        t = (np.arange(k0, k0 + self.CHUNK) * self.cdt)[:, None]
-        shape = (self.CHUNK, self.n)
+    def samples(self, kc0, n):
+        """``(N, n, 3)``: the signal, its first and second derivative at controller steps ``kc0 .. kc0 + n - 1``."""
+        t = (np.arange(kc0, kc0 + n) * self.cdt)[:, None]
         s = self.signal
-        self._u = np.broadcast_to(s.value(t), shape)
-        self._ud = np.broadcast_to(s.d1(t), shape)
-        self._udd = np.broadcast_to(s.d2(t), shape) if self.filter.order == 0 else None
-        self._chunk_start = k0
-
-    def at(self, kc):
-        """Desired value and derivatives at controller step ``kc`` (called with kc = 0, 1, 2, ...)."""
-        if self._u is None or kc >= self._chunk_start + self.CHUNK:
-            self._load(kc)
-        i = kc - self._chunk_start
-        uk, udk = self._u[i], self._ud[i]
-        f = self.filter
-        if f.order == 0:
-            return uk, udk, self._udd[i]
-        y = self.y
-        if f.order == 1:
-            g, tau = f.gain, f.tau_s
-            ydot = (g * uk - y) / tau
-            out = (y, ydot, (g * udk - ydot) / tau)
-            self.y = f._a * y + f._b * uk
-            return out
-        ydot = self.ydot
-        w2, c, g = f.wn * f.wn, 2.0 * f.zeta * f.wn, f.dc_gain
-        a0, a1, a2, a3 = f._a
-        b0, b1 = f._b
-        out = (y, ydot, w2 * (g * uk - y) - c * ydot)
-        self.y, self.ydot = a0 * y + a1 * ydot + b0 * uk, a2 * y + a3 * ydot + b1 * uk
+        out = np.empty((self.n, n, 3))
+        for i, fn in enumerate((s.value, s.d1, s.d2)):
+            out[:, :, i] = np.broadcast_to(fn(t), (n, self.n)).T
         return out
 
-    def max_abs_value(self, n):
-        """Largest ``|y_d|`` over the first ``n`` controller steps (a fresh pass; the state is restored)."""
-        saved = (self.y, getattr(self, "ydot", None), self._chunk_start, self._u, self._ud, self._udd)
-        self.reset()
+    def max_abs_value(self, n, chunk=4096):
+        """Largest ``|y_d|`` over the first ``n`` controller steps (a fresh pass of the filter)."""
+        fst = self.fst0.copy()
         m = np.zeros(self.n)
-        for kc in range(n):
-            np.maximum(m, np.abs(self.at(kc)[0]), out=m)
-        self.y, ydot, self._chunk_start, self._u, self._ud, self._udd = saved
-        if ydot is not None:
-            self.ydot = ydot
+        for k0 in range(0, n, chunk):
+            smp = self.samples(k0, min(chunk, n - k0))
+            filter_max_abs(self.kind, self.fpar, np.ascontiguousarray(smp[:, :, 0]),
+                           np.ascontiguousarray(smp[:, :, 1]), fst, m)
         return m
 
-    def compress(self, keep):
-        self.y = self.y[keep]
-        if self.filter.order == 2:
-            self.ydot = self.ydot[keep]
-        if self._u is not None:
-            self._u = self._u[:, keep]
-            self._ud = self._ud[:, keep]
-            if self._udd is not None:
-                self._udd = self._udd[:, keep]
-        self.n = int(np.count_nonzero(keep))
-        comps = []
-        for c in self.signal.components:
-            amp = AMPLITUDE_FIELDS[{v: k for k, v in commands.SIGNAL_TYPES.items()}[type(c)]]
-            kw = {f: getattr(c, f) for f in c.__dataclass_fields__}
-            kw[amp] = kw[amp][keep]
-            comps.append(type(c)(**kw))
-        self.signal = commands.SignalSum(comps)
 
-
-# ---------------------------------------------------------------- exact affine maps
-def _sel(idx):
-    """A slice for consecutive indices (a view, no copy), else the list."""
-    idx = list(idx)
-    if idx and idx == list(range(idx[0], idx[-1] + 1)):
-        return slice(idx[0], idx[-1] + 1)
-    return idx
-
-
-def _terms(M, Nm):
-    """Per row of ``[M N]`` (shapes (r, a, R), (r, b, R)), the non-zero terms in the single-run order.
-
-    Each term is ``(source, column, coefficient, zero_runs)`` with source 0 for ``x`` and 1 for ``d``,
-    the coefficient a float (equal in every run) or an array over runs, ``None`` for an exact 1.0, and
-    ``zero_runs`` the runs whose coefficient is an exact zero (their term is skipped, as the unrolled
-    single-run code skips it) or ``None``.
-    """
-    rows = []
-    for i in range(M.shape[0]):
-        terms = []
-        for src, mat in ((0, M), (1, Nm)):
-            for j in range(mat.shape[1]):
-                c = mat[i, j]
-                zero = c == 0.0
-                if zero.all():
-                    continue
-                z = np.nonzero(zero)[0] if zero.any() else None
-                if z is None and np.all(c == c[0]):
-                    c0 = float(c[0])
-                    coef = None if c0 == 1.0 else c0
-                else:
-                    coef = np.where(zero, 0.0, c)
-                terms.append([src, j, coef, z])
-        rows.append(terms)
-    return rows
-
-
-def _affine(rows, x, d, out, tmp):
-    """``out[i] = sum_j M_ij x_j + sum_j N_ij d_j`` row by row, left to right, zero terms skipped."""
-    for i, terms in enumerate(rows):
-        _affine_rows(terms, x, d, out[i], tmp)
-
-
-def _affine_rows(terms, x, d, o, tmp):
-    """One row (``o`` of shape (R,)) or a stack of rows with equal terms (``o`` of shape (r, R))."""
-    if not terms:
-        o.fill(0.0)
-        return
-    first = True
-    for src, j, coef, z in terms:
-        v = x[j] if src == 0 else d[j]
-        if first:
-            if coef is None:
-                np.copyto(o, v)
-            else:
-                np.multiply(coef, v, out=o)
-            if z is not None:
-                o[..., z] = 0.0
-            first = False
-        else:
-            t = tmp
-            if coef is None:
-                t = v
-            else:
-                np.multiply(coef, v, out=t)
-            if z is not None:
-                if t is v:
-                    t = v.copy()
-                t[z] = 0.0
-            np.add(o, t, out=o)
-
-
-def _affine_plan(rows, N):
-    """The rows of :func:`_terms` grouped into blocks that :func:`_affine_run` evaluates with fewer numpy calls.
-
-    Consecutive rows whose terms use the same sources and columns in the same order (and no run
-    with an exact-zero coefficient) are stacked: each term becomes one product of a (rows, 1)
-    column or a (rows, runs) array of coefficients with the shared source row, then one
-    accumulation into the (rows, runs) block -- per entry the same products and the same left to
-    right sums as the row-by-row code (an exact 1.0 coefficient, skipped there, multiplies
-    exactly here).  Consecutive rows that each copy one source row (``y = x`` outputs) become one
-    block copy.  Every other row is a block of its own.
-
-    Returns
-    -------
-    list of tuple
-        ``("copy", r0, r1, src, j0)``, ``("stack", r0, r1, terms)`` or ``("row", r0, terms)``.
-    """
-    plan, i, n = [], 0, len(rows)
-
-    def key(terms):
-        if not terms or any(t[3] is not None for t in terms):
-            return None
-        return tuple((t[0], t[1]) for t in terms)
-
-    def copy_of(terms):
-        if len(terms) == 1 and terms[0][2] is None and terms[0][3] is None:
-            return terms[0][0], terms[0][1]
-        return None
-
-    while i < n:
-        c = copy_of(rows[i])
-        if c is not None:
-            r1 = i + 1
-            while r1 < n and copy_of(rows[r1]) == (c[0], c[1] + r1 - i):
-                r1 += 1
-            if r1 - i > 1:
-                plan.append(("copy", i, r1, c[0], c[1]))
-                i = r1
-                continue
-        k = key(rows[i])
-        r1 = i + 1
-        while k is not None and r1 < n and key(rows[r1]) == k:
-            r1 += 1
-        if r1 - i == 1:
-            plan.append(("row", i, rows[i]))
-        else:
-            block = rows[i:r1]
-            terms = []
-            for t, (src, j) in enumerate(k):
-                coefs = [terms_[t][2] for terms_ in block]
-                if all(c is None for c in coefs):
-                    coef = None
-                elif any(isinstance(c, np.ndarray) for c in coefs):
-                    coef = np.empty((r1 - i, N))
-                    for r, c in enumerate(coefs):
-                        coef[r] = 1.0 if c is None else c
-                else:
-                    coef = np.array([[1.0 if c is None else c] for c in coefs])
-                terms.append((src, j, coef, None))
-            plan.append(("stack", i, r1, terms))
-        i = r1
-    return plan
-
-
-def _affine_run(plan, x, d, out, tmp):
-    """:func:`_affine` by the blocks of :func:`_affine_plan` (``tmp`` of shape (rows, runs))."""
-    for block in plan:
-        kind = block[0]
-        if kind == "copy":
-            _, r0, r1, src, j0 = block
-            np.copyto(out[r0:r1], (x if src == 0 else d)[j0:j0 + r1 - r0])
-        elif kind == "stack":
-            _, r0, r1, terms = block
-            _affine_rows(terms, x, d, out[r0:r1], tmp[:r1 - r0])
-        else:
-            _, r, terms = block
-            _affine_rows(terms, x, d, out[r], tmp[0])
-
-
-def _compress_terms(rows, keep):
-    for terms in rows:
-        for t in terms:
-            if isinstance(t[2], np.ndarray):
-                t[2] = t[2][keep]
-            if t[3] is not None:
-                # indices of zero-coefficient runs among the kept runs
-                mask = np.zeros(keep.shape[0], dtype=bool)
-                mask[t[3]] = True
-                z = np.nonzero(mask[keep])[0]
-                t[3] = z if z.size else None
-
-
-# the ufuncs behind np.clip, ndarray.max and .min, called directly (no Python wrapper: the loop calls them
-# every step); same results
-_clip = getattr(getattr(np, "_core", getattr(np, "core", None)).umath, "clip", np.clip)
-_max, _min = np.maximum.reduce, np.minimum.reduce
-
-
-def _bit_mask(test, out):
-    """``out`` (int64) = all bits set where ``test`` holds, else zero."""
-    np.copyto(out, test)
-    return np.negative(out, out=out)
-
-
-def _select(mask, a, b, bits):
-    """``b`` overwritten with ``np.where(mask, a, b)`` bit for bit (``mask`` from :func:`_bit_mask`).
-
-    ``b ^ ((a ^ b) & mask)`` on the 64-bit patterns: a choice, no arithmetic, so the values are
-    exactly those of ``a`` or ``b`` (``np.where`` itself is several times slower on a mixed mask).
-    """
-    ai, bi = a.view(np.int64), b.view(np.int64)
-    np.bitwise_xor(ai, bi, out=bits)
-    bits &= mask
-    np.bitwise_xor(bi, bits, out=bi)
-    return b
+def _filter_constants(f):
+    """The filter kind and constants of :func:`flightmfsmc.kernels.closed_loop.closed_loop_chunk`."""
+    p = np.zeros(9)
+    if f.order == 0:
+        return FILTER_NONE, p
+    if f.order == 1:
+        p[:4] = (f.gain, f.tau_s, f._a, f._b)
+        return FILTER_FIRST, p
+    p[:] = f.coefficients()
+    return FILTER_SECOND, p
 
 
 # ---------------------------------------------------------------- the engine
@@ -821,10 +597,18 @@ def _f(x):
     return x if math.isfinite(x) else None
 
 
-class _Engine:
-    """One lock-step batch (runs of equal :meth:`RunSpec.signature`)."""
+def _use_parallel(N, parallel):
+    if parallel is not None:
+        return bool(parallel) and N > 1
+    # the thread pool of numba's parallel loops is started from the main thread only (a sweep's worker
+    # threads run their batches on one core each)
+    return N > 1 and threading.current_thread() is threading.main_thread()
 
-    def __init__(self, specs, keep=(), history_every=0):
+
+class _Engine:
+    """One lock-step batch (runs of equal :meth:`RunSpec.signature`) on the compiled closed loop."""
+
+    def __init__(self, specs, keep=(), history_every=0, chunk_steps=None, parallel=None):
         s0 = specs[0]
         self.specs = specs
         self.N = N = len(specs)
@@ -840,7 +624,7 @@ class _Engine:
         n, m, q = len(s0.state_names), len(s0.input_names), len(s0.output_names)
         self.n, self.m, self.q = n, m, q
         chans = s0.channels
-        self.C = len(chans)
+        self.C = C = len(chans)
         self.ids = np.arange(N)
         # plant: exact ZOH per distinct (A, B)
         keys = [(s.A.tobytes(), s.B.tobytes()) for s in specs]
@@ -849,101 +633,69 @@ class _Engine:
             first.setdefault(key, r)
         cache = dict(zip(first, _zoh_many([specs[r].A for r in first.values()],
                                           [specs[r].B for r in first.values()], dt)))
-        Ad = np.empty((n, n, N))
-        Bd = np.empty((n, m, N))
+        self.Ad = np.empty((N, n, n))
+        self.Bd = np.empty((N, n, m))
         for r, key in enumerate(keys):
-            Ad[:, :, r], Bd[:, :, r] = cache[key]
-        Cm = np.stack([s.C for s in specs], axis=-1)
-        Dm = np.stack([s.D for s in specs], axis=-1)
-        self.step_rows = _terms(Ad, Bd)
-        self.out_rows = _terms(Cm, Dm)
-        self.X = np.stack([s.x0 for s in specs], axis=-1).copy()
+            self.Ad[r], self.Bd[r] = cache[key]
+        self.Cm = np.ascontiguousarray(np.stack([s.C for s in specs]), dtype=float)
+        self.Dm = np.ascontiguousarray(np.stack([s.D for s in specs]), dtype=float)
+        self.X = np.ascontiguousarray(np.stack([s.x0 for s in specs]), dtype=float)
         self.Xn = np.empty_like(self.X)
-        self.Dp = np.zeros((m, N))
-        self.U = np.zeros((m, N))
-        self.Y = np.empty((q, N))
-        self.tmp = np.empty(N)
-        _affine(self.out_rows, self.X, np.zeros((m, N)), self.Y, self.tmp)   # reset(): outputs with zero input
+        self.Dp = np.zeros((N, m))
+        self.U = np.zeros((N, m))
+        self.Y = np.empty((N, q))
+        zero = np.zeros(m)
+        for r in range(N):                      # reset(): outputs with zero input
+            linear_output(self.Cm[r], self.Dm[r], self.X[r], zero, self.Y[r])
         # actuators
         act = [[Actuator(dt, *s.actuators[j]) for j in range(m)] for s in specs]
-        self.alpha = np.array([[a[j].alpha for a in act] for j in range(m)])
-        if N > 1 and np.all(self.alpha == self.alpha[:, :1]):
-            self.alpha = self.alpha[:, :1].copy()   # equal in every run: one column (the same products)
-        self.max_step = np.array([[a[j].max_step for a in act] for j in range(m)])
-        self.pos_lim = np.array([[a[j].position_limit for a in act] for j in range(m)])
-        self.rate_limited = bool(np.any(np.isfinite(self.max_step)))
-        self.pos_limited = bool(np.any(np.isfinite(self.pos_lim)))
-        self.max_out = np.array([s.max_abs_output for s in specs])
-        self.max_cmd = np.array([s.max_abs_command for s in specs])
-        self.common_bounds = bool(np.all(self.max_out == self.max_out[0]) and np.all(self.max_cmd == self.max_cmd[0]))
+        self.alpha = np.array([[a.alpha for a in row] for row in act]).reshape(N, m)
+        self.max_step = np.array([[a.max_step for a in row] for row in act]).reshape(N, m)
+        self.pos_lim = np.array([[a.position_limit for a in row] for row in act]).reshape(N, m)
+        self.max_out = np.array([s.max_abs_output for s in specs], dtype=float)
+        self.max_cmd = np.array([s.max_abs_command for s in specs], dtype=float)
         # channels
-        self.in_idx = [s0.input_names.index(ch.input) for ch in chans]
-        self.identity = self.in_idx == list(range(m))
-        self.in_sel = _sel(self.in_idx)
-        self.iy = [s0.output_names.index(ch.y) for ch in chans]
-        self.iyd = [s0.output_names.index(ch.ydot) for ch in chans]
-        self.iydd = [s0.output_names.index(ch.yddot) if ch.yddot else self.iyd[c] for c, ch in enumerate(chans)]
-        self.iy_sel = _sel(self.iy)
+        self.in_idx = np.array([s0.input_names.index(ch.input) for ch in chans], dtype=np.int64)
+        self.iy = np.array([s0.output_names.index(ch.y) for ch in chans], dtype=np.int64)
+        self.iyd = np.array([s0.output_names.index(ch.ydot) for ch in chans], dtype=np.int64)
+        self.iydd = np.array([s0.output_names.index(ch.yddot) if ch.yddot else self.iyd[c]
+                              for c, ch in enumerate(chans)], dtype=np.int64)
         # b_true: D[ydot or yddot, input] (linear plants: constant)
         deriv = [ch.yddot or ch.ydot for ch in chans]
         self.b_true = np.array([[s.D[s0.output_names.index(o), s0.input_names.index(ch.input)] for s in specs]
-                                for o, ch in zip(deriv, chans)])
+                                for o, ch in zip(deriv, chans)]).reshape(C, N)
         self._laws(specs, cdt)
         self._refs(specs, cdt)
         self._metrics_init(specs)
-        self.keep = {int(r) for r in keep if 0 <= int(r) < N}
-        self.kpos = {r: r for r in self.keep}
-        self._last_diag = {}
+        self.keep = sorted({int(r) for r in keep if 0 <= int(r) < N})
+        self.keep_slot = np.full(N, -1, dtype=np.int64)
+        for i, r in enumerate(self.keep):
+            self.keep_slot[r] = i
         self.hist = {r: [] for r in self.keep}
-        self.hist_diag = {r: [] for r in self.keep}
         self.history_every = int(history_every)
         if self.history_every > 0:
             ns = self.n_steps // self.history_every + 1
             self.dec_t = np.arange(ns) * self.history_every * dt
-            self.dec = {name: np.full((ns, N), np.nan) for name in self._dec_names()}
+            self.dec = np.full((3 * C, ns, N), np.nan)
+        else:
+            self.dec = np.zeros((1, 1, 1))
+        self.status = np.zeros(N, dtype=np.int64)
+        self.stop_k = np.zeros(N, dtype=np.int64)
+        self.rows = np.zeros(N, dtype=np.int64)
+        self.bad_which = np.full(N, -1, dtype=np.int64)
+        self.bad_value = np.zeros(N)
         self.results = [None] * N
-        self._scratch()
+        width = log_width(q, m, C)
+        if chunk_steps is None:
+            # bounded buffers: at most ~32 MiB of kept rows and of command samples per chunk
+            per_step = 8 * (len(self.keep) * width + (N * C * 3 / every if self.vector_refs else 0)) + 1
+            chunk_steps = int(max(every, min(self.n_steps + 1, 2 ** 25 / per_step)))
+        self.chunk_steps = max(every, (int(chunk_steps) // every) * every)
+        self.logbuf = np.empty((max(1, len(self.keep)), self.chunk_steps if self.keep else 1, width))
+        self.kernel = closed_loop_chunk_parallel if _use_parallel(N, parallel) else closed_loop_chunk
 
     # ------------------------------------------------------------ set-up
-    def _scratch(self):
-        """(Re)build what the loop writes into for the current runs: work arrays and the affine plans.
-
-        Nothing here carries a value from one step to the next (the state lives in the attributes
-        :meth:`_compress` filters), so after a stop these are simply made again for fewer runs.
-        """
-        N, C, m, n = self.N, self.C, self.m, self.n
-        self.step_plan = _affine_plan(self.step_rows, N)
-        self.out_plan = _affine_plan(self.out_rows, N)
-        # outputs that begin with the states themselves (y = [x; ...], as thesis_lateral.toml): the
-        # state lives in those rows of Y (two buffers, swapped each step) instead of being copied there
-        self.y_holds_x = bool(self.out_plan) and self.out_plan[0] == ("copy", 0, n, 0, 0)
-        if self.y_holds_x:
-            self.out_plan = self.out_plan[1:]
-            self.Y = np.array(self.Y)
-            self.Y[:n] = self.X
-            self.Y_next = np.empty_like(self.Y)
-            self.X, self.Xn = self.Y[:n], self.Y_next[:n]
-        rows = max([1] + [b[2] - b[1] for b in self.step_plan + self.out_plan if b[0] == "stack"])
-        self.tmp_rows = np.empty((rows, N))
-        for g in self.groups:
-            shape = (len(g["idx"]), N)
-            w = {k: np.empty(shape) for k in ("e0", "e1", "e2", "le1", "s", "K", "eps", "lp", "z", "p1", "sw",
-                                                "phi", "e_int")}
-            w["test"] = np.empty(shape, dtype=bool)
-            # beta and beta * beta per entry, for the runs redone by index
-            g["beta_full"] = np.ascontiguousarray(np.broadcast_to(g["beta"], shape))
-            g["bb_full"] = np.ascontiguousarray(np.broadcast_to(g["bb"], shape))
-            w["mask"] = np.empty(shape, dtype=np.int64)
-            w["bits"] = np.empty(shape, dtype=np.int64)
-            g["work"] = w
-        self.work = {k: np.empty((C, N)) for k in ("e", "a", "du")}
-        self.work["lp"], self.work["lpa"] = np.empty((C, N)), np.empty((C, N))
-        self.work["inc"] = np.empty((m, N))
-        self.work["okin"] = np.empty((C, N), dtype=bool)
-        self._e_ctrl = None
-
     def _laws(self, specs, cdt):
-        chans = specs[0].channels
         C, N = self.C, self.N
         cache, by_id = {}, {}
 
@@ -957,67 +709,19 @@ class _Engine:
             by_id[id(kw)] = (kw, cache[key])
             return cache[key]
 
-        laws = [[law(s.channels[c].law) for s in specs] for c in range(C)]
-        L0 = [laws[c][0] for c in range(C)]
-        self.order1 = np.array([law.order == 1 for law in L0])
-        self.use_act = np.array([law.use_actuator for law in L0])
-        self.double = np.array([law.double_memory for law in L0])
-        self.varying = np.array([law.varying_bl for law in L0])
-        self.use_sign = np.array([law.use_sign for law in L0])
-        # groups of channels with equal structure, stacked (channels x runs)
-        groups = {}
-        for c in range(C):
-            key = (bool(self.order1[c]), bool(self.use_act[c]), bool(self.double[c]), bool(self.varying[c]),
-                   bool(self.use_sign[c]))
-            groups.setdefault(key, []).append(c)
-        self.groups = []
-        for key, idx in groups.items():
-            g = {"idx": idx, "order1": key[0], "use_act": key[1], "double": key[2], "varying": key[3],
-                 "sign": key[4], "first": True}
-
-            def arr(fn, idx=idx):
-                if all(all(w is laws[c][0] for w in laws[c]) for c in idx):     # one law object per channel
-                    return np.array([[fn(laws[c][0])] for c in idx])
-                a = np.array([[fn(laws[c][r]) for r in range(N)] for c in idx])
-                # equal in every run: one column, broadcast (less memory traffic, same products)
-                return a[:, :1].copy() if N > 1 and np.all(a == a[:, :1]) else a
-
-            g["lam"] = arr(lambda w: float(w.params[0]))
-            g["dt"] = cdt
-            g["beta"] = arr(lambda w: float(w.params[2]))
-            g["bb"] = g["beta"] * g["beta"]       # the beta * beta of lam phi / (beta * beta)
-            g["c_eps"] = arr(lambda w: float(w.params[4]))
-            g["c_beta1"] = arr(lambda w: float(w.params[5]))
-            g["beta_eta"] = arr(lambda w: float(w.params[6]))
-            g["eta"] = arr(lambda w: float(w.params[7]))
-            g["b_hat"] = arr(lambda w: w.g_hat * float(w.params[3]))
-            g["phi"] = np.array([[laws[c][r].phi for r in range(N)] for c in idx])   # state: one per run
-            g["P"] = arr(lambda w: w.P)
-            g["lam_f"] = arr(lambda w: w.lambda0 * (1.0 - abs(w.P) / w.k0) if w.bounded_forgetting else w.lambda0)
-            shape = (len(idx), N)
-            g["e_int"] = np.zeros(shape)
-            g["m1"] = np.zeros(shape)
-            g["m2"] = np.zeros(shape)
-            g["d_prev"] = np.zeros(shape)
-            g["iy"] = _sel(self.iy[c] for c in idx)
-            g["iyd"] = _sel(self.iyd[c] for c in idx)
-            g["iydd"] = _sel(self.iydd[c] for c in idx)
-            g["iu"] = _sel(self.in_idx[c] for c in idx)
-            g["all"] = idx == list(range(C))
-            g["sel"] = _sel(idx)
-            g["zeros"] = np.zeros(shape)
-            g["okbuf"] = np.zeros(shape, dtype=bool)
-            g["inbuf"] = np.zeros(shape, dtype=bool)
-            self.groups.append(g)
-        self.channel_names = [ch.name for ch in chans]
-        # diagnostics of the last controller step, (channels x runs)
-        self.diag = {k: np.zeros((C, N)) for k in ("s", "sdot", "phi", "phidot", "K", "Kbar", "eps_hat", "e0")}
-        self.ok = np.zeros((C, N), dtype=bool)
-        self.inside = np.zeros((C, N), dtype=bool)
-        self.u_ch = np.zeros((C, N))
+        laws = [[law(s.channels[c].law) for c in range(C)] for s in specs]
+        self.lpar = np.empty((N, C, N_PARAMS))
+        self.lst = np.empty((N, C, N_STATE))
+        for r in range(N):
+            for c in range(C):
+                self.lpar[r, c] = laws[r][c].params
+                self.lst[r, c] = laws[r][c].initial_state()
+        self.ldiag = np.zeros((N, C, N_DIAG))
+        self.channel_names = [ch.name for ch in specs[0].channels]
 
     def _refs(self, specs, cdt):
         self.refs = []
+        C, N = self.C, self.N
         for c, ch in enumerate(specs[0].channels):
             cmds = [s.channels[c].command for s in specs]
             key = f"channels.{ch.name}.command"
@@ -1026,13 +730,25 @@ class _Engine:
             else:
                 self.refs.append(_VectorRef(cmds, cdt, self.file, key))
         self.vector_refs = any(r.vector for r in self.refs)
-        self.R = np.zeros((3, self.C, self.N)) if self.vector_refs else np.zeros((3, self.C, 1))
+        self.ref_mode = np.array([REF_SIGNAL if r.vector else REF_COMMON for r in self.refs], dtype=np.int64)
+        self.traj = np.zeros((C, self.n_ctrl, 3))
+        self.fkind = np.zeros(C, dtype=np.int64)
+        self.fpar = np.zeros((C, 9))
+        self.fst = np.zeros((N, C, 2))
+        for c, r in enumerate(self.refs):
+            if r.vector:
+                self.fkind[c], self.fpar[c] = r.kind, r.fpar
+                self.fst[:, c] = r.fst0
+            else:
+                self.traj[c] = r.traj
+        self.R = np.zeros((N, C, 3))
+        self.sig = np.zeros((1, 1, 1, 3))
         # magnitudes for max_error_pct (scenario._magnitudes)
-        auto = np.zeros((self.C, self.N))
+        auto = np.zeros((C, N))
         for c, r in enumerate(self.refs):
             auto[c] = r.max_abs_value(self.n_mag) if r.vector else r.auto_magnitude
         largest = auto.max(axis=0)
-        given = np.array([[float(s.channels[c].command["magnitude"]) for s in specs] for c in range(self.C)])
+        given = np.array([[float(s.channels[c].command["magnitude"]) for s in specs] for c in range(C)])
         self.magnitude = np.where(given > 0, given, np.where(auto > 0, auto, largest))
 
     def _dec_names(self):
@@ -1042,65 +758,31 @@ class _Engine:
         return out
 
     def _metrics_init(self, specs):
-        from .metrics import CHATTER_CUTOFF_HZ, single_step
-        try:
-            from .metrics import LIMIT_RTOL
-        except ImportError:  # pragma: no cover  (metrics without limit activity)
-            LIMIT_RTOL = 1e-9
+        from .metrics import CHATTER_CUTOFF_HZ, LIMIT_RTOL, single_step
 
-        C, N = self.C, self.N
-        z = lambda: np.zeros((C, N))  # noqa: E731
-        self.m_maxe = z()
-        self.m_sum_e2 = z()
-        self.m_cnt_e = np.zeros((C, N), dtype=np.int64)
-        self.n_cnt_e = 0                        # rows every run counted, not yet in m_cnt_e
-        self.m_maxu = z()
-        self.m_maxdu = z()                      # largest |du| before the transient (after: m_maxdu_late)
-        self.m_tv = z()
-        self.m_tv_after = z()
-        self.m_uprev = z()
-        self.m_lp = z()
-        self.m_lp_prev = z()
-        self.m_tv_lp = z()
-        self.m_lpa = z()
-        self.m_lpa_prev = z()
-        self.m_tv_lpa = z()
-        self.m_ufinite = np.ones((C, N), dtype=bool)
-        self.m_ufinite_after = np.ones((C, N), dtype=bool)
-        self.m_n_ok = np.zeros((C, N), dtype=np.int64)
-        self.m_n_in = np.zeros((C, N), dtype=np.int64)
-        self.m_n_ok_in = np.zeros((C, N), dtype=np.int64)
-        self.m_phimin = np.full((C, N), np.nan)
-        self.m_phimax = np.full((C, N), np.nan)
-        self.k_after = next((k for k in range(self.n_steps + 1) if k * self.dt >= self.transient), self.n_steps + 1)
-        # rms_u_rate: command increments between controller steps after the transient
-        self.m_du2 = z()
-        self.m_maxdu_late = z()                 # largest |du| after the transient (before the division by every dt)
-        self.m_du_finite = np.ones((C, N), dtype=bool)
-        self.m_uctrl_prev = z()
-        # limit activity of each channel's actuator (metrics.limit_activity)
-        ia = self.in_idx
-        self.m_rate_thr = np.array([(np.array([s.actuators[j][1] for s in specs]) * self.dt) * (1.0 - LIMIT_RTOL)
-                                    for j in ia])
-        self.m_pos_thr = np.array([np.array([s.actuators[j][2] for s in specs]) * (1.0 - LIMIT_RTOL) for j in ia])
-        self.m_rate_on = np.isfinite(np.array([[s.actuators[j][1] for s in specs] for j in ia]))
-        self.m_pos_on = np.isfinite(np.array([[s.actuators[j][2] for s in specs] for j in ia]))
-        self.track_rate, self.track_pos = bool(self.m_rate_on.any()), bool(self.m_pos_on.any())
-        self.k_from_lim = next((k for k in range(self.n_steps + 1) if k * self.dt >= self.transient - 1e-12),
+        C, N, dt = self.C, self.N, self.dt
+        MF = self.MF = np.zeros((N, C, N_MF))
+        MI = self.MI = np.zeros((N, C, N_MI), dtype=np.int64)
+        MF[:, :, MF_PHIMIN] = MF[:, :, MF_PHIMAX] = np.nan
+        MF[:, :, MF_Y_OS] = -np.inf
+        MI[:, :, (MI_UFIN, MI_UFIN_AFTER, MI_DU_FIN)] = 1
+        MI[:, :, (MI_K_LAST, MI_K_LO, MI_K_HI, MI_K_OUT)] = -1
+        self.k_after = next((k for k in range(self.n_steps + 1) if k * dt >= self.transient), self.n_steps + 1)
+        self.k_from_lim = next((k for k in range(self.n_steps + 1) if k * dt >= self.transient - 1e-12),
                                self.n_steps + 1)
-        zi = lambda: np.zeros((C, N), dtype=np.int64)  # noqa: E731
-        self.m_rate_hit, self.m_rate_hit_after, self.m_pos_hit, self.m_pos_hit_after = zi(), zi(), zi(), zi()
-        self.m_dprev = z()
-        self.lp_a = math.exp(-2.0 * math.pi * CHATTER_CUTOFF_HZ * self.dt)
-        self.lpa_is_lp = False
+        # limit activity of each channel's actuator (metrics.limit_activity)
+        for c, j in enumerate(self.in_idx):
+            rate = np.array([s.actuators[j][1] for s in specs])
+            pos = np.array([s.actuators[j][2] for s in specs])
+            MF[:, c, MF_RATE_THR] = (rate * dt) * (1.0 - LIMIT_RTOL)
+            MF[:, c, MF_POS_THR] = pos * (1.0 - LIMIT_RTOL)
+        self.m_rate_on = np.isfinite(np.array([[s.actuators[j][1] for s in specs] for j in self.in_idx]))
+        self.m_pos_on = np.isfinite(np.array([[s.actuators[j][2] for s in specs] for j in self.in_idx]))
+        self.lp_a = math.exp(-2.0 * math.pi * CHATTER_CUTOFF_HZ * dt)
         self.lp_b = 1.0 - self.lp_a
-        # rows with the sliding condition met / inside the layer / both, counted in uint8 for at most
-        # 255 rows, then added to m_n_ok, m_n_in, m_n_ok_in (_flush_counts)
-        self.c_ok, self.c_in, self.c_ok_in = (np.zeros((C, N), dtype=np.uint8) for _ in range(3))
-        self.cnt_fill = 0
-        self.m_bu = z()
         # step figures (control.step_info) per channel whose command is a single held step
-        self.steps, self.steps_t0 = {}, {}
+        self.steps = {}
+        self.step_t0 = np.full(C, np.inf)
         for c, ch in enumerate(specs[0].channels):
             cmds = [s.channels[c].command for s in specs]
             steps = [single_step(cmd["signals"], cmd["filter"], cmd["gain"], cmd["numerator"], cmd["wn_radps"])
@@ -1108,572 +790,129 @@ class _Engine:
             valid = np.array([st is not None for st in steps])
             if not valid.any():
                 continue
-            self.steps_t0[c] = next(st for st in steps if st is not None)[0]
+            t0 = next(st for st in steps if st is not None)[0]
+            self.step_t0[c] = t0
             yf = np.array([st[1] if st is not None else 0.0 for st in steps])
-            self.steps[c] = {"valid": valid, "yf": yf, "sgn": np.sign(yf), "sgn_pos": bool(np.all(yf > 0)),
-                             "lo": 0.1 * yf, "hi": 0.9 * yf,
-                             "k_lo": np.full(N, -1, dtype=np.int64), "k_hi": np.full(N, -1, dtype=np.int64),
-                             "k_first": -1, "k_out": np.full(N, -1, dtype=np.int64),
-                             "cnt": np.zeros(N, dtype=np.int64), "any90": np.zeros(N, dtype=bool),
-                             "y_os": np.full(N, -np.inf), "done_rise": False, "all90": False,
-                             "k_last": np.full(N, -1, dtype=np.int64),
-                             # rows counted in every run / the last such row, not yet in cnt / k_last
-                             "n_cnt": 0, "k_last_all": -1,
-                             "w_ratio": np.empty(N), "w_out": np.empty(N, dtype=bool),
-                             "out_prev": np.zeros(N, dtype=bool), "k_prev": -1, "w_back": np.empty(N, dtype=bool),
-                             "w_ratio2": np.empty(N), "w_hit": np.empty(N, dtype=bool)}
+            MF[:, c, MF_YF] = yf
+            MF[:, c, MF_SGN] = np.sign(yf)
+            MF[:, c, MF_LO] = 0.1 * yf
+            MF[:, c, MF_HI] = 0.9 * yf
+            k_first = next((k for k in range(self.n_steps + 1) if not k * dt < t0), -1)
+            self.steps[c] = {"valid": valid, "k_first": k_first}
 
-    # ------------------------------------------------------------ one controller step
-    def _control(self, kc):
-        """One controller step of every law group: the commands ``u`` and the diagnostics (3.148-3.153, 3.231).
+    # ------------------------------------------------------------ the loop
+    def run(self, on_chunk=None):
+        """Advance every run to its end or its stop; the :class:`BatchResult` of each, in the order of the specs.
 
-        Per entry the float operations of :meth:`SisoMfsmcLaw.update`, in its order.  The
-        intermediate results go into a few work arrays (:meth:`_scratch`), most of them in place
-        (few distinct arrays: they stay in cache); a value the law's diagnostics need
-        afterwards is copied out only when a run's history is kept.  Where the runs take
-        different branches of the varying boundary layer, the branch of most runs is computed
-        for all and the few others (at most 1/8) are redone by index, or, when the runs are
-        more evenly split, both branches are computed and each run's chosen by a bit mask
-        (:func:`_select`).
+        ``on_chunk(engine, k_end)``, when given, is called after each chunk of plant steps (a caller
+        may stream the kept logs or poll an interrupt there; returning ``True`` stops the runs still
+        going, as interrupted).
         """
-        Y, Dp = self.Y, self.Dp
-        R = self.R
-        if self.vector_refs:
-            for c, r in enumerate(self.refs):
-                v = r.at(kc)
-                for i in range(3):
-                    R[i, c] = v[i]
-        else:
-            for c, r in enumerate(self.refs):
-                R[:, c, 0] = r.at(kc)
-        diag = self.diag
-        keep = bool(self.hist)                  # diagnostics are read only for the kept histories
-        self._e_ctrl = None
-        for g in self.groups:
-            w = g["work"]
-            sel = g["sel"]
-            if g["all"]:
-                yd, ydotd, yddotd = R[0], R[1], R[2]
+        every, n_steps = self.every, self.n_steps
+        k0 = 0
+        interrupted = None
+        while k0 <= n_steps and np.any(self.status == RUNNING):
+            k1 = min(k0 + self.chunk_steps, n_steps + 1)
+            kc0 = k0 // every
+            if self.vector_refs:
+                n_kc = (k1 - 1) // every - kc0 + 1
+                sig = np.zeros((self.N, self.C, n_kc, 3))
+                for c, r in enumerate(self.refs):
+                    if r.vector:
+                        sig[:, c] = r.samples(kc0, n_kc)
             else:
-                yd, ydotd, yddotd = R[0][sel], R[1][sel], R[2][sel]
-            y = Y[g["iy"]]
-            ydot = Y[g["iyd"]]
-            lam = g["lam"]
-            dt = g["dt"]
-            if g["order1"]:
-                e1 = np.subtract(y, yd, out=w["e1"])
-                e0 = g["e_int"]
-                e2 = np.subtract(ydot, ydotd, out=w["e2"])
-                if g["all"]:
-                    self._e_ctrl = e1           # y - y_d, the tracking error of this row's metrics
-            else:
-                e0 = np.subtract(y, yd, out=w["e0"])
-                e1 = np.subtract(ydot, ydotd, out=w["e1"])
-                e2 = np.subtract(Y[g["iydd"]], yddotd, out=w["e2"])
-            if g["use_act"]:
-                m2 = Dp[g["iu"]]
-                m1 = m2 if g["first"] else g["d_prev"]
-                g["d_prev"] = m2
-            else:
-                m1, m2 = g["m1"], g["m2"]
-            g["first"] = False
-            s = np.multiply(lam, e0, out=w["s"])
-            s += e1                             # e1 + lam e0 (3.237 / 3.101)
-            le1 = np.multiply(lam, e1, out=w["le1"])    # lam * e1 of 3.238, 3.149 and 3.148: one product, reused
-            K = np.abs(e2, out=w["K"])
-            sdot = e2
-            sdot += le1                         # e2 + lam e1 (3.238 / 3.102)
-            K += np.abs(le1, out=le1)
-            K *= g["c_beta1"]
-            eps_hat = np.subtract(m2, m1, out=w["eps"])
-            eps_hat *= g["b_hat"]               # 3.99
-            if keep:
-                diag_eps = eps_hat.copy()
-            a_eps = np.abs(eps_hat, out=eps_hat)
-            a_eps *= g["c_eps"]
-            K += a_eps
-            K += g["beta_eta"]                  # 3.149
-            Kd = a_eps
-            Kd += g["beta_eta"]                 # 3.150
-            phi = g["phi"]
-            beta = g["beta"]
-            if g["varying"]:
-                lp = np.multiply(lam, phi, out=w["lp"])
-                z = np.divide(lp, beta, out=w["z"])
-                test = np.greater_equal(Kd, z, out=w["test"])     # the derived branch test (3.139-3.146)
-                # branch 1: phidot = beta Kd - lam phi, Kbar = K - phidot / beta;
-                # branch 2: phidot = Kd / beta - lam phi / (beta beta), Kbar = K - beta phidot.
-                # Z is what Kbar subtracts from K.  The branch most runs take is computed for all; the
-                # few others (at most 1/8) are redone by index, else both are computed and selected.
-                size = test.size
-                n1 = np.count_nonzero(test)
-                few = size // 8
-                if n1 >= size - few:
-                    idx = np.flatnonzero(np.logical_not(test, out=test)) if n1 < size else None
-                    if idx is not None:
-                        kd_i, lp_i, b_i = Kd.ravel()[idx], lp.ravel()[idx], g["beta_full"].ravel()[idx]
-                    phidot = np.multiply(beta, Kd, out=w["p1"])
-                    phidot -= lp
-                    Z = np.divide(phidot, beta, out=z)
-                    if idx is not None:
-                        p2_i = kd_i / b_i
-                        p2_i -= lp_i / g["bb_full"].ravel()[idx]
-                        phidot.ravel()[idx] = p2_i
-                        Z.ravel()[idx] = b_i * p2_i
-                elif n1 <= few:
-                    idx = np.flatnonzero(test) if n1 else None
-                    if idx is not None:
-                        kd_i, lp_i, b_i = Kd.ravel()[idx], lp.ravel()[idx], g["beta_full"].ravel()[idx]
-                    phidot = np.divide(Kd, beta, out=Kd)
-                    phidot -= np.divide(lp, g["bb"], out=lp)
-                    Z = np.multiply(beta, phidot, out=z)
-                    if idx is not None:
-                        p1_i = b_i * kd_i
-                        p1_i -= lp_i
-                        phidot.ravel()[idx] = p1_i
-                        Z.ravel()[idx] = p1_i / b_i
-                else:
-                    p1 = np.multiply(beta, Kd, out=w["p1"])
-                    p1 -= lp
-                    p2 = np.divide(Kd, beta, out=Kd)
-                    p2 -= np.divide(lp, g["bb"], out=lp)
-                    mask = _bit_mask(test, w["mask"])
-                    Z = _select(mask, np.divide(p1, beta, out=z), np.multiply(beta, p2, out=lp), w["bits"])
-                    phidot = _select(mask, p1, p2, w["bits"])
-                if keep:
-                    diag_K = K.copy()
-                Kbar = np.subtract(K, Z, out=K)
-            else:
-                phidot = g["zeros"]
-                Kbar = K
-                if keep:
-                    diag_K = K
-            if g["sign"]:
-                sw = (s > 0).astype(float)
-                sw -= s < 0
-            else:
-                sw = np.divide(s, phi, out=w["sw"])
-                _clip(sw, -1.0, 1.0, out=sw)
-            # 3.148: (-e2 - lam e1 - Kbar sw) / b_hat + memory, with -e2 - lam e1 = -(e2 + lam e1) = -sdot exactly
-            # and -sdot - Kbar sw = -(Kbar sw) - sdot
-            u = np.multiply(Kbar, sw)           # a new array: the command outlives the step
-            np.negative(u, out=u)
-            u -= sdot
-            u /= g["b_hat"]
-            if g["double"]:
-                u += 2.0 * m2 - m1
-            else:
-                u += m2
-            abs_s = np.abs(s, out=w["z"])
-            margin = np.subtract(phidot, g["eta"], out=sw)
-            margin *= abs_s
-            if keep:
-                diag_sdot = sdot.copy()
-            ok = np.less_equal(np.multiply(s, sdot, out=sdot), margin, out=g["okbuf"])      # 3.231
-            inside = np.less(abs_s, phi, out=g["inbuf"])
-            if keep:
-                diag_phidot = phidot.copy()
-            # the next boundary layer and integral go into the spare arrays (the current ones are this
-            # step's diagnostics phi and e0): swapped, not reallocated
-            phi_next = np.add(phi, np.multiply(dt, phidot, out=phidot if g["varying"] else w["z"]), out=w["phi"])
-            g["phi"], w["phi"] = phi_next, phi
-            # a boundary layer of exactly zero makes the next step divide by zero (_zero_division)
-            g["phi_zero"] = g["varying"] and bool(np.equal(phi_next, 0.0, out=w["test"]).any())
-            if g["order1"]:
-                e_next = np.add(e0, np.multiply(dt, e1, out=le1), out=w["e_int"])   # (e1 itself: the metrics' error)
-                g["e_int"], w["e_int"] = e_next, e0
-            g["m1"], g["m2"] = m2, u
-            if keep:
-                vals = {"s": s, "sdot": diag_sdot, "phi": phi, "phidot": diag_phidot, "K": diag_K, "Kbar": Kbar,
-                        "eps_hat": diag_eps, "e0": e0}
-            else:
-                vals = {"phi": phi}             # the one diagnostic the metrics read (phi_min, phi_max)
-            if g["all"]:
-                self.u_ch = u
-                self.ok, self.inside = ok, inside
-                diag.update(vals)
-            else:
-                idx = g["idx"]
-                self.u_ch = self.u_ch.copy()
-                self.u_ch[idx] = u
-                self.ok, self.inside = self.ok.copy(), self.inside.copy()
-                self.ok[idx], self.inside[idx] = ok, inside
-                for k, v in vals.items():
-                    diag[k] = diag[k].copy()
-                    diag[k][idx] = v
-        if self.identity:
-            self.U = self.u_ch
-        else:
-            self.U = self.U.copy()
-            self.U[self.in_idx] = self.u_ch
-
-    def _zero_division(self):
-        """Runs whose law divides by a boundary layer of exactly zero this controller step."""
-        bad = None
-        for g in self.groups:
-            if g["sign"] or not g.get("phi_zero", True):    # (set by the previous controller step)
-                continue
-            zero = np.equal(g["phi"], 0.0, out=g["work"]["test"])
-            if not zero.any():
-                continue
-            z = zero.any(axis=0)
-            bad = z if bad is None else bad | z
-        return bad
-
-    # ------------------------------------------------------------ metrics of one logged row
-    def _row_metrics(self, k, careful, new_ctrl):
-        """Accumulate the metrics of the row logged at step ``k`` (``careful``: some value is not finite).
-
-        Per run the same float operations as the row-by-row definitions in :mod:`flightmfsmc.metrics`
-        (running maxima, sums and the chatter low-pass filters), into the work arrays of
-        :meth:`_scratch`.  Counts equal in every run are kept as one number until
-        :meth:`_flush_counts`; the largest command increment after the transient is kept before its
-        division by the controller step (:meth:`_summary` divides: the division is monotonic, so
-        the maximum of the quotients is the quotient of the maximum).
-        """
-        u = self.u_ch
-        y = self.Y[self.iy_sel]
-        w = self.work
-        e = self._e_ctrl if new_ctrl else None      # y - y_d as the rate law computed it this step
-        if e is None:
-            e = np.subtract(y, self.R[0], out=w["e"])
-        after = k >= self.k_after
-        if careful:
-            fin = np.isfinite(e)
-            if after:
-                np.maximum(self.m_maxe, np.abs(e, out=w["a"]), out=self.m_maxe)
-            self.m_sum_e2 += np.where(fin, e * e, 0.0)
-            self.m_cnt_e += fin
-            ufin = np.isfinite(u)
-            self.m_ufinite &= ufin
-            if after:
-                self.m_ufinite_after &= ufin
-        else:
-            e = np.abs(e, out=e)                # (|e| |e| = e e exactly)
-            if after:
-                np.maximum(self.m_maxe, e, out=self.m_maxe)
-            e *= e
-            self.m_sum_e2 += e
-            self.n_cnt_e += 1
-        a, b = self.lp_a, self.lp_b
-        if new_ctrl:
-            np.maximum(self.m_maxu, np.abs(u, out=w["a"]), out=self.m_maxu)
-            np.multiply(b, u, out=self.m_bu)    # the low-pass input term, held with u
-        if k == 0:
-            self.m_uprev = u
-            self.m_lp = self.m_bu + a * u       # lfilter with zi = a u[0]
-        else:
-            if new_ctrl:
-                adu = np.subtract(u, self.m_uprev, out=w["du"])
-                adu = np.abs(adu, out=adu)
-                if after:
-                    np.maximum(self.m_maxdu_late, adu, out=self.m_maxdu_late)   # also max_abs_u_rate's
-                else:
-                    np.maximum(self.m_maxdu, adu, out=self.m_maxdu)
-                if after and k > self.k_after:
-                    self.m_tv_after += adu
-                else:
-                    self.m_tv += adu
-                if after:
-                    # metrics.rms_u_rate: increments of the command between controller steps after the transient
-                    # (|du| / (every dt) is |du / (every dt)| exactly)
-                    q = np.divide(adu, self.every * self.dt, out=w["a"])
-                    if careful:
-                        self.m_du_finite &= np.isfinite(q)
-                    q *= q
-                    self.m_du2 += q
-                self.m_uprev = u
-            lp = np.multiply(a, self.m_lp, out=w["lp"])
-            lp += self.m_bu
-            d = np.subtract(lp, self.m_lp, out=self.m_lp)       # (the previous value is not needed again)
-            self.m_tv_lp += np.abs(d, out=d)
-            w["lp"], self.m_lp = d, lp
-        if after:
-            if k == self.k_after:
-                self.m_lpa = self.m_bu + a * u
-            elif self.lpa_is_lp:
-                self.m_tv_lpa += d              # the same filter on the same input, now equal bit for bit
-            else:
-                lpa = np.multiply(a, self.m_lpa, out=w["lpa"])
-                lpa += self.m_bu
-                d = np.subtract(lpa, self.m_lpa, out=self.m_lpa)
-                self.m_tv_lpa += np.abs(d, out=d)
-                w["lpa"], self.m_lpa = d, lpa
-                # the filter restarted after the transient forgets its start: once both states are
-                # equal in every run they stay equal (same recursion, same input), so one suffices
-                if k % 64 == 0 and np.array_equal(lpa, self.m_lp):
-                    self.lpa_is_lp = True
-        ok, inside = self.ok.view(np.uint8), self.inside.view(np.uint8)     # (bool: 0 or 1)
-        self.c_ok += ok
-        self.c_in += inside
-        self.c_ok_in += np.bitwise_and(ok, inside, out=self.work["okin"].view(np.uint8))
-        self.cnt_fill += 1
-        if self.cnt_fill == 255:
-            self._flush_counts()
-        if new_ctrl:
-            phi = self.diag["phi"]
-            np.fmin(self.m_phimin, phi, out=self.m_phimin)
-            np.fmax(self.m_phimax, phi, out=self.m_phimax)
-        if self.track_rate or self.track_pos:
-            d = self.Dp[self.in_sel]
-            late = k >= self.k_from_lim
-            if self.track_rate and k > 0:
-                hit = np.abs(d - self.m_dprev) >= self.m_rate_thr
-                self.m_rate_hit += hit
-                if late:
-                    self.m_rate_hit_after += hit
-            if self.track_pos:
-                hit = np.abs(d) >= self.m_pos_thr
-                self.m_pos_hit += hit
-                if late:
-                    self.m_pos_hit_after += hit
-            self.m_dprev = d
-        if self.steps:
-            self._step_metrics(k, y, careful)
-
-    def _flush_counts(self):
-        """Add the buffered sliding-condition flags and the counts kept as one number to the per-run counts."""
-        if self.cnt_fill:
-            for acc, c in ((self.m_n_ok, self.c_ok), (self.m_n_in, self.c_in), (self.m_n_ok_in, self.c_ok_in)):
-                acc += c
-                c.fill(0)
-        self.cnt_fill = 0
-        if self.n_cnt_e:
-            self.m_cnt_e += self.n_cnt_e
-            self.n_cnt_e = 0
-        for st in self.steps.values():
-            if st["n_cnt"]:
-                st["cnt"] += st["n_cnt"]
-                st["n_cnt"] = 0
-            if st["k_last_all"] >= 0:
-                st["k_last"].fill(st["k_last_all"])
-                st["k_last_all"] = -1
-            if st["k_prev"] >= 0:
-                st["k_out"][st["out_prev"]] = st["k_prev"]     # runs outside the band at the last row
-
-    def _step_metrics(self, k, y, careful):
-        """control.step_info's overshoot, rise and settling samples, accumulated row by row."""
-        t = k * self.dt
-        for c, st in self.steps.items():
-            if t < self.steps_t0[c]:
-                continue
-            yc = y[c]
-            if st["k_first"] < 0:
-                st["k_first"] = k
-            if careful:
-                fin = np.isfinite(yc)
-                yc = np.where(fin, yc, np.nan)
-                st["cnt"] += fin
-                if st["k_last_all"] >= 0:
-                    st["k_last"].fill(st["k_last_all"])
-                    st["k_last_all"] = -1
-                st["k_last"][fin] = k
-            else:
-                fin = None
-                st["n_cnt"] += 1                # every run: one number until _flush_counts
-                st["k_last_all"] = k
-            ratio = np.divide(yc, st["yf"], out=st["w_ratio"])
-            if not st["all90"]:
-                st["any90"] |= ratio >= 0.9
-                if k % 64 == 0 and st["any90"][st["valid"]].all():
-                    st["all90"] = True
-            if not st["done_rise"]:
-                for name, lim in (("k_lo", st["lo"]), ("k_hi", st["hi"])):
-                    kk = st[name]
-                    dy = np.subtract(yc, lim, out=st["w_ratio2"])
-                    if not st["sgn_pos"]:
-                        dy *= st["sgn"]
-                    hit = np.greater_equal(dy, 0, out=st["w_hit"])
-                    hit &= np.less(kk, 0, out=st["w_back"])
-                    np.copyto(kk, k, where=hit)     # -1 -> k at the first hit
-                if k % 64 == 0 and (st["k_lo"][st["valid"]] >= 0).all() and (st["k_hi"][st["valid"]] >= 0).all():
-                    st["done_rise"] = True
-            ratio -= 1
-            out = np.greater_equal(np.abs(ratio, out=ratio), 0.02, out=st["w_out"])
-            # k_out, the last row outside the 2 % band, is written when a run comes back into the band
-            # (and, for the runs still outside, by _flush_counts): the same value as writing it every row
-            back = np.greater(st["out_prev"], out, out=st["w_back"])
-            if back.any():
-                st["k_out"][np.flatnonzero(back)] = st["k_prev"]
-            st["w_out"], st["out_prev"], st["k_prev"] = st["out_prev"], out, k
-            ys = yc if st["sgn_pos"] else np.multiply(st["sgn"], yc, out=st["w_ratio"])    # (1 y = y exactly)
-            if fin is not None:
-                np.fmax(st["y_os"], ys, out=st["y_os"])
-            else:
-                np.maximum(st["y_os"], ys, out=st["y_os"])
+                sig = self.sig
+            self.kernel(k0, k1, n_steps, every, self.dt, every * self.dt, self.k_after, self.k_from_lim,
+                        self.lp_a, self.lp_b, self.Ad, self.Bd, self.Cm, self.Dm, self.X, self.Xn, self.Y,
+                        self.Dp, self.U, self.alpha, self.max_step, self.pos_lim, self.max_out, self.max_cmd,
+                        self.in_idx, self.iy, self.iyd, self.iydd, self.lpar, self.lst, self.ldiag,
+                        self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
+                        self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
+                        self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
+            for r in self.keep:
+                n_new = int(self.rows[r]) - k0
+                if n_new > 0:
+                    self.hist[r].append(self.logbuf[self.keep_slot[r], :n_new].copy())
+            k0 = k1
+            if on_chunk is not None and on_chunk(self, k1) and k1 <= n_steps:
+                interrupted = k1
+                break
+        return self._results(interrupted)
 
     # ------------------------------------------------------------ histories
-    def _record(self, k, new_ctrl):
-        if self.hist:
-            for r, p in self.kpos.items():
-                row = [k * self.dt, k] + list(self.Y[:, p]) + list(self.Dp[:, p]) + list(self.U[:, p])
-                q = p if self.vector_refs else 0
-                for c in range(self.C):
-                    row += [self.R[0][c].flat[q], self.R[1][c].flat[q]]
-                    if self.specs[0].channels[c].yddot:
-                        row.append(self.R[2][c].flat[q])
-                self.hist[r].append(row)
-                if new_ctrl:
-                    d = []
-                    for c in range(self.C):
-                        g = self._group_of(c)
-                        ci = g["idx"].index(c)
-                        d += [self.diag["s"][c, p], self.diag["sdot"][c, p], self.diag["phi"][c, p],
-                              self.diag["phidot"][c, p], self.diag["K"][c, p], self.diag["Kbar"][c, p],
-                              _at(g["b_hat"], ci, p), _at(g["P"], ci, p), _at(g["lam_f"], ci, p),
-                              1.0 if self.ok[c, p] else 0.0,
-                              self.diag["eps_hat"][c, p], self.diag["e0"][c, p],
-                              1.0 if self.inside[c, p] else 0.0]
-                    self._last_diag[r] = d
-                self.hist_diag[r].append(self._last_diag[r])
-        if self.history_every > 0 and k % self.history_every == 0:
-            i = k // self.history_every
-            ids = self.ids
-            for c, ch in enumerate(self.specs[0].channels):
-                self.dec[ch.y][i, ids] = self.Y[self.iy[c]]
-                self.dec[f"{ch.y}_ref"][i, ids] = self.R[0][c]
-                self.dec[f"{ch.input}_cmd"][i, ids] = self.U[self.in_idx[c]]
-
-    def _group_of(self, c):
-        for g in self.groups:
-            if c in g["idx"]:
-                return g
-        raise ValueError(f"channel {c} has no law group")  # pragma: no cover
-
-    # ------------------------------------------------------------ stops
-    def _bad_runs(self):
-        """Runs with a command or an output that is not finite or out of its bound, with the first offender.
-
-        Called inside the loop's ``np.errstate`` (invalid comparisons ignored).
-        """
-        U, Y = self.U, self.Y
-        if self.common_bounds:
-            bc, bo = self.max_cmd[0], self.max_out[0]
-            if _max(U, None) <= bc and -_min(U, None) <= bc and _max(Y, None) <= bo and -_min(Y, None) <= bo:
-                return None
-        bad_u = ~(np.abs(U) <= self.max_cmd)
-        bad_y = ~(np.abs(Y) <= self.max_out)
-        bad = bad_u.any(axis=0) | bad_y.any(axis=0)
-        if not bad.any():
+    def _finish_history(self, r):
+        if r not in self.hist:
             return None
-        return bad, bad_u, bad_y
+        import pandas as pd
 
-    def _stop(self, mask, k, reasons, rows):
-        """Finish the runs of ``mask``: they stopped at step ``k`` with ``reasons``; ``rows`` rows were logged."""
-        self._flush_counts()
-        v = self._summary_values(False)
-        for p in np.nonzero(mask)[0]:
-            r = int(self.ids[p])
-            self.results[r] = self._summary(p, "stopped", reasons[p], k * self.dt, rows, v)
-            self._finish_history(r, p)
-        keep = ~mask
-        self._compress(keep)
-
-    def _finish_history(self, r, p):
-        if r in self.hist:
-            import pandas as pd
-
-            cols = ["t_s", "k"] + self.out_names + self.in_names + [f"{nm}_cmd" for nm in self.in_names]
-            for ch in self.specs[0].channels:
-                cols += [f"{ch.y}_ref", f"{ch.ydot}_ref"] + ([f"{ch.yddot}_ref"] if ch.yddot else [])
-            self.kpos.pop(r, None)
-            rows = self.hist.pop(r)
-            data = np.array(rows, dtype=float).reshape(len(rows), len(cols))
-            df = {c: data[:, i] for i, c in enumerate(cols)}
-            df["k"] = data[:, 1].astype(np.int64)
-            chans = self.specs[0].channels
-            gain_cols = [f"{ch.name}_b_true_{_unit(ch.yddot or ch.ydot)}_per_{_unit(ch.input)}" for ch in chans]
-            if len(chans) > 1:
-                derivs = [ch.yddot or ch.ydot for ch in chans]
-                gain_cols += [f"B_true_{o}_by_{ch.input}" for o in derivs for ch in chans]
-                spec = self.specs[r]
-                gains = [spec.D[spec.output_names.index(o), spec.input_names.index(ch.input)]
-                         for o, ch in zip(derivs, chans)]
-                gains += [spec.D[spec.output_names.index(o), spec.input_names.index(ch.input)]
-                          for o in derivs for ch in chans]
-            else:
-                spec = self.specs[r]
-                gains = [spec.D[spec.output_names.index(chans[0].yddot or chans[0].ydot),
-                                spec.input_names.index(chans[0].input)]]
-            n = data.shape[0]
-            for c, v in zip(gain_cols, gains):
-                df[c] = np.full(n, float(v))
-            dnames = []
-            for ch in chans:
-                law = SisoMfsmcLaw(self.cdt, **ch.law)
-                dnames += law.diagnostic_names(ch.name, ch.y, ch.ydot, ch.yddot or ch.ydot, ch.input)
-            dd = np.array(self.hist_diag.pop(r), dtype=float).reshape(n, len(dnames))
-            for i, c in enumerate(dnames):
-                df[c] = dd[:, i]
-            self.logs = getattr(self, "logs", {})
-            self.logs[r] = pd.DataFrame(df)
-
-    def _compress(self, keep):
-        if keep.all():
-            return
-        for name in ("X", "Xn", "Dp", "U", "Y", "alpha", "max_step", "pos_lim", "b_true", "u_ch", "ok", "inside",
-                     "magnitude"):
-            v = getattr(self, name)
-            if v.shape[-1] == keep.shape[0]:    # (one column when equal in every run)
-                setattr(self, name, v[..., keep])
-        self.tmp = self.tmp[keep]
-        self.c_ok, self.c_in, self.c_ok_in = self.c_ok[..., keep], self.c_in[..., keep], self.c_ok_in[..., keep]
-        self.max_out, self.max_cmd = self.max_out[keep], self.max_cmd[keep]
-        self.ids = self.ids[keep]
-        for name in [a for a in vars(self) if a.startswith("m_")]:
-            v = getattr(self, name)
-            if isinstance(v, np.ndarray):
-                setattr(self, name, v[..., keep])
-        for k in self.diag:
-            self.diag[k] = self.diag[k][..., keep]
-        for g in self.groups:
-            for k, v in list(g.items()):
-                if isinstance(v, np.ndarray) and v.ndim == 2 and v.shape[1] == keep.shape[0]:
-                    g[k] = v[:, keep]
-        if self.vector_refs:
-            self.R = self.R[..., keep]
-        for r in self.refs:
-            r.compress(keep)
-        for st in self.steps.values():
-            for k, v in list(st.items()):
-                if isinstance(v, np.ndarray) and v.shape[0] == keep.shape[0]:
-                    st[k] = v[keep]
-        _compress_terms(self.step_rows, keep)
-        _compress_terms(self.out_rows, keep)
-        self.N = int(np.count_nonzero(keep))
-        pos = {int(r): p for p, r in enumerate(self.ids)}
-        self.kpos = {r: pos[r] for r in self.kpos if r in pos}
-        self._scratch()
+        chunks = self.hist.pop(r)
+        width = log_width(self.q, self.m, self.C)
+        data = np.concatenate(chunks) if chunks else np.zeros((0, width))
+        n = data.shape[0]
+        kk = np.arange(n, dtype=np.int64)
+        df = {"t_s": kk * self.dt, "k": kk}
+        q, m = self.q, self.m
+        for i, c in enumerate(self.out_names):
+            df[c] = data[:, i]
+        for i, c in enumerate(self.in_names):
+            df[c] = data[:, q + i]
+        for i, c in enumerate(self.in_names):
+            df[f"{c}_cmd"] = data[:, q + m + i]
+        base = q + 2 * m
+        chans = self.specs[0].channels
+        for c, ch in enumerate(chans):
+            df[f"{ch.y}_ref"] = data[:, base + 3 * c]
+            df[f"{ch.ydot}_ref"] = data[:, base + 3 * c + 1]
+            if ch.yddot:
+                df[f"{ch.yddot}_ref"] = data[:, base + 3 * c + 2]
+        spec = self.specs[r]
+        derivs = [ch.yddot or ch.ydot for ch in chans]
+        gain_cols = [f"{ch.name}_b_true_{_unit(ch.yddot or ch.ydot)}_per_{_unit(ch.input)}" for ch in chans]
+        gains = [spec.D[spec.output_names.index(o), spec.input_names.index(ch.input)] for o, ch in zip(derivs, chans)]
+        if len(chans) > 1:
+            gain_cols += [f"B_true_{o}_by_{ch.input}" for o in derivs for ch in chans]
+            gains += [spec.D[spec.output_names.index(o), spec.input_names.index(ch.input)]
+                      for o in derivs for ch in chans]
+        for c, v in zip(gain_cols, gains):
+            df[c] = np.full(n, float(v))
+        base += 3 * self.C
+        for c, ch in enumerate(chans):
+            law = SisoMfsmcLaw(self.cdt, **ch.law)
+            names = law.diagnostic_names(ch.name, ch.y, ch.ydot, ch.yddot or ch.ydot, ch.input)
+            for i, name in enumerate(names):
+                df[name] = data[:, base + N_DIAG * c + i]
+        return pd.DataFrame(df)
 
     # ------------------------------------------------------------ summaries
-    _SUMMARY_ARRAYS = ("magnitude", "m_maxe", "m_tv", "m_tv_after", "m_sum_e2", "m_cnt_e", "m_maxu", "m_tv_lp",
-                       "m_tv_lpa", "m_ufinite", "m_ufinite_after", "m_n_ok", "m_n_in", "m_n_ok_in", "m_phimin",
-                       "m_phimax", "m_du_finite", "m_du2", "m_maxdu_late", "b_true", "m_rate_on", "m_pos_on",
-                       "m_rate_hit", "m_rate_hit_after", "m_pos_hit", "m_pos_hit_after")
-    _STEP_ARRAYS = ("valid", "cnt", "yf", "any90", "k_lo", "k_hi", "k_out", "k_last", "y_os")
-
-    def _summary_values(self, as_lists):
-        """The per-run values :meth:`_summary` reads, each indexed ``[c][p]`` (steps: ``[c][name][p]``).
-
-        ``as_lists``: converted to python numbers once (``tolist``, exact) for summarizing many runs,
-        else the arrays themselves (a few stopped runs).
-        """
-        conv = (lambda a: a.tolist()) if as_lists else (lambda a: a)
-        v = {name: conv(getattr(self, name)) for name in self._SUMMARY_ARRAYS}
-        v["max_du"] = conv(np.maximum(self.m_maxdu, self.m_maxdu_late))     # before and after the transient
-        b_hat = np.empty((self.C, self.N))
-        for c in range(self.C):
-            g = self._group_of(c)
-            b_hat[c] = g["b_hat"][g["idx"].index(c)]      # (a broadcast column when equal in every run)
-        v["b_hat"] = conv(b_hat)
-        v["steps"] = {c: {k: conv(st[k]) for k in self._STEP_ARRAYS} for c, st in self.steps.items()}
+    def _summary_values(self):
+        """The per-run values :meth:`_summary` reads, each indexed ``[c][p]`` (steps: ``[c][name][p]``)."""
+        MF, MI = self.MF, self.MI
+        f = lambda i: MF[:, :, i].T.tolist()        # noqa: E731
+        g = lambda i: MI[:, :, i].T.tolist()        # noqa: E731
+        v = {"magnitude": self.magnitude.tolist(), "m_maxe": f(MF_MAXE), "m_tv": f(MF_TV),
+             "m_tv_after": f(MF_TV_AFTER), "m_sum_e2": f(MF_SUM_E2), "m_cnt_e": g(MI_CNT_E), "m_maxu": f(MF_MAXU),
+             "m_tv_lp": f(MF_TV_LP), "m_tv_lpa": f(MF_TV_LPA), "m_ufinite": g(MI_UFIN),
+             "m_ufinite_after": g(MI_UFIN_AFTER), "m_n_ok": g(MI_N_OK), "m_n_in": g(MI_N_IN),
+             "m_n_ok_in": g(MI_N_OK_IN), "m_phimin": f(MF_PHIMIN), "m_phimax": f(MF_PHIMAX),
+             "m_du_finite": g(MI_DU_FIN), "m_du2": f(MF_DU2), "m_maxdu_late": f(MF_MAXDU_LATE),
+             "b_true": self.b_true.tolist(), "m_rate_on": self.m_rate_on.tolist(), "m_pos_on": self.m_pos_on.tolist(),
+             "m_rate_hit": g(MI_RATE_HIT), "m_rate_hit_after": g(MI_RATE_HIT_AFTER), "m_pos_hit": g(MI_POS_HIT),
+             "m_pos_hit_after": g(MI_POS_HIT_AFTER)}
+        v["max_du"] = np.maximum(MF[:, :, MF_MAXDU], MF[:, :, MF_MAXDU_LATE]).T.tolist()  # before and after
+        v["b_hat"] = self.ldiag[:, :, D_B_HAT].T.tolist()
+        v["steps"] = {c: {"valid": st["valid"].tolist(), "cnt": MI[:, c, MI_CNT].tolist(),
+                          "yf": MF[:, c, MF_YF].tolist(), "any90": MI[:, c, MI_ANY90].tolist(),
+                          "k_lo": MI[:, c, MI_K_LO].tolist(), "k_hi": MI[:, c, MI_K_HI].tolist(),
+                          "k_out": MI[:, c, MI_K_OUT].tolist(), "k_last": MI[:, c, MI_K_LAST].tolist(),
+                          "y_os": MF[:, c, MF_Y_OS].tolist()}
+                      for c, st in self.steps.items()}
         return v
 
     def _summary(self, p, status, reason, t_stop, rows, v=None):
         """The summary dict of the run at position ``p`` with ``rows`` logged rows (``v``: :meth:`_summary_values`)."""
         spec = self.specs[int(self.ids[p])]
         if v is None:
-            v = self._summary_values(False)
+            v = self._summary_values()
         if rows == 0:     # as metrics.channel_metrics: nothing to measure
             from .metrics import EMPTY_LOG_METRICS
 
@@ -1772,104 +1011,37 @@ class _Engine:
         over = abs(100.0 * dy / yf) if dy > 0 else 0.0
         return {"overshoot_pct": _f(over), "rise_time_s": _f(rise), "settling_time_s": _f(settle)}
 
-    # ------------------------------------------------------------ the loop
-    def run(self):
-        """Advance every run to its end or its stop; the :class:`BatchResult` of each, in the order of the specs.
-
-        The cyclic garbage collector is paused during the loop (it makes no reference cycles, and
-        a collection would traverse every object of the batch's set-up).
-        """
-        gc_was_on = gc.isenabled()
-        gc.disable()
-        try:
-            self._loop()
-        finally:
-            if gc_was_on:
-                gc.enable()
-        return self._results()
-
-    def _loop(self):
-        every, n_steps = self.every, self.n_steps
-        dt = self.dt
-        k = 0
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            for k in range(n_steps + 1):
-                if self.N == 0:
-                    break
-                new_ctrl = k % every == 0
-                if new_ctrl:
-                    z = self._zero_division()
-                    if z is not None and z.any():
-                        reasons = {int(p): f"{ZERO_DIVISION} at t = {k * dt:.4f} s" for p in np.nonzero(z)[0]}
-                        self._stop(z, k, reasons, k)
-                        if self.N == 0:
-                            break
-                    self._control(k // every)
-                bad = self._bad_runs()
-                self._row_metrics(k, bad is not None, new_ctrl)
-                self._record(k, new_ctrl)
-                if bad is not None:
-                    mask, bad_u, bad_y = bad
-                    reasons = {}
-                    for p in np.nonzero(mask)[0]:
-                        reasons[int(p)] = self._reason(p, bad_u, bad_y, k)
-                    self._stop(mask, k, reasons, k + 1)
-                    if self.N == 0:
-                        break
-                if k == n_steps:
-                    break
-                # actuators: d[k+1] from d[k] and u[k]
-                inc = np.subtract(self.U, self.Dp, out=self.work["inc"])
-                inc *= self.alpha
-                if self.rate_limited:
-                    np.minimum(inc, self.max_step, out=inc)
-                    np.maximum(inc, -self.max_step, out=inc)
-                Dp = self.Dp + inc                  # a new array: the laws' memory holds d[k]
-                if self.pos_limited:
-                    np.minimum(Dp, self.pos_lim, out=Dp)
-                    np.maximum(Dp, -self.pos_lim, out=Dp)
-                self.Dp = Dp
-                # plant: x[k+1] = Ad x[k] + Bd d[k+1]; y = C x + D d
-                _affine_run(self.step_plan, self.X, Dp, self.Xn, self.tmp_rows)
-                self.X, self.Xn = self.Xn, self.X
-                if self.y_holds_x:
-                    self.Y, self.Y_next = self.Y_next, self.Y
-                _affine_run(self.out_plan, self.X, Dp, self.Y, self.tmp_rows)
-
-    def _results(self):
+    def _results(self, interrupted=None):
         dt, n_steps = self.dt, self.n_steps
-        self._flush_counts()
-        v = self._summary_values(True) if self.N else None
-        for p in range(self.N):
-            r = int(self.ids[p])
-            self.results[r] = self._summary(p, "ok", None, n_steps * dt, n_steps + 1, v)
-            self._finish_history(r, p)
-        logs = getattr(self, "logs", {})
+        v = self._summary_values()
         out = []
-        for r in range(len(self.specs)):
+        for r in range(self.N):
+            st, k, rows = int(self.status[r]), int(self.stop_k[r]), int(self.rows[r])
+            if st == DONE:
+                summary = self._summary(r, "ok", None, n_steps * dt, rows, v)
+            elif st == STOPPED_BOUND:
+                summary = self._summary(r, "stopped", self._reason(r), k * dt, rows, v)
+            elif st == STOPPED_ZERO_DIVISION:
+                summary = self._summary(r, "stopped", f"{ZERO_DIVISION} at t = {k * dt:.4f} s", k * dt, rows, v)
+            else:       # stopped between chunks (on_chunk asked for it): as an interrupted single run
+                t = interrupted * dt
+                summary = self._summary(r, "interrupted", f"interrupted by the user (SIGINT or SIGTERM) at t = "
+                                        f"{t:.4f} s", t, rows, v)
             dec = None
             if self.history_every > 0:
-                dec = {"t_s": self.dec_t, **{k: v[:, r] for k, v in self.dec.items()}}
-            out.append(BatchResult(self.results[r], logs.get(r), dec))
+                dec = {"t_s": self.dec_t, **{name: self.dec[i, :, r] for i, name in enumerate(self._dec_names())}}
+            out.append(BatchResult(summary, self._finish_history(r), dec))
         return out
 
-    def _reason(self, p, bad_u, bad_y, k):
-        t = k * self.dt
-        for names, values, badm, bound, suffix in ((self.in_names, self.U, bad_u, self.max_cmd[p], "_cmd"),
-                                                   (self.out_names, self.Y, bad_y, self.max_out[p], "")):
-            col = np.nonzero(badm[:, p])[0]
-            if col.size:
-                i = int(col[0])
-                v = float(values[i, p])
-                name = f"{names[i]}{suffix}"
-                what = "is not finite" if not math.isfinite(v) else f"left the bound |{name}| <= {bound:g}"
-                return f"{name} = {v:.6g} {what} at t = {t:.4f} s"
-        return None  # pragma: no cover
-
-
-def _at(a, i, p):
-    """Entry ``(i, p)`` of a (channels x runs) array or of its broadcast column."""
-    return a[i, p if a.shape[1] > 1 else 0]
+    def _reason(self, r):
+        t = int(self.stop_k[r]) * self.dt
+        i, v = int(self.bad_which[r]), float(self.bad_value[r])
+        if i < self.m:
+            name, bound = f"{self.in_names[i]}_cmd", self.max_cmd[r]
+        else:
+            name, bound = self.out_names[i - self.m], self.max_out[r]
+        what = "is not finite" if not math.isfinite(v) else f"left the bound |{name}| <= {bound:g}"
+        return f"{name} = {v:.6g} {what} at t = {t:.4f} s"
 
 
 def _chatter(tv, tv_lp):
@@ -1882,15 +1054,17 @@ def _unit(name):
     return name.split("_", 1)[1] if "_" in name else "nd"
 
 
-def simulate_batched(specs, keep=(), history_every=0):
-    """Run many linear-plant MFSMC runs in lock-step; return one :class:`BatchResult` per run.
+def simulate_batched(specs, keep=(), history_every=0, chunk_steps=None, parallel=None, on_chunk=None):
+    """Run many linear-plant MFSMC runs; return one :class:`BatchResult` per run.
 
     Runs are grouped by :meth:`RunSpec.signature` (same step, final time, names, law structure and
-    command shape); each group advances as arrays with the run axis last (states (n, N), i.e. the
-    transpose of (N, n)).  Per run the results are those of :func:`flightmfsmc.runner.run_scenario`:
-    the same states and commands bit for bit (the same discretization, operation order and step
-    timing), the same stop rule and reason, and the metrics of ``summary.json`` accumulated on the
-    fly (sums in another order than numpy's pairwise sums: relative differences of order 1e-15).
+    command shape); each group runs on the compiled closed loop
+    (:func:`flightmfsmc.kernels.closed_loop.closed_loop_chunk`): per run the single-run step functions
+    of :mod:`flightmfsmc.kernels`, the runs spread over the cores.  Per run the results are those of
+    :func:`flightmfsmc.runner.run_scenario`: the same states and commands bit for bit (the same
+    discretization, operation order and step timing), the same stop rule and reason, and the metrics
+    of ``summary.json`` accumulated on the fly (sums in another order than numpy's pairwise sums:
+    relative differences of order 1e-15).
 
     Parameters
     ----------
@@ -1900,6 +1074,12 @@ def simulate_batched(specs, keep=(), history_every=0):
     history_every : int
         When > 0, every channel's output, reference and command sampled every ``history_every``
         plant steps for every run (:attr:`BatchResult.decimated`).
+    chunk_steps : int, optional
+        Plant steps per call of the compiled loop (default: bounded by the kept logs' buffer).
+    parallel : bool, optional
+        Spread the runs over the cores (default: for more than one run, from the main thread).
+    on_chunk : callable, optional
+        ``on_chunk(engine, k_end)`` after each chunk; ``True`` stops the runs still going (interrupted).
 
     Returns
     -------
@@ -1920,6 +1100,47 @@ def simulate_batched(specs, keep=(), history_every=0):
     results = [None] * len(specs)
     for idx in groups.values():
         local_keep = [j for j, i in enumerate(idx) if i in keep]
-        for i, r in zip(idx, _Engine([specs[i] for i in idx], local_keep, history_every).run()):
+        engine = _Engine([specs[i] for i in idx], local_keep, history_every, chunk_steps, parallel)
+        for i, r in zip(idx, engine.run(on_chunk)):
             results[i] = r
     return results
+
+
+def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chunk=None):
+    """One run of a linear plant with SISO MFSMC laws (no sensors, faults or turbulence) on the compiled loop.
+
+    The closed loop of :func:`simulate_batched` with one run, on the calling thread: the log (the
+    columns of :func:`flightmfsmc.simulation.simulate`, bit for bit) and ``summary.json``'s metrics.
+    A caller that streams the log reads the rows of each chunk in ``on_chunk(engine, k_end)``
+    (``engine.hist[0]``, a list of row blocks, the newest last; see :func:`log_columns`) and may
+    stop the run there (return ``True``: interrupted, as by Ctrl-C).
+
+    Parameters
+    ----------
+    spec : RunSpec
+        From :func:`run_spec` (a scenario :func:`unsupported` accepts).
+    keep_log : bool
+        Keep the full log (:attr:`BatchResult.log`).
+    history_every, chunk_steps, on_chunk
+        As :func:`simulate_batched`.
+
+    Returns
+    -------
+    BatchResult
+    """
+    engine = _Engine([spec], [0] if keep_log else [], history_every, chunk_steps, parallel=False)
+    return engine.run(on_chunk)[0]
+
+
+def log_columns(engine):
+    """The names of the values of a row block of ``engine.hist[r]`` (before the gains and ``t_s``, ``k``):
+    outputs, applied positions, commands, then per channel ``y_ref, ydot_ref, yddot_ref`` (the last one
+    named ``""`` where the channel has no ``yddot``), then per channel the law's 13 diagnostics."""
+    chans = engine.specs[0].channels
+    names = list(engine.out_names) + list(engine.in_names) + [f"{c}_cmd" for c in engine.in_names]
+    for ch in chans:
+        names += [f"{ch.y}_ref", f"{ch.ydot}_ref", f"{ch.yddot}_ref" if ch.yddot else ""]
+    for ch in chans:
+        law = SisoMfsmcLaw(engine.cdt, **ch.law)
+        names += law.diagnostic_names(ch.name, ch.y, ch.ydot, ch.yddot or ch.ydot, ch.input)
+    return names

@@ -1,0 +1,385 @@
+"""The closed loop of N linear-plant runs with SISO MFSMC laws, compiled, in resumable chunks.
+
+One function, :func:`closed_loop_chunk`, advances every run still going from plant step ``k0``
+to ``k1`` (exclusive): per run (an outer ``prange`` loop, parallel over the cores in the
+:func:`parallel_kernel` build, plain ``range`` in the serial one), per plant step, the single-run
+step functions of this package in the order of ``flightmfsmc.simulation.simulate``:
+
+1. every ``every`` plant steps: the references (a common sampled trajectory, or the run's own
+   command signal through :func:`~.filters.first_order_step` / :func:`~.filters.second_order_step`),
+   then each channel's :func:`~.mfsmc.siso_mfsmc_step` (a zero boundary layer or ``b_hat`` stops
+   the run: no row ``k``);
+2. the row's metrics, accumulated on the fly (the definitions of ``flightmfsmc.metrics``, row by
+   row: largest and squared errors, command increments, the chatter low-pass filters, the sliding
+   condition counts, the boundary layer's extremes, the limit activity and the step-response
+   samples); the row of a kept run into the log buffer, the decimated history;
+3. the stop rule: a command or an output not finite or outside its bound stops the run (row
+   ``k`` kept), the first offender recorded (commands first, then outputs);
+4. the actuators (:func:`~.actuator.actuator_step`) and the plant (:func:`~.linear.linear_step`).
+
+Everything a run carries from one step to the next lives in the arrays passed in, so a call
+resumes exactly where the previous one stopped (a caller streams the log and polls interrupts
+between chunks).  Units: the model's (SI, radians), seconds.  Imports nothing of the package.
+"""
+from __future__ import annotations
+
+import math
+
+from .actuator import actuator_step
+from .filters import first_order_step, second_order_step
+from .jit import kernel, parallel_kernel, prange
+from .linear import linear_step
+from .mfsmc import N_DIAG, STEP_OK, siso_mfsmc_step
+
+__all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
+           "MF_MAXE", "MF_SUM_E2", "MF_MAXU", "MF_BU", "MF_UPREV", "MF_LP", "MF_TV_LP", "MF_MAXDU", "MF_MAXDU_LATE",
+           "MF_TV", "MF_TV_AFTER", "MF_DU2", "MF_LPA", "MF_TV_LPA", "MF_PHIMIN", "MF_PHIMAX", "MF_DPREV",
+           "MF_RATE_THR", "MF_POS_THR", "MF_Y_OS", "MF_YF", "MF_SGN", "MF_LO", "MF_HI", "N_MF",
+           "MI_CNT_E", "MI_UFIN", "MI_UFIN_AFTER", "MI_DU_FIN", "MI_N_OK", "MI_N_IN", "MI_N_OK_IN", "MI_RATE_HIT",
+           "MI_RATE_HIT_AFTER", "MI_POS_HIT", "MI_POS_HIT_AFTER", "MI_CNT", "MI_K_LAST", "MI_ANY90", "MI_K_LO",
+           "MI_K_HI", "MI_K_OUT", "N_MI", "REF_COMMON", "REF_SIGNAL", "FILTER_NONE", "FILTER_FIRST",
+           "FILTER_SECOND", "log_width", "closed_loop_chunk", "closed_loop_chunk_parallel", "filter_max_abs"]
+
+# status of a run
+RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION = 0, 1, 2, 3
+
+# float metrics per (run, channel)
+(MF_MAXE, MF_SUM_E2, MF_MAXU, MF_BU, MF_UPREV, MF_LP, MF_TV_LP, MF_MAXDU, MF_MAXDU_LATE, MF_TV, MF_TV_AFTER,
+ MF_DU2, MF_LPA, MF_TV_LPA, MF_PHIMIN, MF_PHIMAX, MF_DPREV, MF_RATE_THR, MF_POS_THR, MF_Y_OS, MF_YF, MF_SGN,
+ MF_LO, MF_HI) = range(24)
+N_MF = 24
+# integer metrics per (run, channel)
+(MI_CNT_E, MI_UFIN, MI_UFIN_AFTER, MI_DU_FIN, MI_N_OK, MI_N_IN, MI_N_OK_IN, MI_RATE_HIT, MI_RATE_HIT_AFTER,
+ MI_POS_HIT, MI_POS_HIT_AFTER, MI_CNT, MI_K_LAST, MI_ANY90, MI_K_LO, MI_K_HI, MI_K_OUT) = range(17)
+N_MI = 17
+
+REF_COMMON, REF_SIGNAL = 0, 1
+FILTER_NONE, FILTER_FIRST, FILTER_SECOND = 0, 1, 2
+
+
+def log_width(q, m, n_channels):
+    """Values per row of the log buffer: outputs, positions, commands, 3 references and the law's
+    diagnostics per channel."""
+    return q + 2 * m + 3 * n_channels + N_DIAG * n_channels
+
+
+@kernel
+def _max(a, b):
+    """``numpy.maximum`` of two floats: ``nan`` if either is."""
+    if a != a or b != b:
+        return math.nan
+    return a if a >= b else b
+
+
+@kernel
+def _fmax(a, b):
+    """``numpy.fmax``: the other value where one is ``nan``."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a >= b else b
+
+
+@kernel
+def _fmin(a, b):
+    """``numpy.fmin``: the other value where one is ``nan``."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a <= b else b
+
+
+@kernel
+def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
+               Ad, Bd, Cm, Dm, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+               in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+               MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+    """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
+    C = in_idx.shape[0]
+    m = U.shape[1]
+    q = Y.shape[1]
+    slot = keep_slot[r]
+    for k in range(k0, k1):
+        if k % every == 0:
+            kc = k // every
+            for c in range(C):
+                if ref_mode[c] == 0:
+                    R[r, c, 0] = traj[c, kc, 0]
+                    R[r, c, 1] = traj[c, kc, 1]
+                    R[r, c, 2] = traj[c, kc, 2]
+                else:
+                    i = kc - sig_kc0
+                    u = sig[r, c, i, 0]
+                    fk = fkind[c]
+                    if fk == 0:
+                        R[r, c, 0] = u
+                        R[r, c, 1] = sig[r, c, i, 1]
+                        R[r, c, 2] = sig[r, c, i, 2]
+                    elif fk == 1:
+                        r0, r1, r2, y_next = first_order_step(fst[r, c, 0], u, sig[r, c, i, 1], fpar[c, 0],
+                                                              fpar[c, 1], fpar[c, 2], fpar[c, 3])
+                        R[r, c, 0] = r0
+                        R[r, c, 1] = r1
+                        R[r, c, 2] = r2
+                        fst[r, c, 0] = y_next
+                    else:
+                        r0, r1, r2, y_next, yd_next = second_order_step(
+                            fst[r, c, 0], fst[r, c, 1], u, fpar[c, 0], fpar[c, 1], fpar[c, 2], fpar[c, 3],
+                            fpar[c, 4], fpar[c, 5], fpar[c, 6], fpar[c, 7], fpar[c, 8])
+                        R[r, c, 0] = r0
+                        R[r, c, 1] = r1
+                        R[r, c, 2] = r2
+                        fst[r, c, 0] = y_next
+                        fst[r, c, 1] = yd_next
+            failed = False
+            for c in range(C):
+                j = in_idx[c]
+                u, st = siso_mfsmc_step(lpar[r, c], lst[r, c], ldiag[r, c], Y[r, iy[c]], Y[r, iyd[c]],
+                                        Y[r, iydd[c]], Dp[r, j], R[r, c, 0], R[r, c, 1], R[r, c, 2])
+                if st != STEP_OK:
+                    failed = True
+                    break
+                U[r, j] = u
+            if failed:
+                status[r] = STOPPED_ZERO_DIVISION
+                stop_k[r] = k
+                rows[r] = k
+                return
+            new_ctrl = True
+        else:
+            new_ctrl = False
+        # ---- metrics of row k
+        after = k >= k_after
+        late = k >= k_from_lim
+        for c in range(C):
+            mf = MF[r, c]
+            mi = MI[r, c]
+            j = in_idx[c]
+            u = U[r, j]
+            yc = Y[r, iy[c]]
+            e = yc - R[r, c, 0]
+            ae = abs(e)
+            if after:
+                mf[MF_MAXE] = _max(mf[MF_MAXE], ae)
+            if math.isfinite(e):
+                mf[MF_SUM_E2] += e * e
+                mi[MI_CNT_E] += 1
+            if not math.isfinite(u):
+                mi[MI_UFIN] = 0
+                if after:
+                    mi[MI_UFIN_AFTER] = 0
+            if new_ctrl:
+                mf[MF_MAXU] = _max(mf[MF_MAXU], abs(u))
+                mf[MF_BU] = lp_b * u
+            dlp = 0.0
+            if k == 0:
+                mf[MF_UPREV] = u
+                mf[MF_LP] = mf[MF_BU] + lp_a * u
+            else:
+                if new_ctrl:
+                    adu = abs(u - mf[MF_UPREV])
+                    if after:
+                        mf[MF_MAXDU_LATE] = _max(mf[MF_MAXDU_LATE], adu)
+                    else:
+                        mf[MF_MAXDU] = _max(mf[MF_MAXDU], adu)
+                    if after and k > k_after:
+                        mf[MF_TV_AFTER] += adu
+                    else:
+                        mf[MF_TV] += adu
+                    if after:
+                        qd = adu / ev_dt
+                        if not math.isfinite(qd):
+                            mi[MI_DU_FIN] = 0
+                        mf[MF_DU2] += qd * qd
+                    mf[MF_UPREV] = u
+                lp = lp_a * mf[MF_LP] + mf[MF_BU]
+                dlp = abs(lp - mf[MF_LP])
+                mf[MF_TV_LP] += dlp
+                mf[MF_LP] = lp
+            if after:
+                if k == k_after:
+                    mf[MF_LPA] = mf[MF_BU] + lp_a * u
+                else:
+                    lpa = lp_a * mf[MF_LPA] + mf[MF_BU]
+                    mf[MF_TV_LPA] += abs(lpa - mf[MF_LPA])
+                    mf[MF_LPA] = lpa
+            ok = ldiag[r, c, 9] != 0.0
+            inside = ldiag[r, c, 12] != 0.0
+            if ok:
+                mi[MI_N_OK] += 1
+            if inside:
+                mi[MI_N_IN] += 1
+            if ok and inside:
+                mi[MI_N_OK_IN] += 1
+            if new_ctrl:
+                phi = ldiag[r, c, 2]
+                mf[MF_PHIMIN] = _fmin(mf[MF_PHIMIN], phi)
+                mf[MF_PHIMAX] = _fmax(mf[MF_PHIMAX], phi)
+            d = Dp[r, j]
+            if k > 0 and abs(d - mf[MF_DPREV]) >= mf[MF_RATE_THR]:
+                mi[MI_RATE_HIT] += 1
+                if late:
+                    mi[MI_RATE_HIT_AFTER] += 1
+            if abs(d) >= mf[MF_POS_THR]:
+                mi[MI_POS_HIT] += 1
+                if late:
+                    mi[MI_POS_HIT_AFTER] += 1
+            mf[MF_DPREV] = d
+            # control.step_info's samples (a channel whose command is one held step)
+            if not k * dt < step_t0[c]:
+                if math.isfinite(yc):
+                    mi[MI_CNT] += 1
+                    mi[MI_K_LAST] = k
+                else:
+                    yc = math.nan
+                yf = mf[MF_YF]
+                ratio = yc / yf
+                if ratio >= 0.9:
+                    mi[MI_ANY90] = 1
+                sg = mf[MF_SGN]
+                if mi[MI_K_LO] < 0 and (yc - mf[MF_LO]) * sg >= 0:
+                    mi[MI_K_LO] = k
+                if mi[MI_K_HI] < 0 and (yc - mf[MF_HI]) * sg >= 0:
+                    mi[MI_K_HI] = k
+                if abs(ratio - 1) >= 0.02:
+                    mi[MI_K_OUT] = k
+                mf[MF_Y_OS] = _fmax(mf[MF_Y_OS], sg * yc)
+        # ---- the logged row
+        if slot >= 0:
+            row = logbuf[slot, k - k0]
+            p = 0
+            for i in range(q):
+                row[p] = Y[r, i]
+                p += 1
+            for i in range(m):
+                row[p] = Dp[r, i]
+                p += 1
+            for i in range(m):
+                row[p] = U[r, i]
+                p += 1
+            for c in range(C):
+                for i in range(3):
+                    row[p] = R[r, c, i]
+                    p += 1
+            for c in range(C):
+                for i in range(N_DIAG):
+                    row[p] = ldiag[r, c, i]
+                    p += 1
+        if history_every > 0 and k % history_every == 0:
+            h = k // history_every
+            for c in range(C):
+                dec[3 * c, h, r] = Y[r, iy[c]]
+                dec[3 * c + 1, h, r] = R[r, c, 0]
+                dec[3 * c + 2, h, r] = U[r, in_idx[c]]
+        # ---- the stop rule
+        bad = -1
+        for i in range(m):
+            if not abs(U[r, i]) <= max_cmd[r]:
+                bad = i
+                break
+        if bad < 0:
+            for i in range(q):
+                if not abs(Y[r, i]) <= max_out[r]:
+                    bad = m + i
+                    break
+        if bad >= 0:
+            status[r] = STOPPED_BOUND
+            stop_k[r] = k
+            rows[r] = k + 1
+            bad_which[r] = bad
+            bad_value[r] = U[r, bad] if bad < m else Y[r, bad - m]
+            return
+        if k == n_steps:
+            status[r] = DONE
+            stop_k[r] = k
+            rows[r] = k + 1
+            return
+        # ---- actuators d[k+1] from d[k] and u[k], then the plant over [t_k, t_k+1]
+        for i in range(m):
+            Dp[r, i] = actuator_step(Dp[r, i], U[r, i], alpha[r, i], max_step[r, i], pos_lim[r, i])
+        linear_step(Ad[r], Bd[r], Cm[r], Dm[r], X[r], Dp[r], Xn[r], Y[r])
+        for i in range(X.shape[1]):
+            X[r, i] = Xn[r, i]
+    rows[r] = k1
+
+
+def _chunk(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
+           Ad, Bd, Cm, Dm, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+           in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+           MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+    for r in prange(X.shape[0]):
+        if status[r] == RUNNING:
+            _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
+                       Ad, Bd, Cm, Dm, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+                       in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+                       MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
+                       bad_value)
+
+
+_DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive); resumable.
+
+    Parameters (N runs, n states, m inputs, q outputs, C channels; every array C-contiguous)
+    ----------
+    k0, k1, n_steps : int
+        The chunk and the last step of the runs (``round(t_final/dt)``).
+    every : int
+        Controller step in plant steps; ``dt`` the plant step (s), ``ev_dt = every * dt``.
+    k_after, k_from_lim : int
+        First rows after the transient (metrics' ``transient_s``; the limit activity's, 1e-12 s earlier).
+    lp_a, lp_b : float
+        Chatter low-pass coefficients ``exp(-2 pi f_c dt)`` and ``1 - lp_a``.
+    Ad, Bd, Cm, Dm : (N, n, n), (N, n, m), (N, q, n), (N, q, m)
+        Each run's discrete plant (:func:`~.linear.linear_step`).
+    X, Xn, Y, Dp, U : (N, n), (N, n), (N, q), (N, m), (N, m)
+        State, scratch, outputs, applied positions and commands (state: carried over chunks).
+    alpha, max_step, pos_lim : (N, m)
+        Actuators (:func:`~.actuator.actuator_step`); ``max_out, max_cmd`` (N,): stop bounds.
+    in_idx, iy, iyd, iydd : (C,) int64
+        Each channel's input and the output rows of y, ydot, yddot.
+    lpar, lst, ldiag : (N, C, N_PARAMS), (N, C, N_STATE), (N, C, N_DIAG)
+        The laws (:func:`~.mfsmc.siso_mfsmc_step`).
+    ref_mode : (C,) int64
+        ``REF_COMMON``: ``traj[c, kc]`` (C, n_ctrl, 3), one trajectory for all runs; ``REF_SIGNAL``:
+        ``sig[r, c, kc - sig_kc0]`` = (u, udot, uddot) of the run's command signal, through the filter
+        ``fkind[c]`` with constants ``fpar[c]`` (C, 9) and state ``fst[r, c]`` (N, C, 2).
+    R : (N, C, 3)
+        The references of the last controller step.
+    MF, MI : (N, C, N_MF) float, (N, C, N_MI) int64
+        Metric accumulators (``MF_*``, ``MI_*``); ``step_t0`` (C,): start of a step command (``inf``: none).
+    keep_slot : (N,) int64
+        Row of ``logbuf`` (n_keep, k1 - k0, :func:`log_width`) a run's rows go to, or -1.
+    history_every : int
+        > 0: ``dec[3c + (0, 1, 2), k // history_every, r]`` = y, y_ref, command of channel c.
+    status, stop_k, rows, bad_which, bad_value : (N,)
+        ``RUNNING``/``DONE``/``STOPPED_*``, the last step, the rows logged, the first offender
+        (command index, or ``m`` + output index) and its value.
+    """
+
+
+closed_loop_chunk = kernel(_chunk)
+closed_loop_chunk.__doc__ = _DOC
+closed_loop_chunk_parallel = parallel_kernel(_chunk)
+closed_loop_chunk_parallel.__doc__ = _DOC
+
+
+@kernel
+def filter_max_abs(kind, fpar, u, udot, fst, out):
+    """Largest ``|y_d|`` of each run's filtered command: ``u, udot`` (N, n) samples, ``fst`` (N, 2)
+    advanced, ``out`` (N,) running maxima (``numpy.maximum``)."""
+    for r in range(u.shape[0]):
+        for k in range(u.shape[1]):
+            if kind == 0:
+                v = u[r, k]
+            elif kind == 1:
+                v, r1, r2, y_next = first_order_step(fst[r, 0], u[r, k], udot[r, k], fpar[0], fpar[1], fpar[2],
+                                                     fpar[3])
+                fst[r, 0] = y_next
+            else:
+                v, r1, r2, y_next, yd_next = second_order_step(fst[r, 0], fst[r, 1], u[r, k], fpar[0], fpar[1],
+                                                               fpar[2], fpar[3], fpar[4], fpar[5], fpar[6],
+                                                               fpar[7], fpar[8])
+                fst[r, 0] = y_next
+                fst[r, 1] = yd_next
+            out[r] = _max(out[r], abs(v))
