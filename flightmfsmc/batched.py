@@ -33,7 +33,7 @@ from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND
                                   MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
                                   RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, closed_loop_chunk,
                                   closed_loop_chunk_parallel, filter_max_abs, log_width)
-from .kernels.linear import linear_output
+from .kernels.linear import affine_terms, linear_output
 from .kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 
 
@@ -639,14 +639,16 @@ class _Engine:
             self.Ad[r], self.Bd[r] = cache[key]
         self.Cm = np.ascontiguousarray(np.stack([s.C for s in specs]), dtype=float)
         self.Dm = np.ascontiguousarray(np.stack([s.D for s in specs]), dtype=float)
+        self.step_terms = affine_terms(self.Ad, self.Bd)
+        self.out_terms = affine_terms(self.Cm, self.Dm)
         self.X = np.ascontiguousarray(np.stack([s.x0 for s in specs]), dtype=float)
         self.Xn = np.empty_like(self.X)
         self.Dp = np.zeros((N, m))
         self.U = np.zeros((N, m))
         self.Y = np.empty((N, q))
-        zero = np.zeros(m)
+        zero = np.zeros((N, m))
         for r in range(N):                      # reset(): outputs with zero input
-            linear_output(self.Cm[r], self.Dm[r], self.X[r], zero, self.Y[r])
+            linear_output(*self.out_terms, self.X, zero, self.Y, r)
         # actuators
         act = [[Actuator(dt, *s.actuators[j]) for j in range(m)] for s in specs]
         self.alpha = np.array([[a.alpha for a in row] for row in act]).reshape(N, m)
@@ -823,9 +825,10 @@ class _Engine:
             else:
                 sig = self.sig
             self.kernel(k0, k1, n_steps, every, self.dt, every * self.dt, self.k_after, self.k_from_lim,
-                        self.lp_a, self.lp_b, self.Ad, self.Bd, self.Cm, self.Dm, self.X, self.Xn, self.Y,
+                        self.lp_a, self.lp_b, *self.step_terms, *self.out_terms, self.X, self.Xn, self.Y,
                         self.Dp, self.U, self.alpha, self.max_step, self.pos_lim, self.max_out, self.max_cmd,
-                        self.in_idx, self.iy, self.iyd, self.iydd, self.lpar, self.lst, self.ldiag,
+                        self.in_idx, self.iy, self.iyd, self.iydd, self.lpar.reshape(-1, N_PARAMS),
+                        self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG),
                         self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
                         self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
                         self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)

@@ -375,18 +375,19 @@ import numpy as np
 from flightmfsmc.kernels import JIT_DISABLED
 from flightmfsmc.kernels.mfsmc import law_parameters, law_initial_state, siso_mfsmc_step, N_DIAG
 from flightmfsmc.kernels.actuator import actuator_step
-from flightmfsmc.kernels.linear import linear_step
+from flightmfsmc.kernels.linear import affine_terms, linear_step
 from flightmfsmc.kernels.filters import first_order_run, second_order_run
 rng = np.random.default_rng(1)
 out = {"jit_disabled": JIT_DISABLED, "law": [], "act": [], "plant": [], "f1": [], "f2": []}
 for order, mem, var, sign, est in [(1, "actuator1", True, False, True), (2, "command2", False, False, True),
                                    (1, "actuator2", True, True, False), (2, "command1", True, False, True)]:
     p = law_parameters(0.001, order, 6.0, 0.2, 0.2, 0.2, 0.2, mem, var, sign, est, -1.0, 2, 2.0, 50.0, True)
-    st = law_initial_state(6.0, 0.2, 2.0, 1.5, 4.0, var, 0.05)
-    diag = np.zeros(N_DIAG)
+    p = np.vstack([p, p])
+    st = np.vstack([law_initial_state(6.0, 0.2, 2.0, 1.5, 4.0, var, 0.05)] * 2)
+    diag = np.zeros((2, N_DIAG))
     for row in rng.normal(0.0, 0.1, (300, 7)):
-        u, status = siso_mfsmc_step(p, st, diag, *row)
-        out["law"] += [float(u), int(status)] + diag.tolist() + st.tolist()
+        u, status = siso_mfsmc_step(p, st, diag, 1, *row)
+        out["law"] += [float(u), int(status)] + diag.ravel().tolist() + st.ravel().tolist()
 d = 0.0
 for u in rng.normal(0.0, 1.0, 300):
     d = actuator_step(d, u, 0.01, 0.003, 0.4)
@@ -394,11 +395,13 @@ for u in rng.normal(0.0, 1.0, 300):
 Ad, Bd = rng.normal(0, 0.3, (4, 4)), rng.normal(0, 1, (4, 2))
 Ad[0, 1] = Bd[1, 0] = 0.0
 C, D = np.vstack([np.eye(4), Ad[:1]]), np.vstack([np.zeros((4, 2)), Bd[:1]])
-x, xn, y = np.ones(4), np.empty(4), np.empty(5)
+Ad, Bd, C, D = (np.stack([M, M]) for M in (Ad, Bd, C, D))
+terms = affine_terms(Ad, Bd) + affine_terms(C, D)
+x, xn, y = np.ones((2, 4)), np.zeros((2, 4)), np.zeros((2, 5))
 for dd in rng.normal(0, 1, (300, 2)):
-    linear_step(Ad, Bd, C, D, x, dd, xn, y)
+    linear_step(*terms, x, np.stack([dd, dd]), xn, y, 1)
     x, xn = xn, x
-    out["plant"] += y.tolist()
+    out["plant"] += y.ravel().tolist()
 u = rng.normal(0, 1, 300)
 r = np.empty((300, 3))
 out["f1"] = [float(first_order_run(0.3, u, u * 0.1, 1.2, 0.3, 0.99, 0.012, r))] + r.ravel().tolist()

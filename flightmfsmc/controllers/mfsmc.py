@@ -25,8 +25,9 @@ import math
 
 import numpy as np
 
-from ..kernels.mfsmc import (N_DIAG, P_BETA, P_C_B, S_D_PREV, S_E_INT, S_G_HAT, S_HAS_D_PREV, S_M1, S_M2,
-                              S_P, S_PHI, STEP_OK, law_initial_state, law_parameters, siso_mfsmc_step)
+from ..kernels.mfsmc import (N_DIAG, N_PARAMS, N_STATE, P_BETA, P_C_B, S_D_PREV, S_E_INT, S_G_HAT, S_HAS_D_PREV, S_M1, S_M2,
+                              S_P, S_PHI, STEP_OK, law_initial_state, law_parameters,
+                              siso_mfsmc_step)
 
 __all__ = ["MEMORY_READINGS", "ESTIMATOR_SIGNS", "INSIDE_LAYER", "SisoMfsmcLaw", "MfsmcSiso", "ESTIMATOR_SCHEMA",
            "CHANNEL_SCHEMA", "law_kwargs", "SCHEMA", "check_sign", "from_config"]
@@ -135,7 +136,8 @@ class SisoMfsmcLaw:
         self.beta = float(self.params[P_BETA])
         # b_hat = sqrt(b_upp b_low) = g_hat sqrt((1+g_upp)(1-g_low))
         self.c_b = float(self.params[P_C_B])
-        self._diag = np.zeros(N_DIAG)
+        self._p = self.params.reshape(1, N_PARAMS)      # the one-law arrays of the compiled step (views)
+        self._diag = np.zeros((1, N_DIAG))
         self.reset()
 
     def initial_state(self):
@@ -147,6 +149,7 @@ class SisoMfsmcLaw:
         """Recreate all state: integral, memory, boundary layer, estimator."""
         # 3.153 with K_d(0) = beta0 eta (appendix Kd0 = gammaD*N, phi0 = gammaD*Kd0/lambda)
         self.state = self.initial_state()
+        self._st = self.state.reshape(1, N_STATE)
         self._diag[:] = 0.0
 
     # the state, by name (views of the state array the compiled step advances)
@@ -171,7 +174,7 @@ class SisoMfsmcLaw:
     @property
     def diag(self):
         """The diagnostics of the last :meth:`update` (a new list; names in :meth:`diagnostic_names`)."""
-        return self._diag.tolist()
+        return self._diag[0].tolist()
 
     def update(self, y, ydot, yddot, d, yd, ydotd, yddotd):
         """One step of the law (:func:`flightmfsmc.kernels.mfsmc.siso_mfsmc_step`).
@@ -195,7 +198,7 @@ class SisoMfsmcLaw:
         ZeroDivisionError
             The boundary layer or ``b_hat`` is exactly zero.
         """
-        u, status = siso_mfsmc_step(self.params, self.state, self._diag, y, ydot, yddot, d, yd, ydotd, yddotd)
+        u, status = siso_mfsmc_step(self._p, self._st, self._diag, 0, y, ydot, yddot, d, yd, ydotd, yddotd)
         if status != STEP_OK:
             raise ZeroDivisionError("float division by zero")
         return u

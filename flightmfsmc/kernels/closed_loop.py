@@ -93,7 +93,7 @@ def _fmin(a, b):
 
 @kernel
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
-               Ad, Bd, Cm, Dm, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+               sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
                MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
@@ -101,9 +101,11 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
     m = U.shape[1]
     q = Y.shape[1]
     slot = keep_slot[r]
+    phase = k0 % every
+    kc = k0 // every
     for k in range(k0, k1):
-        if k % every == 0:
-            kc = k // every
+        new_ctrl = phase == 0
+        if new_ctrl:
             for c in range(C):
                 if ref_mode[c] == 0:
                     R[r, c, 0] = traj[c, kc, 0]
@@ -136,7 +138,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             failed = False
             for c in range(C):
                 j = in_idx[c]
-                u, st = siso_mfsmc_step(lpar[r, c], lst[r, c], ldiag[r, c], Y[r, iy[c]], Y[r, iyd[c]],
+                u, st = siso_mfsmc_step(lpar, lst, ldiag, r * C + c, Y[r, iy[c]], Y[r, iyd[c]],
                                         Y[r, iydd[c]], Dp[r, j], R[r, c, 0], R[r, c, 1], R[r, c, 2])
                 if st != STEP_OK:
                     failed = True
@@ -147,125 +149,120 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 stop_k[r] = k
                 rows[r] = k
                 return
-            new_ctrl = True
-        else:
-            new_ctrl = False
         # ---- metrics of row k
         after = k >= k_after
         late = k >= k_from_lim
         for c in range(C):
-            mf = MF[r, c]
-            mi = MI[r, c]
             j = in_idx[c]
             u = U[r, j]
             yc = Y[r, iy[c]]
             e = yc - R[r, c, 0]
             ae = abs(e)
             if after:
-                mf[MF_MAXE] = _max(mf[MF_MAXE], ae)
+                MF[r, c, MF_MAXE] = _max(MF[r, c, MF_MAXE], ae)
             if math.isfinite(e):
-                mf[MF_SUM_E2] += e * e
-                mi[MI_CNT_E] += 1
+                MF[r, c, MF_SUM_E2] += e * e
+                MI[r, c, MI_CNT_E] += 1
             if not math.isfinite(u):
-                mi[MI_UFIN] = 0
+                MI[r, c, MI_UFIN] = 0
                 if after:
-                    mi[MI_UFIN_AFTER] = 0
+                    MI[r, c, MI_UFIN_AFTER] = 0
             if new_ctrl:
-                mf[MF_MAXU] = _max(mf[MF_MAXU], abs(u))
-                mf[MF_BU] = lp_b * u
+                MF[r, c, MF_MAXU] = _max(MF[r, c, MF_MAXU], abs(u))
+                MF[r, c, MF_BU] = lp_b * u
             dlp = 0.0
             if k == 0:
-                mf[MF_UPREV] = u
-                mf[MF_LP] = mf[MF_BU] + lp_a * u
+                MF[r, c, MF_UPREV] = u
+                MF[r, c, MF_LP] = MF[r, c, MF_BU] + lp_a * u
             else:
                 if new_ctrl:
-                    adu = abs(u - mf[MF_UPREV])
+                    adu = abs(u - MF[r, c, MF_UPREV])
                     if after:
-                        mf[MF_MAXDU_LATE] = _max(mf[MF_MAXDU_LATE], adu)
+                        MF[r, c, MF_MAXDU_LATE] = _max(MF[r, c, MF_MAXDU_LATE], adu)
                     else:
-                        mf[MF_MAXDU] = _max(mf[MF_MAXDU], adu)
+                        MF[r, c, MF_MAXDU] = _max(MF[r, c, MF_MAXDU], adu)
                     if after and k > k_after:
-                        mf[MF_TV_AFTER] += adu
+                        MF[r, c, MF_TV_AFTER] += adu
                     else:
-                        mf[MF_TV] += adu
+                        MF[r, c, MF_TV] += adu
                     if after:
                         qd = adu / ev_dt
                         if not math.isfinite(qd):
-                            mi[MI_DU_FIN] = 0
-                        mf[MF_DU2] += qd * qd
-                    mf[MF_UPREV] = u
-                lp = lp_a * mf[MF_LP] + mf[MF_BU]
-                dlp = abs(lp - mf[MF_LP])
-                mf[MF_TV_LP] += dlp
-                mf[MF_LP] = lp
+                            MI[r, c, MI_DU_FIN] = 0
+                        MF[r, c, MF_DU2] += qd * qd
+                    MF[r, c, MF_UPREV] = u
+                lp = lp_a * MF[r, c, MF_LP] + MF[r, c, MF_BU]
+                dlp = abs(lp - MF[r, c, MF_LP])
+                MF[r, c, MF_TV_LP] += dlp
+                MF[r, c, MF_LP] = lp
             if after:
                 if k == k_after:
-                    mf[MF_LPA] = mf[MF_BU] + lp_a * u
+                    MF[r, c, MF_LPA] = MF[r, c, MF_BU] + lp_a * u
                 else:
-                    lpa = lp_a * mf[MF_LPA] + mf[MF_BU]
-                    mf[MF_TV_LPA] += abs(lpa - mf[MF_LPA])
-                    mf[MF_LPA] = lpa
-            ok = ldiag[r, c, 9] != 0.0
-            inside = ldiag[r, c, 12] != 0.0
+                    lpa = lp_a * MF[r, c, MF_LPA] + MF[r, c, MF_BU]
+                    MF[r, c, MF_TV_LPA] += abs(lpa - MF[r, c, MF_LPA])
+                    MF[r, c, MF_LPA] = lpa
+            ok = ldiag[r * C + c, 9] != 0.0
+            inside = ldiag[r * C + c, 12] != 0.0
             if ok:
-                mi[MI_N_OK] += 1
+                MI[r, c, MI_N_OK] += 1
             if inside:
-                mi[MI_N_IN] += 1
+                MI[r, c, MI_N_IN] += 1
             if ok and inside:
-                mi[MI_N_OK_IN] += 1
+                MI[r, c, MI_N_OK_IN] += 1
             if new_ctrl:
-                phi = ldiag[r, c, 2]
-                mf[MF_PHIMIN] = _fmin(mf[MF_PHIMIN], phi)
-                mf[MF_PHIMAX] = _fmax(mf[MF_PHIMAX], phi)
+                phi = ldiag[r * C + c, 2]
+                MF[r, c, MF_PHIMIN] = _fmin(MF[r, c, MF_PHIMIN], phi)
+                MF[r, c, MF_PHIMAX] = _fmax(MF[r, c, MF_PHIMAX], phi)
             d = Dp[r, j]
-            if k > 0 and abs(d - mf[MF_DPREV]) >= mf[MF_RATE_THR]:
-                mi[MI_RATE_HIT] += 1
+            if k > 0 and abs(d - MF[r, c, MF_DPREV]) >= MF[r, c, MF_RATE_THR]:
+                MI[r, c, MI_RATE_HIT] += 1
                 if late:
-                    mi[MI_RATE_HIT_AFTER] += 1
-            if abs(d) >= mf[MF_POS_THR]:
-                mi[MI_POS_HIT] += 1
+                    MI[r, c, MI_RATE_HIT_AFTER] += 1
+            if abs(d) >= MF[r, c, MF_POS_THR]:
+                MI[r, c, MI_POS_HIT] += 1
                 if late:
-                    mi[MI_POS_HIT_AFTER] += 1
-            mf[MF_DPREV] = d
+                    MI[r, c, MI_POS_HIT_AFTER] += 1
+            MF[r, c, MF_DPREV] = d
             # control.step_info's samples (a channel whose command is one held step)
             if not k * dt < step_t0[c]:
                 if math.isfinite(yc):
-                    mi[MI_CNT] += 1
-                    mi[MI_K_LAST] = k
+                    MI[r, c, MI_CNT] += 1
+                    MI[r, c, MI_K_LAST] = k
                 else:
                     yc = math.nan
-                yf = mf[MF_YF]
+                yf = MF[r, c, MF_YF]
                 ratio = yc / yf
                 if ratio >= 0.9:
-                    mi[MI_ANY90] = 1
-                sg = mf[MF_SGN]
-                if mi[MI_K_LO] < 0 and (yc - mf[MF_LO]) * sg >= 0:
-                    mi[MI_K_LO] = k
-                if mi[MI_K_HI] < 0 and (yc - mf[MF_HI]) * sg >= 0:
-                    mi[MI_K_HI] = k
+                    MI[r, c, MI_ANY90] = 1
+                sg = MF[r, c, MF_SGN]
+                if MI[r, c, MI_K_LO] < 0 and (yc - MF[r, c, MF_LO]) * sg >= 0:
+                    MI[r, c, MI_K_LO] = k
+                if MI[r, c, MI_K_HI] < 0 and (yc - MF[r, c, MF_HI]) * sg >= 0:
+                    MI[r, c, MI_K_HI] = k
                 if abs(ratio - 1) >= 0.02:
-                    mi[MI_K_OUT] = k
-                mf[MF_Y_OS] = _fmax(mf[MF_Y_OS], sg * yc)
+                    MI[r, c, MI_K_OUT] = k
+                MF[r, c, MF_Y_OS] = _fmax(MF[r, c, MF_Y_OS], sg * yc)
         # ---- the logged row
         if slot >= 0:
-            row = logbuf[slot, k - k0]
+            kk = k - k0
             p = 0
             for i in range(q):
-                row[p] = Y[r, i]
+                logbuf[slot, kk, p] = Y[r, i]
                 p += 1
             for i in range(m):
-                row[p] = Dp[r, i]
+                logbuf[slot, kk, p] = Dp[r, i]
                 p += 1
             for i in range(m):
-                row[p] = U[r, i]
+                logbuf[slot, kk, p] = U[r, i]
                 p += 1
             for c in range(C):
                 for i in range(3):
-                    row[p] = R[r, c, i]
+                    logbuf[slot, kk, p] = R[r, c, i]
                     p += 1
             for c in range(C):
                 for i in range(N_DIAG):
-                    row[p] = ldiag[r, c, i]
+                    logbuf[slot, kk, p] = ldiag[r * C + c, i]
                     p += 1
         if history_every > 0 and k % history_every == 0:
             h = k // history_every
@@ -299,20 +296,24 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
         # ---- actuators d[k+1] from d[k] and u[k], then the plant over [t_k, t_k+1]
         for i in range(m):
             Dp[r, i] = actuator_step(Dp[r, i], U[r, i], alpha[r, i], max_step[r, i], pos_lim[r, i])
-        linear_step(Ad[r], Bd[r], Cm[r], Dm[r], X[r], Dp[r], Xn[r], Y[r])
+        linear_step(sc, ss, sf, oc, os_, of, X, Dp, Xn, Y, r)
         for i in range(X.shape[1]):
             X[r, i] = Xn[r, i]
+        phase += 1
+        if phase == every:
+            phase = 0
+            kc += 1
     rows[r] = k1
 
 
 def _chunk(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
-           Ad, Bd, Cm, Dm, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+           sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
            in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
            MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in prange(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
-                       Ad, Bd, Cm, Dm, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+                       sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
@@ -330,16 +331,17 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         First rows after the transient (metrics' ``transient_s``; the limit activity's, 1e-12 s earlier).
     lp_a, lp_b : float
         Chatter low-pass coefficients ``exp(-2 pi f_c dt)`` and ``1 - lp_a``.
-    Ad, Bd, Cm, Dm : (N, n, n), (N, n, m), (N, q, n), (N, q, m)
-        Each run's discrete plant (:func:`~.linear.linear_step`).
+    sc, ss, sf, oc, os_, of : arrays
+        Each run's discrete plant: :func:`~.linear.affine_terms` of ``(Ad, Bd)`` and of ``(C, D)``
+        (:func:`~.linear.linear_step`).
     X, Xn, Y, Dp, U : (N, n), (N, n), (N, q), (N, m), (N, m)
         State, scratch, outputs, applied positions and commands (state: carried over chunks).
     alpha, max_step, pos_lim : (N, m)
         Actuators (:func:`~.actuator.actuator_step`); ``max_out, max_cmd`` (N,): stop bounds.
     in_idx, iy, iyd, iydd : (C,) int64
         Each channel's input and the output rows of y, ydot, yddot.
-    lpar, lst, ldiag : (N, C, N_PARAMS), (N, C, N_STATE), (N, C, N_DIAG)
-        The laws (:func:`~.mfsmc.siso_mfsmc_step`).
+    lpar, lst, ldiag : (N C, N_PARAMS), (N C, N_STATE), (N C, N_DIAG)
+        The laws (:func:`~.mfsmc.siso_mfsmc_step`), channel ``c`` of run ``r`` in row ``r C + c``.
     ref_mode : (C,) int64
         ``REF_COMMON``: ``traj[c, kc]`` (C, n_ctrl, 3), one trajectory for all runs; ``REF_SIGNAL``:
         ``sig[r, c, kc - sig_kc0]`` = (u, udot, uddot) of the run's command signal, through the filter

@@ -5,73 +5,94 @@
 matrices, so an output row equal to a state's rows of ``A`` and ``B`` (``pdot_radps2``) is that
 state's time derivative.  Each row is summed left to right, the state terms first, exact zero
 coefficients skipped and the first term not added to ``0.0`` (the sign of a zero result and a
-``0 * inf`` are then those of the terms that are there).  Units: the model's (SI, radians).
-Imports nothing of the package.
+``0 * inf`` are then those of the terms that are there).  The maps are kept as their non-zero
+terms (:func:`affine_terms`, once per model), so a step touches only those.  Units: the model's
+(SI, radians).  Imports nothing of the package.
 """
 from __future__ import annotations
 
+import numpy as np
+
 from .jit import kernel
 
-__all__ = ["affine", "linear_step", "linear_output"]
+__all__ = ["affine_terms", "affine", "linear_step", "linear_output"]
 
 
-@kernel
-def affine(M, N, x, d, out):
-    """``out = M x + N d`` row by row, left to right, exact zero coefficients skipped.
+def affine_terms(M, N):
+    """The non-zero terms of the maps ``x, d -> M x + N d`` of R models, row by row in summation order.
 
     Parameters
     ----------
-    M : ndarray, shape (r, n)
-    N : ndarray, shape (r, m)
-    x : ndarray, shape (n,)
-    d : ndarray, shape (m,)
-    out : ndarray, shape (r,)
-        Written; must not be ``x`` or ``d``.
+    M : array_like, shape (R, rows, n)
+    N : array_like, shape (R, rows, m)
+
+    Returns
+    -------
+    cnt : ndarray of int64, shape (R, rows)
+        Terms per row.
+    src : ndarray of int64, shape (R, rows, n + m)
+        Each term's source: ``j < n`` is ``x[j]``, else ``d[j - n]``.
+    coef : ndarray, shape (R, rows, n + m)
+        Each term's coefficient.
     """
-    for i in range(M.shape[0]):
-        acc = 0.0
-        first = True
-        for j in range(M.shape[1]):
-            c = M[i, j]
-            if c != 0.0:
-                if first:
-                    acc = c * x[j]
-                    first = False
-                else:
-                    acc = acc + c * x[j]
-        for j in range(N.shape[1]):
-            c = N[i, j]
-            if c != 0.0:
-                if first:
-                    acc = c * d[j]
-                    first = False
-                else:
-                    acc = acc + c * d[j]
-        out[i] = acc
+    M = np.asarray(M, dtype=float)
+    N = np.asarray(N, dtype=float)
+    R, rows, n = M.shape
+    MN = np.concatenate([M, N], axis=2)
+    nz = MN != 0.0
+    cnt = nz.sum(axis=2).astype(np.int64)
+    src = np.zeros(MN.shape, dtype=np.int64)
+    coef = np.zeros(MN.shape)
+    order = np.argsort(~nz, axis=2, kind="stable")          # the non-zero columns first, in column order
+    src[...] = order
+    coef[...] = np.take_along_axis(MN, order, axis=2)
+    return cnt, src, coef
 
 
 @kernel
-def linear_step(Ad, Bd, C, D, x, d, x_next, y):
-    """One plant step: ``x_next = Ad x + Bd d``, then ``y = C x_next + D d``.
+def affine(cnt, src, coef, x, d, out, r):
+    """``out[r] = M x[r] + N d[r]`` of model ``r`` (:func:`affine_terms`), row by row, left to right.
 
-    Parameters
+    ``x``: (R, n), ``d``: (R, m), ``out``: (R, rows), row ``r`` written (must not be ``x`` or ``d``);
+    one model: arrays with a leading axis of one and ``r = 0``.  A row without terms is ``0.0``.
+    """
+    n = x.shape[1]
+    for i in range(cnt.shape[1]):
+        t_n = cnt[r, i]
+        if t_n == 0:
+            out[r, i] = 0.0
+            continue
+        j = src[r, i, 0]
+        acc = coef[r, i, 0] * (x[r, j] if j < n else d[r, j - n])
+        for t in range(1, t_n):
+            j = src[r, i, t]
+            acc = acc + coef[r, i, t] * (x[r, j] if j < n else d[r, j - n])
+        out[r, i] = acc
+
+
+@kernel
+def linear_step(step_cnt, step_src, step_coef, out_cnt, out_src, out_coef, x, d, x_next, y, r):
+    """One step of plant ``r``: ``x_next = Ad x + Bd d``, then ``y = C x_next + D d``.
+
+    Parameters (R plants along the leading axis; one plant: R = 1, r = 0)
     ----------
-    Ad, Bd : ndarray, shapes (n, n), (n, m)
-        Discrete state and input matrices.
-    C, D : ndarray, shapes (q, n), (q, m)
-        Output matrices.
-    x : ndarray, shape (n,)
+    step_cnt, step_src, step_coef : ndarray
+        :func:`affine_terms` of ``Ad, Bd`` (the discrete state and input matrices).
+    out_cnt, out_src, out_coef : ndarray
+        :func:`affine_terms` of ``C, D`` (the output matrices).
+    x : ndarray, shape (R, n)
         State at ``t_k`` (model units).
-    d : ndarray, shape (m,)
+    d : ndarray, shape (R, m)
         Input held over ``[t_k, t_{k+1}]`` (the actuator positions ``d[k+1]``).
-    x_next, y : ndarray, shapes (n,), (q,)
-        Written: state and outputs at ``t_{k+1}``.
+    x_next, y : ndarray, shapes (R, n), (R, q)
+        Row ``r`` written: state and outputs at ``t_{k+1}``.
+    r : int
     """
-    affine(Ad, Bd, x, d, x_next)
-    affine(C, D, x_next, d, y)
+    affine(step_cnt, step_src, step_coef, x, d, x_next, r)
+    affine(out_cnt, out_src, out_coef, x_next, d, y, r)
 
 
 @kernel
-def linear_output(C, D, x, d, y):
-    """``y = C x + D d`` (the outputs of a state, e.g. at reset with ``d = 0``)."""
-    affine(C, D, x, d, y)
+def linear_output(out_cnt, out_src, out_coef, x, d, y, r):
+    """``y[r] = C x[r] + D d[r]`` (the outputs of a state, e.g. at reset with ``d = 0``)."""
+    affine(out_cnt, out_src, out_coef, x, d, y, r)

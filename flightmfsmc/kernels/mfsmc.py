@@ -99,18 +99,21 @@ def law_initial_state(lam, eta, b_upp0, b_low0, P0, varying, phi_const):
 
 
 @kernel
-def siso_mfsmc_step(p, st, diag, y, ydot, yddot, d, yd, ydotd, yddotd):
-    """One controller step of the SISO MFSMC law.
+def siso_mfsmc_step(p, st, diag, i, y, ydot, yddot, d, yd, ydotd, yddotd):
+    """One controller step of the SISO MFSMC law, law ``i`` of the arrays (row ``i``).
 
     Parameters
     ----------
-    p : ndarray, shape (N_PARAMS,)
-        Constants (:func:`law_parameters`).
-    st : ndarray, shape (N_STATE,)
-        State, advanced in place: ``g_hat``, estimator gain ``P``, error integral (order 1), command
-        memory ``u[k-2], u[k-1]``, previous applied position, its presence flag, boundary layer ``phi``.
-    diag : ndarray, shape (N_DIAG,)
-        Written: ``s, sdot, phi, phidot, K, Kbar, b_hat, P, lambda_f, ok, eps_hat, e0, inside``.
+    p : ndarray, shape (L, N_PARAMS)
+        Constants (:func:`law_parameters`), one row per law.
+    st : ndarray, shape (L, N_STATE)
+        State, row ``i`` advanced in place: ``g_hat``, estimator gain ``P``, error integral (order 1),
+        command memory ``u[k-2], u[k-1]``, previous applied position, its presence flag, boundary layer ``phi``.
+    diag : ndarray, shape (L, N_DIAG)
+        Row ``i`` written: ``s, sdot, phi, phidot, K, Kbar, b_hat, P, lambda_f, ok, eps_hat, e0, inside``.
+    i : int
+        The law (a single law: arrays of one row and ``i = 0``; rows, not slices, so a loop over many
+        laws creates no array views).
     y, ydot, yddot : float
         Measured output and its derivatives (``yddot`` read by order 2 only).
     d : float
@@ -125,14 +128,14 @@ def siso_mfsmc_step(p, st, diag, y, ydot, yddot, d, yd, ydotd, yddotd):
         :data:`STEP_ZERO_DIVISION` (``u`` is ``nan``) when the law would divide by a boundary layer
         or a ``b_hat`` of exactly zero (the Python law raised ``ZeroDivisionError`` there).
     """
-    lam = p[P_LAM]
-    dt = p[P_DT]
-    beta = p[P_BETA]
-    eta = p[P_ETA]
-    order1 = p[P_ORDER1] != 0.0
+    lam = p[i, P_LAM]
+    dt = p[i, P_DT]
+    beta = p[i, P_BETA]
+    eta = p[i, P_ETA]
+    order1 = p[i, P_ORDER1] != 0.0
     if order1:
         e1 = y - yd
-        e0 = st[S_E_INT]
+        e0 = st[i, S_E_INT]
         e2 = ydot - ydotd
     else:
         e0 = y - yd
@@ -140,21 +143,21 @@ def siso_mfsmc_step(p, st, diag, y, ydot, yddot, d, yd, ydotd, yddotd):
         e2 = yddot - yddotd
     s = e1 + lam * e0                      # 3.237 / 3.101
     sdot = e2 + lam * e1                   # 3.238 / 3.102
-    if p[P_USE_ACT] != 0.0:
+    if p[i, P_USE_ACT] != 0.0:
         m2 = d
-        m1 = st[S_D_PREV] if st[S_HAS_D_PREV] != 0.0 else d
-        st[S_D_PREV] = d
-        st[S_HAS_D_PREV] = 1.0
+        m1 = st[i, S_D_PREV] if st[i, S_HAS_D_PREV] != 0.0 else d
+        st[i, S_D_PREV] = d
+        st[i, S_HAS_D_PREV] = 1.0
     else:
-        m1 = st[S_M1]
-        m2 = st[S_M2]
-    b_hat = st[S_G_HAT] * p[P_C_B]
+        m1 = st[i, S_M1]
+        m2 = st[i, S_M2]
+    b_hat = st[i, S_G_HAT] * p[i, P_C_B]
     eps_hat = b_hat * (m2 - m1)            # 3.99
-    a_eps = p[P_C_EPS] * abs(eps_hat)      # |beta(1 + sigma_u) - 1| |eps_hat|
-    K = p[P_C_BETA1] * (abs(e2) + abs(lam * e1)) + a_eps + p[P_BETA_ETA]   # 3.149
-    Kd = a_eps + p[P_BETA_ETA]                                            # 3.150 (beta_d = beta)
-    phi = st[S_PHI]
-    varying = p[P_VARYING] != 0.0
+    a_eps = p[i, P_C_EPS] * abs(eps_hat)      # |beta(1 + sigma_u) - 1| |eps_hat|
+    K = p[i, P_C_BETA1] * (abs(e2) + abs(lam * e1)) + a_eps + p[i, P_BETA_ETA]   # 3.149
+    Kd = a_eps + p[i, P_BETA_ETA]                                            # 3.150 (beta_d = beta)
+    phi = st[i, S_PHI]
+    varying = p[i, P_VARYING] != 0.0
     if varying:
         # branch test as derived in 3.139-3.146 (printed 3.151/3.152 swap it)
         if Kd >= lam * phi / beta:
@@ -166,7 +169,7 @@ def siso_mfsmc_step(p, st, diag, y, ydot, yddot, d, yd, ydotd, yddotd):
     else:
         phidot = 0.0
         Kbar = K
-    if p[P_USE_SIGN] != 0.0:
+    if p[i, P_USE_SIGN] != 0.0:
         sw = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
     else:
         if phi == 0.0:
@@ -176,7 +179,7 @@ def siso_mfsmc_step(p, st, diag, y, ydot, yddot, d, yd, ydotd, yddotd):
             sw = 1.0
         elif sw < -1.0:
             sw = -1.0
-    memory = 2.0 * m2 - m1 if p[P_DOUBLE] != 0.0 else m2
+    memory = 2.0 * m2 - m1 if p[i, P_DOUBLE] != 0.0 else m2
     if b_hat == 0.0:
         return math.nan, STEP_ZERO_DIVISION
     u = (-e2 - lam * e1 - Kbar * sw) / b_hat + memory                       # 3.148
@@ -184,32 +187,32 @@ def siso_mfsmc_step(p, st, diag, y, ydot, yddot, d, yd, ydotd, yddotd):
     margin = (phidot - eta) * abs_s
     ok = 1.0 if s * sdot <= margin else 0.0                                 # 3.231
     inside = abs_s < phi
-    P = st[S_P]
-    lambda0 = p[P_LAMBDA0]
-    lam_f = lambda0 * (1.0 - abs(P) / p[P_K0]) if p[P_BOUNDED] != 0.0 else lambda0
-    diag[0] = s
-    diag[1] = sdot
-    diag[2] = phi
-    diag[3] = phidot
-    diag[4] = K
-    diag[5] = Kbar
-    diag[6] = b_hat
-    diag[7] = P
-    diag[8] = lam_f
-    diag[9] = ok
-    diag[10] = eps_hat
-    diag[11] = e0
-    diag[12] = 1.0 if inside else 0.0
-    if p[P_ESTIMATE] != 0.0:
+    P = st[i, S_P]
+    lambda0 = p[i, P_LAMBDA0]
+    lam_f = lambda0 * (1.0 - abs(P) / p[i, P_K0]) if p[i, P_BOUNDED] != 0.0 else lambda0
+    diag[i, 0] = s
+    diag[i, 1] = sdot
+    diag[i, 2] = phi
+    diag[i, 3] = phidot
+    diag[i, 4] = K
+    diag[i, 5] = Kbar
+    diag[i, 6] = b_hat
+    diag[i, 7] = P
+    diag[i, 8] = lam_f
+    diag[i, 9] = ok
+    diag[i, 10] = eps_hat
+    diag[i, 11] = e0
+    diag[i, 12] = 1.0 if inside else 0.0
+    if p[i, P_ESTIMATE] != 0.0:
         e_l = margin - s * sdot                                             # 3.232
-        inside_mode = p[P_INSIDE_MODE]
+        inside_mode = p[i, P_INSIDE_MODE]
         if inside and inside_mode != 0.0:
             e_l = 0.0 if inside_mode == 1.0 else -e_l                       # 3.234 (negate)
-        st[S_G_HAT] = st[S_G_HAT] + p[P_EST_SIGN] * dt * P * abs_s * e_l    # 3.230, W = |s| (3.235)
-        st[S_P] = P + dt * (lam_f * P - P * P * abs_s * abs_s)              # 3.236
-    st[S_PHI] = phi + dt * phidot
+        st[i, S_G_HAT] = st[i, S_G_HAT] + p[i, P_EST_SIGN] * dt * P * abs_s * e_l    # 3.230, W = |s| (3.235)
+        st[i, S_P] = P + dt * (lam_f * P - P * P * abs_s * abs_s)              # 3.236
+    st[i, S_PHI] = phi + dt * phidot
     if order1:
-        st[S_E_INT] = e0 + dt * e1
-    st[S_M1] = m2
-    st[S_M2] = u
+        st[i, S_E_INT] = e0 + dt * e1
+    st[i, S_M1] = m2
+    st[i, S_M2] = u
     return u, STEP_OK

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..discretize import zoh
 from ..errors import ScenarioError
-from ..kernels.linear import linear_output, linear_step
+from ..kernels.linear import affine_terms, linear_output, linear_step
 from ..textfiles import read_toml_file
 
 __all__ = ["MODEL_KEYS", "LinearPlant", "derivative_outputs", "load_linear_model", "SCHEMA", "from_config"]
@@ -75,38 +75,44 @@ class LinearPlant:
         self.output_names = tuple(output_names)
         self.x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n)
         self.Ad, self.Bd = _finite_zoh(A, B, C, D, dt)
-        self._xn = np.empty(n)
+        self._one_plant()
         self.gains_time_varying = False
         self.reset()
+
+    def _one_plant(self):
+        """The arrays of the compiled step for this one plant (a leading axis of one)."""
+        self._step_terms = affine_terms(self.Ad[None], self.Bd[None])
+        self._out_terms = affine_terms(self.C[None], self.D[None])
+        self._xn = np.empty((1, self.A.shape[0]))
+        self._y = np.empty((1, self.C.shape[0]))
 
     @property
     def x(self):
         """The state now (a list of floats, model units)."""
-        return self._x.tolist()
+        return self._x[0].tolist()
 
     @x.setter
     def x(self, values):
-        self._x = np.array(values, dtype=float).reshape(self.A.shape[0])
+        self._x = np.array(values, dtype=float).reshape(1, self.A.shape[0])
 
     def reset(self, seed=None):
         """Restore the initial state; return the outputs at ``t = 0`` with zero input."""
-        self._x = np.array(self.x0, dtype=float)
+        self.x = self.x0
         self.t = 0.0
         self.k = 0
-        y = np.empty(self.C.shape[0])
-        linear_output(self.C, self.D, self._x, np.zeros(self.B.shape[1]), y)
-        return y.tolist()
+        linear_output(*self._out_terms, self._x, np.zeros((1, self.B.shape[1])), self._y, 0)
+        return self._y[0].tolist()
 
     def step(self, d):
         """Advance one step with the input ``d`` held over it (:func:`flightmfsmc.kernels.linear.linear_step`);
         return the outputs at the new time (a list)."""
-        y = np.empty(self.C.shape[0])
         xn = self._xn
-        linear_step(self.Ad, self.Bd, self.C, self.D, self._x, np.asarray(d, dtype=float), xn, y)
+        linear_step(*self._step_terms, *self._out_terms, self._x, np.asarray(d, dtype=float).reshape(1, -1), xn,
+                    self._y, 0)
         self._xn, self._x = self._x, xn
         self.k += 1
         self.t = self.k * self.dt
-        return y.tolist()
+        return self._y[0].tolist()
 
     def input_gain(self, output, input, t=0.0):
         """``D[output, input]``: the direct effect of ``input`` on ``output``."""
@@ -129,6 +135,7 @@ class LinearPlant:
             C[q], D[q] = A_new[i], B_new[i]
         self.A, self.B, self.C, self.D = A_new, B_new, C, D
         self.Ad, self.Bd = _finite_zoh(A_new, B_new, C, D, self.dt)
+        self._one_plant()
 
     def state_space(self):
         """The continuous model as a python-control ``StateSpace``."""
