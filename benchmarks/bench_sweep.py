@@ -16,8 +16,12 @@ own log-uniform factor in 0.5..2 per run):
    through :func:`flightmfsmc.sweep.run_sweep` with the ``processes`` backend and 1 and 2 workers
    (process start-up included).
 
-Target: the batched engine sustains at least 10,000 simulated run-seconds per
-wall-second at N = 10000.  The machine is shared (2 cores): numbers vary by about +-30 %, so each
+The batched engine runs on the compiled closed loop (:mod:`flightmfsmc.kernels.closed_loop`), its
+runs spread over numba's threads (``--threads``, default 2); row 2b times it on one thread, so
+the two print the parallel speed-up side by side.
+
+Targets: the batched engine sustains at least 50,000 simulated run-seconds per wall-second at
+N = 10000 on 2 cores (11,177 with the numpy engine it replaced).  The machine is shared (2 cores): numbers vary by about +-30 %, so each
 batched row is timed ``--repeats`` times (fresh specs each time) and reported as the median, with
 the slowest and fastest repeat; the single-run row is the fastest of 3 runs, as before.
 
@@ -65,10 +69,10 @@ def single_rate(t_final=10.0, repeats=3):
     return t_final / min(best), min(best)
 
 
-def batched_rate(n, t_final):
+def batched_rate(n, t_final, parallel=None):
     specs = specs_for(n, t_final)
     t0, c0 = time.perf_counter(), time.process_time()
-    out = simulate_batched(specs)
+    out = simulate_batched(specs, parallel=parallel)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     ok = sum(o.summary["status"] == "ok" for o in out)
     return n * t_final / wall, wall, ok, n * t_final / cpu
@@ -152,8 +156,14 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3, help="timings of each batched row (median reported)")
     ap.add_argument("--jsbsim-runs", type=int, default=8)
     ap.add_argument("--skip-jsbsim", action="store_true")
+    ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--threads", type=int, default=2, help="numba threads of the batched engine")
     args = ap.parse_args(argv)
-    print(f"machine: {os.cpu_count()} CPUs")
+    import numba
+
+    numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
+    print(f"machine: {os.cpu_count()} CPUs; numba {numba.__version__}, {numba.get_num_threads()} threads "
+          f"({numba.threading_layer() if _warm() else '?'} layer)")
     rate, wall = single_rate()
     print(f"single-run loop (log + summarize), 10 s run: {rate:9.0f} run-s per wall-s  ({wall:.3f} s per run)")
     rep = max(1, args.repeats)
@@ -161,9 +171,17 @@ def main(argv=None):
         (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(n, tf), rep)
         print(f"batched engine N = {n:5d}, {tf:4.1f} s runs:     {r:9.0f} run-s per wall-s  ({w:.2f} s wall, "
               f"{ok}/{n} ok; {rc:.0f} run-s per CPU-s; {lo:.0f}..{hi:.0f} over {rep} repeats)")
+    (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(10000, args.horizon_10k, parallel=False), rep)
+    print(f"batched engine N = 10000 on one thread:      {r:9.0f} run-s per wall-s  ({w:.2f} s wall, "
+          f"{ok}/10000 ok; {lo:.0f}..{hi:.0f} over {rep} repeats)")
+    (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(10000, args.horizon_10k), rep)
+    print(f"batched engine N = 10000 on {numba.get_num_threads()} threads:        {r:9.0f} run-s per wall-s  "
+          f"({w:.2f} s wall; target >= 50000: {'met' if r >= 50000 else 'MISSED'})")
     (r, w), lo, hi = repeated(lambda: batched_two_processes(10000, args.horizon_10k), rep)
     print(f"batched engine N = 10000 on 2 processes, {args.horizon_10k:.1f} s runs: {r:9.0f} run-s per wall-s  "
           f"({w:.2f} s wall; {lo:.0f}..{hi:.0f} over {rep} repeats)")
+    if args.skip_memory:
+        return _jsbsim(args)
     import multiprocessing
 
     per_run, shape = full_history_mib()
@@ -173,6 +191,16 @@ def main(argv=None):
           f"{peak:.0f} MiB ({rss0:.0f} MiB after imports; {w:.1f} s, {ok}/{rows} ok); full histories would "
           f"hold {per_run:.2f} MiB per run ({shape[0]} x {shape[1]} log) = {per_run * 10000 / 1024:.1f} GiB, "
           f"{per_run * 10000 / peak:.0f}x the peak")
+    _jsbsim(args)
+
+
+def _warm():
+    """Run the parallel kernel once (the threading layer is chosen at the first parallel call)."""
+    simulate_batched(specs_for(2, 0.01), parallel=True)
+    return True
+
+
+def _jsbsim(args):
     if not args.skip_jsbsim:
         for workers in (1, 2):
             r, w, ok = jsbsim_rate(workers, args.jsbsim_runs)

@@ -500,10 +500,9 @@ class _CommonRef:
 
     def __init__(self, cmd, cdt, n_ctrl, n_mag, file, key):
         ref = _reference(cmd, cdt, file, key)
-        self.traj = np.array(ref.trajectory(n_ctrl, cdt), dtype=float).reshape(n_ctrl, 3)
-        mag = ref.trajectory(n_mag, cdt) if n_mag != n_ctrl else None
-        self.auto_magnitude = max(abs(r[0]) for r in mag) if mag is not None else \
-            max(abs(float(v)) for v in self.traj[:, 0])
+        self.traj = np.ascontiguousarray(ref.trajectory_array(n_ctrl, cdt))
+        y = ref.trajectory_array(n_mag, cdt)[:, 0] if n_mag != n_ctrl else self.traj[:, 0]
+        self.auto_magnitude = float(np.max(np.abs(y)))
 
 
 class _VectorRef:

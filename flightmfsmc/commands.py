@@ -273,11 +273,15 @@ class FirstOrderFilter:
         Returns a list of ``(y, ydot, yddot)``; the filter state advances by ``len(u)`` steps
         (:func:`flightmfsmc.kernels.filters.first_order_run`).
         """
+        return list(zip(*self.run_array(u, udot).T.tolist()))
+
+    def run_array(self, u, udot):
+        """As :meth:`run`, as an array of shape ``(len(u), 3)``."""
         u = np.asarray(u, dtype=float).reshape(-1)
         out = np.empty((u.shape[0], 3))
         self.y = float(first_order_run(self.y, u, np.asarray(udot, dtype=float).reshape(-1), self.gain, self.tau_s,
                                        self._a, self._b, out))
-        return list(zip(*out.T.tolist()))
+        return out
 
     def step(self, u, udot=0.0):
         """Desired value, its first and second derivative now; then advance one step."""
@@ -335,11 +339,15 @@ class SecondOrderFilter:
     def run(self, u, udot):
         """As :meth:`FirstOrderFilter.run`; ``udot`` is not needed (the numerator is a constant)
         (:func:`flightmfsmc.kernels.filters.second_order_run`)."""
+        return list(zip(*self.run_array(u, udot).T.tolist()))
+
+    def run_array(self, u, udot):
+        """As :meth:`run`, as an array of shape ``(len(u), 3)``."""
         u = np.asarray(u, dtype=float).reshape(-1)
         out = np.empty((u.shape[0], 3))
         y, ydot = second_order_run(self.y, self.ydot, u, *self.coefficients(), out)
         self.y, self.ydot = float(y), float(ydot)
-        return list(zip(*out.T.tolist()))
+        return out
 
     def step(self, u, udot=0.0):
         """Desired value, its first and second derivative now; then advance one step."""
@@ -364,12 +372,16 @@ class Reference:
         """
         if self._cached is not None and self._cached[0] == n and self._cached[1] == dt:
             return list(self._cached[2])
+        out = list(zip(*self.trajectory_array(n, dt).T.tolist()))
+        self._cached = (n, dt, out)
+        return list(out)
+
+    def trajectory_array(self, n, dt):
+        """:meth:`trajectory` as an array of shape ``(n, 3)`` (the same samples; not cached)."""
         t = np.arange(n) * dt
         s = self.signal
         if self.filter.order == 0:
-            out = list(zip(s.value(t).tolist(), s.d1(t).tolist(), s.d2(t).tolist()))
-        else:
-            self.filter.reset(s.value_before(0.0))
-            out = self.filter.run(s.value(t).tolist(), s.d1(t).tolist())
-        self._cached = (n, dt, out)
-        return list(out)
+            return np.stack([np.broadcast_to(np.asarray(f(t), dtype=float), (n,)) for f in (s.value, s.d1, s.d2)],
+                            axis=1)
+        self.filter.reset(s.value_before(0.0))
+        return self.filter.run_array(s.value(t), s.d1(t))
