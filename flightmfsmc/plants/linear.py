@@ -114,6 +114,15 @@ class LinearPlant:
         self.t = self.k * self.dt
         return self._y[0].tolist()
 
+    def outputs(self, x, d):
+        """``C x + D d`` of a state ``x`` and an input ``d`` (sequences), a list (the compiled output map)."""
+        y = np.empty((1, self.C.shape[0]))
+        linear_output(*self._out_terms, np.asarray(x, dtype=float).reshape(1, -1),
+                      np.asarray(d, dtype=float).reshape(1, -1), y, 0)
+        return y[0].tolist()
+
+    _out_fn = outputs     # its name before the kernels (the unrolled output function), kept for its callers
+
     def input_gain(self, output, input, t=0.0):
         """``D[output, input]``: the direct effect of ``input`` on ``output``."""
         return float(self.D[self.output_names.index(output), self.input_names.index(input)])
