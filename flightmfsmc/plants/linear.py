@@ -14,6 +14,7 @@ import numpy as np
 
 from ..discretize import zoh
 from ..errors import ScenarioError
+from ..kernels.linear import affine_terms, linear_output, linear_step
 from ..textfiles import read_toml_file
 
 __all__ = ["MODEL_KEYS", "LinearPlant", "derivative_outputs", "output_derivative_rows", "scale_input_matrices",
@@ -75,22 +76,53 @@ class LinearPlant:
         self.output_names = tuple(output_names)
         self.x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(n)
         self.Ad, self.Bd = _finite_zoh(A, B, C, D, dt)
-        self._step_fn, self._out_fn = _compile(self.Ad, self.Bd, C, D)
+        self._one_plant()
         self.gains_time_varying = False
         self.reset()
 
+    def _one_plant(self):
+        """The arrays of the compiled step for this one plant (a leading axis of one)."""
+        self._step_terms = affine_terms(self.Ad[None], self.Bd[None])
+        self._out_terms = affine_terms(self.C[None], self.D[None])
+        self._xn = np.empty((1, self.A.shape[0]))
+        self._y = np.empty((1, self.C.shape[0]))
+
+    @property
+    def x(self):
+        """The state now (a list of floats, model units)."""
+        return self._x[0].tolist()
+
+    @x.setter
+    def x(self, values):
+        self._x = np.array(values, dtype=float).reshape(1, self.A.shape[0])
+
     def reset(self, seed=None):
         """Restore the initial state; return the outputs at ``t = 0`` with zero input."""
-        self.x = [float(v) for v in self.x0]
+        self.x = self.x0
         self.t = 0.0
         self.k = 0
-        return self._out_fn(self.x, [0.0] * len(self.input_names))
+        linear_output(*self._out_terms, self._x, np.zeros((1, self.B.shape[1])), self._y, 0)
+        return self._y[0].tolist()
 
     def step(self, d):
-        self.x = x = self._step_fn(self.x, d)
+        """Advance one step with the input ``d`` held over it (:func:`flightmfsmc.kernels.linear.linear_step`);
+        return the outputs at the new time (a list)."""
+        xn = self._xn
+        linear_step(*self._step_terms, *self._out_terms, self._x, np.asarray(d, dtype=float).reshape(1, -1), xn,
+                    self._y, 0)
+        self._xn, self._x = self._x, xn
         self.k += 1
         self.t = self.k * self.dt
-        return self._out_fn(x, d)
+        return self._y[0].tolist()
+
+    def outputs(self, x, d):
+        """``C x + D d`` of a state ``x`` and an input ``d`` (sequences), a list (the compiled output map)."""
+        y = np.empty((1, self.C.shape[0]))
+        linear_output(*self._out_terms, np.asarray(x, dtype=float).reshape(1, -1),
+                      np.asarray(d, dtype=float).reshape(1, -1), y, 0)
+        return y[0].tolist()
+
+    _out_fn = outputs     # its name before the kernels (the unrolled output function), kept for its callers
 
     def input_gain(self, output, input, t=0.0):
         """``D[output, input]``: the direct effect of ``input`` on ``output``."""
@@ -113,7 +145,7 @@ class LinearPlant:
             C[q], D[q] = A_new[i], B_new[i]
         self.A, self.B, self.C, self.D = A_new, B_new, C, D
         self.Ad, self.Bd = _finite_zoh(A_new, B_new, C, D, self.dt)
-        self._step_fn, self._out_fn = _compile(self.Ad, self.Bd, C, D)
+        self._one_plant()
 
     def state_space(self):
         """The continuous model as a python-control ``StateSpace``."""
@@ -234,35 +266,6 @@ def _finite_zoh(A, B, C, D, dt):
         raise ValueError(f"the model discretized at dt = {dt:g} s overflows (largest |A| {np.max(np.abs(A)):.3g}, "
                          f"|B| {np.max(np.abs(B)):.3g})")
     return Ad, Bd
-
-
-def _affine_source(name, M, N):
-    """Python source of ``name(x, d) -> M x + N d`` unrolled, exact zeros skipped."""
-    lines = [f"def {name}(x, d):"]
-    terms_all = []
-    def term(v, ref):
-        v = float(v)
-        return ref if v == 1.0 else (f"-{ref}" if v == -1.0 else f"{v!r} * {ref}")
-
-    for i in range(M.shape[0]):
-        terms = [term(v, f"x[{j}]") for j, v in enumerate(M[i]) if v != 0.0]
-        terms += [term(v, f"d[{j}]") for j, v in enumerate(N[i]) if v != 0.0]
-        terms_all.append(" + ".join(terms) if terms else "0.0")
-    lines.append("    return [" + ", ".join(terms_all) + "]")
-    return "\n".join(lines)
-
-
-def _compile(Ad, Bd, C, D):
-    """Unrolled plain-float step and output functions.
-
-    A 4-state model costs about 1 us per step this way against about 15 us for
-    loops over small numpy arrays; coefficients are written with ``repr`` so
-    they round-trip exactly, and exact zeros are skipped (``0 * x`` terms add
-    nothing for finite ``x``).
-    """
-    namespace = {}
-    exec(_affine_source("step", Ad, Bd) + "\n" + _affine_source("out", C, D), namespace)
-    return namespace["step"], namespace["out"]
 
 
 def _matrix(data, key, file, shape=None):
