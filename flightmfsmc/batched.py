@@ -765,13 +765,17 @@ class _Engine:
     def _finish_history(self, r):
         if r not in self.hist:
             return None
+        return self.history_frame(r, self.hist.pop(r), 0)
+
+    def history_frame(self, r, blocks, k0):
+        """The log rows of run ``r`` in ``blocks`` (row blocks of :attr:`hist`), the first at plant step ``k0``,
+        as a DataFrame of the single-run columns (:func:`flightmfsmc.simulation.log_columns`)."""
         import pandas as pd
 
-        chunks = self.hist.pop(r)
         width = log_width(self.q, self.m, self.C)
-        data = np.concatenate(chunks) if chunks else np.zeros((0, width))
+        data = np.concatenate(blocks) if blocks else np.zeros((0, width))
         n = data.shape[0]
-        kk = np.arange(n, dtype=np.int64)
+        kk = np.arange(k0, k0 + n, dtype=np.int64)
         df = {"t_s": kk * self.dt, "k": kk}
         q, m = self.q, self.m
         for i, c in enumerate(self.out_names):

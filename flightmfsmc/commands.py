@@ -378,21 +378,46 @@ class Reference:
 
     def trajectory_array(self, n, dt):
         """:meth:`trajectory` as an array of shape ``(n, 3)`` (the same samples; not cached)."""
-        t = np.arange(n) * dt
+        parts = list(self.chunk_arrays(n, dt, max(n, 1)))
+        return parts[0] if parts else np.zeros((0, 3))
+
+    def chunk_arrays(self, n, dt, size):
+        """The samples of :meth:`trajectory` as consecutive arrays of shape ``(at most size, 3)``.
+
+        The filter is reset at the start and carries its state from one array
+        to the next, so the concatenated arrays equal ``trajectory_array(n, dt)``
+        sample for sample (the same float operations in the same order); at
+        most ``size`` samples exist at a time.  Nothing is cached.
+
+        Parameters
+        ----------
+        n : int
+            Samples in all, at ``t = 0, dt, ..., (n-1) dt`` (s).
+        dt : float
+            Step (s).
+        size : int
+            Samples per array (>= 1).
+
+        Yields
+        ------
+        ndarray of shape (m, 3)
+            ``y_d, ydot_d, yddot_d`` per sample.
+        """
         s = self.signal
-        if self.filter.order == 0:
-            return np.stack([np.broadcast_to(np.asarray(f(t), dtype=float), (n,)) for f in (s.value, s.d1, s.d2)],
-                            axis=1)
-        self.filter.reset(s.value_before(0.0))
-        return self.filter.run_array(s.value(t), s.d1(t))
+        if self.filter.order != 0:
+            self.filter.reset(s.value_before(0.0))
+        for k0 in range(0, n, size):
+            t = np.arange(k0, min(n, k0 + size)) * dt
+            if self.filter.order == 0:
+                yield np.stack([np.broadcast_to(np.asarray(f(t), dtype=float), t.shape) for f in (s.value, s.d1, s.d2)],
+                               axis=1)
+            else:
+                yield self.filter.run_array(s.value(t), s.d1(t))
 
     def chunks(self, n, dt, size):
         """The samples of :meth:`trajectory` in consecutive lists of at most ``size`` samples.
 
-        The filter is reset at the start and carries its state from one list to
-        the next, so the concatenated lists equal ``trajectory(n, dt)`` sample
-        for sample (the same float operations in the same order); at most
-        ``size`` samples exist at a time.  Nothing is cached.
+        :meth:`chunk_arrays` as lists of tuples (what the per-step loop reads).
 
         Parameters
         ----------
@@ -407,12 +432,5 @@ class Reference:
         ------
         list of (y_d, ydot_d, yddot_d)
         """
-        s = self.signal
-        if self.filter.order != 0:
-            self.filter.reset(s.value_before(0.0))
-        for k0 in range(0, n, size):
-            t = np.arange(k0, min(n, k0 + size)) * dt
-            if self.filter.order == 0:
-                yield list(zip(s.value(t).tolist(), s.d1(t).tolist(), s.d2(t).tolist()))
-            else:
-                yield self.filter.run(s.value(t).tolist(), s.d1(t).tolist())
+        for a in self.chunk_arrays(n, dt, size):
+            yield list(zip(*a.T.tolist()))

@@ -16,17 +16,19 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from . import scenario as scn
 from .errors import ScenarioError
-from .interrupts import deferred_interrupts
+from .interrupts import deferred_interrupts, take_interrupt
 from .logio import LogWriter, read_log, write_log
 from .textfiles import read_utf8
 from .metrics import RunStats, summarize
-from .simulation import log_columns, simulate
+from . import simulation
+from .simulation import RunResult, log_columns, simulate, stop_reason
 
-__all__ = ["VERSIONED", "RunOutput", "versions", "run_scenario", "BYTES_PER_VALUE_CSV", "BYTES_PER_VALUE_PARQUET",
+__all__ = ["VERSIONED", "ENGINES", "RunOutput", "versions", "run_scenario", "BYTES_PER_VALUE_CSV", "BYTES_PER_VALUE_PARQUET",
            "write_run", "read_run", "log_completeness"]
 
 
@@ -44,6 +46,7 @@ class RunOutput:
     wall_s: float
     log_path: Path | None = None     # the log file, once written
     figure_data: object = None       # flightmfsmc.plotting.FigureData gathered while the log streamed
+    engine: str = "python"           # which loop ran it: "compiled" or "python" (ENGINES)
 
 
 def versions():
@@ -133,21 +136,18 @@ def _run_scenario(scenario, overrides, out_dir, figures, source, figure_options=
     run = cfg["run"]
     stream = bool(out_dir) and not keep_log
     _check_fits(setup, run, out_dir, path, in_memory=not stream)
-    args = (setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"])
-    kw = dict(controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
-              max_abs_command=run["max_abs_command"], seed=run["seed"])
     if not stream:
         t0 = time.perf_counter()
-        result = simulate(*args, **kw)
+        result, stats, engine = _simulate(cfg, path, setup, None)
         wall = time.perf_counter() - t0
-        out = RunOutput(result.log, summarize(result, setup), setup, Path(out_dir) if out_dir else None, wall)
+        out = RunOutput(result.log, summarize(result, setup, stats), setup, Path(out_dir) if out_dir else None, wall,
+                        engine=engine)
         if out_dir:
             write_run(out, overrides, figures, figure_options)
         return out
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     log_path = d / ("log.parquet" if run["log_format"] == "parquet" else "log.csv")
-    stats = RunStats(setup)
     data = None
     if figures:
         from .plotting import FigureData
@@ -157,15 +157,69 @@ def _run_scenario(scenario, overrides, out_dir, figures, source, figure_options=
     with LogWriter(log_path) as writer:
         def sink(chunk):
             writer.write(chunk)
-            stats.feed(chunk)
             if data is not None:
                 data.feed(chunk)
 
-        result = simulate(*args, **kw, sink=sink)
+        result, stats, engine = _simulate(cfg, path, setup, sink)
     wall = time.perf_counter() - t0
-    out = RunOutput(None, summarize(result, setup, stats), setup, d, wall, log_path, data)
+    out = RunOutput(None, summarize(result, setup, stats), setup, d, wall, log_path, data, engine)
     write_run(out, overrides, figures, figure_options)
     return out
+
+
+ENGINES = ("compiled", "python")
+
+
+def _simulate(cfg, path, setup, sink):
+    """Run the built scenario on the compiled closed loop when it can (a linear plant flown by SISO MFSMC
+    with nothing else in the loop), else on :func:`flightmfsmc.simulation.simulate`; ``(RunResult, RunStats,
+    engine name)``.  Both give the same log, bit for bit; the metrics are those of :class:`RunStats` either
+    way, gathered from the log's chunks as they come (a ``sink`` sees every chunk after them)."""
+    from . import batched
+
+    run = cfg["run"]
+    stats = RunStats(setup)
+    chunks = []
+
+    def take(chunk):
+        stats.feed(chunk)
+        (sink or chunks.append)(chunk)
+
+    compiled = batched.unsupported(cfg) is None
+    if compiled and take_interrupt():
+        # a Ctrl-C that arrived while building: taken at step 0, as the per-step loop takes it (no row)
+        cols = log_columns(setup.plant, setup.controller, setup.channels)
+        empty = pd.DataFrame(np.zeros((0, len(cols))), columns=cols)
+        empty["k"] = np.zeros(0, dtype=np.int64)
+        take(empty)
+        result = RunResult(None, *stop_reason(KeyboardInterrupt(), 0.0))
+        engine = "compiled"
+    elif compiled:
+        spec = batched.run_spec(cfg, path)
+        state = {"k0": 0}
+
+        def on_chunk(engine, k_end):
+            blocks, engine.hist[0] = engine.hist[0], []
+            frame = engine.history_frame(0, blocks, state["k0"])
+            state["k0"] += len(frame)
+            take(frame)
+            return take_interrupt()
+
+        res = batched.simulate_spec(spec, keep_log=True, chunk_steps=simulation.CHUNK_STEPS * run["controller_every"],
+                                    on_chunk=on_chunk)
+        if res.log is None or len(res.log):   # on_chunk runs after every chunk (the first included) and takes them
+            raise RuntimeError("the compiled loop left log rows that no chunk took")
+        s = res.summary
+        result = RunResult(None, s["status"], s["reason"], s["t_stop_s"])
+        engine = "compiled"
+    else:
+        result = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
+                          controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
+                          max_abs_command=run["max_abs_command"], seed=run["seed"], sink=take)
+        engine = "python"
+    if sink is None:
+        result.log = chunks[0] if len(chunks) == 1 else pd.concat(chunks, ignore_index=True)
+    return result, stats, engine
 
 
 def _figure_channels(setup):
@@ -219,7 +273,7 @@ def write_run(out, overrides=(), figures=True, figure_options=None):
             "plant": getattr(out.setup.plant, "name", type(out.setup.plant).__name__),
             "plant_provenance": _jsonable(out.setup.plant.provenance()) if hasattr(out.setup.plant, "provenance")
             else None,
-            "log_file": out.log_path.name, "wall_time_s": out.wall_s,
+            "log_file": out.log_path.name, "wall_time_s": out.wall_s, "engine": out.engine,
             "columns": columns}
     (d / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     (d / "summary.json").write_text(json.dumps(_jsonable(out.summary), indent=2) + "\n")

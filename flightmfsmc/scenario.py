@@ -20,6 +20,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from . import commands, coordination, faults, sensors, turbulence
 from .actuators import Actuator
 from .controllers import controller_entry
@@ -509,11 +511,8 @@ def _magnitudes(cfg, channels, cdt):
     n = int(round(cfg["run"]["t_final_s"] / cdt))
     auto = {}
     for ch in channels:
-        if n + 1 <= CHUNK_STEPS:   # sampled once: the run reads the same samples from the cache
-            auto[ch.name] = max(abs(r[0]) for r in ch.reference.trajectory(n + 1, cdt))
-        else:                          # a long run: a chunk at a time, so memory does not grow with its length
-            auto[ch.name] = max(max(abs(r[0]) for r in part)
-                                for part in ch.reference.chunks(n + 1, cdt, CHUNK_STEPS))
+        # a chunk at a time, so that memory does not grow with the run's length
+        auto[ch.name] = max(float(np.max(np.abs(a[:, 0]))) for a in ch.reference.chunk_arrays(n + 1, cdt, CHUNK_STEPS))
     largest = max(auto.values())
     out = {}
     for ch in channels:

@@ -26,7 +26,7 @@ from .interrupts import take_interrupt
 from .units import unit_suffix
 
 
-__all__ = ["CHUNK_STEPS", "Channel", "Instrumentation", "RunResult", "log_columns", "simulate"]
+__all__ = ["CHUNK_STEPS", "Channel", "Instrumentation", "RunResult", "log_columns", "simulate", "stop_reason"]
 
 
 # controller steps per log chunk: the rows of a chunk (times controller_every) are the most the loop holds
@@ -66,7 +66,7 @@ class Channel:
     magnitude: float = 0.0       # command magnitude (for gains that scale with it and for max_error_pct)
 
 
-def _stop_reason(exc, t):
+def stop_reason(exc, t):
     """``(status, reason, t_stop)`` of a run ended at plant time ``t`` by ``exc``.
 
     An interrupt (Ctrl-C, or SIGTERM turned into one by the command line) is
@@ -359,7 +359,7 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
         except (ArithmeticError, ValueError, KeyboardInterrupt) as exc:  # e.g. a division by a b_hat at zero
             # rows are appended together, so every logged row is complete: a controller that raised at
             # step k left no row k; a plant that raised while advancing from k kept row k (flush trims)
-            status, reason, t_stop = _stop_reason(exc, k * dt)
+            status, reason, t_stop = stop_reason(exc, k * dt)
         flush(k0, per_ref)
     except _SinkError as exc:
         raise exc.__cause__ from None

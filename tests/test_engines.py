@@ -1,0 +1,103 @@
+"""The runner's two loops: the compiled closed loop and the per-step loop give the same run.
+
+``run_scenario`` flies a linear plant with SISO MFSMC and nothing else in the loop on the compiled
+closed loop (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
+Oracle: the per-step loop itself, called directly on the same built scenario: the log must be equal
+bit for bit (every column, the sign of zero included) and the status, reason and stop time equal,
+for completed runs, runs stopped by an output or a command bound, and a held command (``controller_every`` > 1). The summary is then the same by construction (one
+metrics implementation reads both logs), which the last test checks through the files.
+"""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS, THESIS
+from flightmfsmc import scenario as scn
+from flightmfsmc.runner import run_scenario
+from flightmfsmc.simulation import simulate
+
+CASES = [
+    (THESIS / "3_3_4_roll.toml", ["run.t_final_s=3"]),
+    (THESIS / "3_3_4_yaw.toml", ["run.t_final_s=3"]),
+    (THESIS / "ablation/3_3_4_roll_command2.toml", []),                         # diverges: stops at a bound
+    (THESIS / "ablation/3_3_4_roll_actuator2_nolag.toml", ["run.t_final_s=2"]),
+    (SCENARIOS / "robustness/thesis_roll.toml", ["run.t_final_s=2", "run.controller_every=3"]),
+    (THESIS / "3_3_4_roll.toml", ["run.t_final_s=2", "run.max_abs_command=5"]),  # stops at a command bound
+]
+
+
+def _per_step(scenario, overrides):
+    cfg, path = scn.load(scenario, overrides)
+    setup = scn.build(cfg, path)
+    run = cfg["run"]
+    return simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
+                    controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
+                    max_abs_command=run["max_abs_command"], seed=run["seed"])
+
+
+@pytest.mark.parametrize("scenario, overrides", CASES, ids=lambda v: getattr(v, "stem", None) or ",".join(v))
+def test_the_compiled_loop_logs_what_the_per_step_loop_logs(monkeypatch, scenario, overrides):
+    from flightmfsmc import simulation
+
+    monkeypatch.setattr(simulation, "CHUNK_STEPS", 700)     # many chunks: the rows' offsets across them
+    try:
+        out = run_scenario(scenario, overrides)
+    except Exception as exc:            # an override the scenario refuses is a broken test case, not a pass
+        pytest.fail(f"{scenario.name} {overrides}: {exc}")
+    assert out.engine == "compiled"
+    ref = _per_step(scenario, overrides)
+    assert list(out.log.columns) == list(ref.log.columns)
+    assert len(out.log) == len(ref.log)
+    for c in ref.log.columns:
+        a, b = out.log[c].to_numpy(), ref.log[c].to_numpy()
+        assert a.dtype == b.dtype, c
+        np.testing.assert_array_equal(a, b, err_msg=c)
+        assert np.array_equal(np.signbit(a), np.signbit(b)), c
+    assert (out.summary["status"], out.summary["reason"], out.summary["t_stop_s"]) == (ref.status, ref.reason,
+                                                                                        ref.t_stop_s)
+
+
+def test_the_cases_cover_both_stops():
+    statuses = {run_scenario(s, o).summary["reason"] is None for s, o in CASES}
+    assert statuses == {True, False}
+
+
+def test_a_streamed_compiled_run_writes_the_files_of_a_per_step_run(tmp_path):
+    """Through the files: the compiled run streamed (what ``flightmfsmc run`` does) and the per-step run
+    (a sensor chain that is an exact identity would force it; here the per-step run is written by the
+    whole-log writer from the directly simulated log) write the same log bytes and summary."""
+    from flightmfsmc.logio import write_log
+    from flightmfsmc.metrics import summarize
+
+    ov = ["run.t_final_s=2"]
+    from flightmfsmc import simulation
+
+    simulation_chunk = simulation.CHUNK_STEPS
+    simulation.CHUNK_STEPS = 333
+    try:
+        out = run_scenario(THESIS / "3_3_4_roll.toml", ov, out_dir=tmp_path / "c", figures=False, keep_log=False)
+    finally:
+        simulation.CHUNK_STEPS = simulation_chunk
+    assert out.engine == "compiled" and out.log is None
+    ref = _per_step(THESIS / "3_3_4_roll.toml", ov)
+    write_log(ref.log, tmp_path / "p.csv")
+    assert (tmp_path / "c" / "log.csv").read_bytes() == (tmp_path / "p.csv").read_bytes()
+    cfg, path = scn.load(THESIS / "3_3_4_roll.toml", ov)
+    want = json.loads(json.dumps(summarize(ref, scn.build(cfg, path)), default=str))
+    got = json.loads((tmp_path / "c" / "summary.json").read_text())
+    _close(got, want)
+    assert json.loads((tmp_path / "c" / "meta.json").read_text())["engine"] == "compiled"
+
+
+def _close(a, b, path=""):
+    """Equal, floats within 1e-12 relative: the streamed metrics sum a chunk at a time (another order of
+    the same additions) where the whole-log metrics sum once."""
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            _close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-300), path
+    else:
+        assert a == b, path
