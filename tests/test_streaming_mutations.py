@@ -415,3 +415,21 @@ def test_a_streamed_log_is_not_refused_for_the_machines_memory(monkeypatch, tmp_
                        figures=False, keep_log=False)
     assert out.log is None and out.summary["status"] == "ok"
     assert sum(len(p) for p in iter_log(out.log_path)) == 201
+
+
+def test_the_sideslip_maximum_of_an_early_chunk_is_kept():
+    """|beta| largest in the first of three chunks: summary's beta_max_deg is the whole column's
+    max |beta| in degrees (numpy on the whole array; max selects a value: exact up to the degree
+    conversion, the same expression)."""
+    from flightmfsmc.metrics import RunStats, summarize
+
+    whole = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.3"])
+    log = whole.log.copy()
+    t = log["t_s"].to_numpy()
+    log["beta_rad"] = 0.2 * np.exp(-t / 0.05) * np.cos(40.0 * t)      # largest at t = 0
+    stats = RunStats(whole.setup)
+    for a, b in ((0, 100), (100, 200), (200, len(log))):
+        stats.feed(log.iloc[a:b])
+    result = simulation.RunResult(log=None, status="ok", reason=None, t_stop_s=0.3)
+    got = summarize(result, whole.setup, stats)["beta_max_deg"]
+    assert got == math.degrees(float(np.max(np.abs(log["beta_rad"].to_numpy()))))
