@@ -441,8 +441,8 @@ def build(cfg, file=None):
         if ch["input"] in used_inputs:
             raise ScenarioError(file, f"{key}.input", "an input no other channel drives", ch["input"])
         used_inputs.add(ch["input"])
-        for sig in ("y", "ydot", "yddot"):
-            if ch[sig] and ch[sig] not in plant.output_names:
+        for sig in ("y", "ydot", "yddot"):      # y and ydot required; yddot "" means none
+            if (ch[sig] or sig != "yddot") and ch[sig] not in plant.output_names:
                 raise ScenarioError(file, f"{key}.{sig}", "a plant output: " + ", ".join(plant.output_names),
                                     ch[sig])
         ref = build_reference(ch["command"], cdt, file, f"{key}.command")

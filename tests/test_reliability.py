@@ -210,3 +210,12 @@ def test_a_write_that_fails_names_the_file(capsys, tmp_path, monkeypatch):
 
     with pytest.raises(OSError, match="log.csv"):
         run_scenario(ROLL, ["run.t_final_s=0.2"], out_dir=tmp_path / "p", figures=False)
+
+
+@pytest.mark.parametrize("scenario", ["3_3_4_roll.toml", "../baselines/3_3_4_roll_lqr.toml"])
+@pytest.mark.parametrize("key", ["y", "ydot"])
+def test_an_empty_channel_signal_is_refused_naming_the_key(capsys, scenario, key):
+    """Found by the fuzz test: ``channels.aileron.ydot=''`` reached ``input_gain('')`` (ValueError, exit 1)."""
+    code, err = _cli(capsys, "run", THESIS / scenario, "--set", f'channels.aileron.{key}=""', "--no-figures",
+                     "--out", "/dev/null/never")
+    assert code == 2 and f"channels.aileron.{key}" in err and "a plant output" in err
