@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from .jit import kernel
+from .jit import inline_kernel, kernel
 
 __all__ = ["actuator_alpha", "actuator_step"]
 
@@ -19,7 +19,7 @@ def actuator_alpha(dt, tau_s):
     return 1.0 if tau_s == 0 else -math.expm1(-dt / tau_s)
 
 
-@kernel
+@inline_kernel
 def actuator_step(d, u, alpha, max_step, position_limit):
     """The position after one plant step under command ``u``.
 

@@ -27,7 +27,7 @@ import math
 
 from .actuator import actuator_step
 from .filters import first_order_step, second_order_step
-from .jit import kernel, parallel_kernel, prange
+from .jit import inline_kernel, kernel, parallel_kernel, prange
 from .linear import linear_step
 from .mfsmc import N_DIAG, STEP_OK, siso_mfsmc_step
 
@@ -63,7 +63,7 @@ def log_width(q, m, n_channels):
     return q + 2 * m + 3 * n_channels + N_DIAG * n_channels
 
 
-@kernel
+@inline_kernel
 def _max(a, b):
     """``numpy.maximum`` of two floats: ``nan`` if either is."""
     if a != a or b != b:
@@ -71,7 +71,7 @@ def _max(a, b):
     return a if a >= b else b
 
 
-@kernel
+@inline_kernel
 def _fmax(a, b):
     """``numpy.fmax``: the other value where one is ``nan``."""
     if a != a:
@@ -81,7 +81,7 @@ def _fmax(a, b):
     return a if a >= b else b
 
 
-@kernel
+@inline_kernel
 def _fmin(a, b):
     """``numpy.fmin``: the other value where one is ``nan``."""
     if a != a:

@@ -10,12 +10,12 @@ the package.
 """
 from __future__ import annotations
 
-from .jit import kernel
+from .jit import inline_kernel, kernel
 
 __all__ = ["first_order_step", "second_order_step", "first_order_run", "second_order_run"]
 
 
-@kernel
+@inline_kernel
 def first_order_step(y, u, udot, gain, tau, a, b):
     """One step of ``tau ydot = K u - y``.
 
@@ -40,7 +40,7 @@ def first_order_step(y, u, udot, gain, tau, a, b):
     return y, ydot, yddot, a * y + b * u
 
 
-@kernel
+@inline_kernel
 def second_order_step(y, ydot, u, w2, c, g, a0, a1, a2, a3, b0, b1):
     """One step of ``yddot = w_n^2 (g u - y) - 2 zeta w_n ydot``.
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numba
 
-__all__ = ["JIT_DISABLED", "kernel", "parallel_kernel", "prange"]
+__all__ = ["JIT_DISABLED", "kernel", "inline_kernel", "parallel_kernel", "prange"]
 
 JIT_DISABLED = bool(numba.config.DISABLE_JIT)
 """True when ``NUMBA_DISABLE_JIT=1``: every kernel is the plain Python function."""
@@ -22,6 +22,14 @@ prange = numba.prange
 def kernel(fn):
     """``fn`` compiled with ``numba.njit(cache=True, error_model="numpy")`` (the function itself without JIT)."""
     return numba.njit(cache=True, error_model="numpy")(fn)
+
+
+def inline_kernel(fn):
+    """As :func:`kernel`, with ``inline="always"``: a kernel calling it gets its body (numba IR inlining), not
+    a call.  For the small step functions of the closed loop: a call passes every array as its exploded
+    struct (pointer, shape, strides...) through the stack and stops the compiler from keeping values in
+    registers across it.  The float operations are the same, in the same order (no numeric change)."""
+    return numba.njit(cache=True, error_model="numpy", inline="always")(fn)
 
 
 def parallel_kernel(fn):

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import kernel
+from .jit import inline_kernel, kernel
 
 __all__ = ["affine_terms", "affine", "linear_step", "linear_output"]
 
@@ -49,7 +49,7 @@ def affine_terms(M, N):
     return cnt, src, coef
 
 
-@kernel
+@inline_kernel
 def affine(cnt, src, coef, x, d, out, r):
     """``out[r] = M x[r] + N d[r]`` of model ``r`` (:func:`affine_terms`), row by row, left to right.
 
@@ -70,7 +70,7 @@ def affine(cnt, src, coef, x, d, out, r):
         out[r, i] = acc
 
 
-@kernel
+@inline_kernel
 def linear_step(step_cnt, step_src, step_coef, out_cnt, out_src, out_coef, x, d, x_next, y, r):
     """One step of plant ``r``: ``x_next = Ad x + Bd d``, then ``y = C x_next + D d``.
 

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .jit import kernel
+from .jit import inline_kernel, kernel
 
 __all__ = ["P_LAM", "P_DT", "P_BETA", "P_C_B", "P_C_EPS", "P_C_BETA1", "P_BETA_ETA", "P_ETA", "P_ORDER1",
            "P_USE_ACT", "P_DOUBLE", "P_VARYING", "P_USE_SIGN", "P_ESTIMATE", "P_EST_SIGN", "P_INSIDE_MODE",
@@ -98,7 +98,7 @@ def law_initial_state(lam, eta, b_upp0, b_low0, P0, varying, phi_const):
     return st
 
 
-@kernel
+@inline_kernel
 def siso_mfsmc_step(p, st, diag, i, y, ydot, yddot, d, yd, ydotd, yddotd):
     """One controller step of the SISO MFSMC law, law ``i`` of the arrays (row ``i``).
 
