@@ -386,6 +386,53 @@ def _reference(cmd, cdt, file, key):
     return build_reference(cmd, cdt, file, key)
 
 
+_BLAS_LIBS = None
+
+
+def _openblas_libs():
+    """The OpenBLAS libraries loaded in this process (numpy's, scipy's), as ctypes handles with their
+    ``*_get_num_threads``/``*_set_num_threads`` pair; empty where none is found (another BLAS, not Linux)."""
+    global _BLAS_LIBS
+    if _BLAS_LIBS is None:
+        import ctypes
+
+        _BLAS_LIBS = []
+        try:
+            with open("/proc/self/maps") as f:
+                paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln.lower() and ".so" in ln})
+        except OSError:
+            paths = []
+        for p in paths:
+            try:
+                lib = ctypes.CDLL(p)
+            except OSError:
+                continue
+            for pre, suf in (("scipy_openblas", "64_"), ("scipy_openblas", ""), ("openblas", "")):
+                get = getattr(lib, f"{pre}_get_num_threads{suf}", None)
+                put = getattr(lib, f"{pre}_set_num_threads{suf}", None)
+                if get is not None and put is not None:
+                    get.restype, put.argtypes = ctypes.c_int, [ctypes.c_int]
+                    _BLAS_LIBS.append((get, put))
+                    break
+    return _BLAS_LIBS
+
+
+class _one_blas_thread:
+    """Context: OpenBLAS on one thread.  The stacked ``expm`` below makes one tiny LAPACK call per
+    model; threaded, each wakes OpenBLAS's worker threads, which spin, and on a loaded machine the
+    set-up of 10,000 models took 3-14 s instead of 0.6 s.  Results unchanged (small matrices: the
+    same single-thread code either way; the parity tests compare against single runs bit for bit)."""
+
+    def __enter__(self):
+        self.saved = [(get(), put) for get, put in _openblas_libs()]
+        for _, put in self.saved:
+            put(1)
+
+    def __exit__(self, *exc):
+        for n, put in self.saved:
+            put(n)
+
+
 def _zoh_many(As, Bs, dt):
     """:func:`flightmfsmc.discretize.zoh` of many ``(A, B)`` of equal shapes, as a list of ``(Ad, Bd)``.
 
@@ -406,7 +453,8 @@ def _zoh_many(As, Bs, dt):
     M = np.zeros((k, n + m, n + m))
     M[:, :n, :n] = A
     M[:, :n, n:] = B
-    E = expm(M * dt)
+    with _one_blas_thread():
+        E = expm(M * dt)
     if not (np.array_equal(E[0, :n, :n], first[0]) and np.array_equal(E[0, :n, n:], first[1])):
         return [first] + [zoh(a, b, dt) for a, b in zip(As[1:], Bs[1:])]  # pragma: no cover
     return [first] + [(E[i, :n, :n], E[i, :n, n:]) for i in range(1, k)]
