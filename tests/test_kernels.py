@@ -433,3 +433,21 @@ def test_law_tests_pass_without_jit():
                           "tests/test_kernels.py", "-k", "not without_jit and not plain_python"],
                          capture_output=True, text=True, env=env, cwd=ROOT, timeout=600)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+
+
+def test_a_changed_kernel_source_drops_the_whole_cache(tmp_path):
+    """numba's cache notices edits to a function's own file only; the closed loop inlines the others.
+    Oracle: the files on disk: an edit of any source removes every cache file, no edit removes none."""
+    from flightmfsmc.kernels.jit import SOURCES_STAMP, drop_stale_cache
+
+    (tmp_path / "a.py").write_text("x = 1\n")
+    (tmp_path / "b.py").write_text("y = 2\n")
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    for name in ("a.f-1.py311.nbi", "a.f-1.py311.1.nbc", "b.g-1.py311.nbi"):
+        (cache / name).write_bytes(b"code")
+    assert drop_stale_cache(tmp_path) == 3 and (cache / SOURCES_STAMP).is_file()     # no stamp yet: stale
+    (cache / "b.g-1.py311.nbi").write_bytes(b"code")                                   # numba caches again
+    assert drop_stale_cache(tmp_path) == 0 and (cache / "b.g-1.py311.nbi").exists()   # sources unchanged
+    (tmp_path / "a.py").write_text("x = 3\n")                                          # an edit of another file
+    assert drop_stale_cache(tmp_path) == 1 and not list(cache.glob("*.nb?"))

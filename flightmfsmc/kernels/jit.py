@@ -6,12 +6,62 @@ Owns :func:`kernel` (a plain compiled function) and :func:`parallel_kernel` (the
 status, so compiled code and plain Python, under ``NUMBA_DISABLE_JIT=1``, behave alike).  No
 ``fastmath``: every float operation is the IEEE one the Python code does, in the same order, so
 compiled and interpreted results are equal bit for bit.
+
+numba's on-disk cache of a function notices edits to its own file only, and the closed loop
+inlines the step functions of the other kernel files; :func:`drop_stale_cache` (run at import)
+therefore removes the whole package's cached machine code when any kernel source has changed.
 """
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numba
 
-__all__ = ["JIT_DISABLED", "kernel", "inline_kernel", "parallel_kernel", "prange"]
+__all__ = ["JIT_DISABLED", "SOURCES_STAMP", "drop_stale_cache", "kernel", "inline_kernel", "parallel_kernel",
+           "prange"]
+
+SOURCES_STAMP = "flightmfsmc-kernel-sources.sha256"
+
+
+def drop_stale_cache(package_dir=Path(__file__).resolve().parent):
+    """Remove numba's cached code (``__pycache__/*.nbi``, ``*.nbc``) of ``package_dir`` when its sources changed.
+
+    The SHA-256 of every ``*.py`` file of the directory is kept in ``__pycache__/`` beside the cache;
+    a different digest (or none) drops every cache file and records the new digest.  A directory
+    that cannot be written is left alone (numba then caches elsewhere or not at all).
+
+    Parameters
+    ----------
+    package_dir : pathlib.Path
+        The kernels' source directory.
+
+    Returns
+    -------
+    int
+        Cache files removed.
+    """
+    h = hashlib.sha256()
+    for f in sorted(Path(package_dir).glob("*.py")):
+        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    digest = h.hexdigest()
+    cache = Path(package_dir) / "__pycache__"
+    stamp = cache / SOURCES_STAMP
+    try:
+        if stamp.is_file() and stamp.read_text().strip() == digest:
+            return 0
+        removed = 0
+        for f in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
+            f.unlink()
+            removed += 1
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest + "\n")
+        return removed
+    except OSError:
+        return 0
+
+
+drop_stale_cache()
 
 JIT_DISABLED = bool(numba.config.DISABLE_JIT)
 """True when ``NUMBA_DISABLE_JIT=1``: every kernel is the plain Python function."""
