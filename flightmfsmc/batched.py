@@ -75,7 +75,7 @@ def _exact_key(v):
 KNOWN_KEYS = {
     "meta": None,  # any
     "run": {"dt_s", "t_final_s", "controller_every", "seed", "transient_s", "max_abs_output", "max_abs_command",
-            "log_format"},
+            "log_format", "engine"},
     "plant": {"type", "aircraft", "x0", "positive_B", "B_scale"},
     "actuator": {"tau_s", "rate_limit_ps", "position_limit", "per_input"},
     "channels": {"input", "y", "ydot", "yddot", "command"},
@@ -130,6 +130,8 @@ def unsupported(cfg):
         return f"plant type {plant.get('type')!r} (the batched engine runs linear plants)"
     if ctrl.get("type") != "mfsmc_siso":
         return f"controller type {ctrl.get('type')!r} (the batched engine runs mfsmc_siso)"
+    if cfg.get("run", {}).get("engine", "auto") == "python":
+        return "run.engine = 'python' (the per-step loop asked for)"
     if ctrl.get("identification", {}).get("enabled"):
         return "controller.identification.enabled = true (online identification is not batched)"
     if ctrl.get("zero_tuning", {}).get("enabled"):

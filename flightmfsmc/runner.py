@@ -185,7 +185,7 @@ def _simulate(cfg, path, setup, sink):
         stats.feed(chunk)
         (sink or chunks.append)(chunk)
 
-    compiled = batched.unsupported(cfg) is None
+    compiled = batched.unsupported(cfg) is None          # run.engine = "python" included
     if compiled and take_interrupt():
         # a Ctrl-C that arrived while building: taken at step 0, as the per-step loop takes it (no row)
         cols = log_columns(setup.plant, setup.controller, setup.channels)

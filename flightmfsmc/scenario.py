@@ -55,6 +55,9 @@ RUN_SCHEMA = {
     "max_abs_command": Field("float", 1e6, low=0.0, low_open=True, allow_inf=True,
                              doc="the run stops when a command leaves +-this"),
     "log_format": Field("str", "csv", choices=("csv", "parquet"), doc="log file format"),
+    "engine": Field("str", "auto", choices=("auto", "python"), doc="which loop runs it: 'auto' takes the compiled "
+                    "closed loop where it applies (a linear plant, SISO MFSMC, nothing else in the loop), 'python' "
+                    "the per-step loop always (the same log, bit for bit; for checking and debugging)"),
     "target_max_error_pct": Field("float", 0.0, low=0.0, doc="largest acceptable max_error_pct of every channel "
                                                          "(the verdict warns above it); 0 for no target"),
 }

@@ -101,3 +101,12 @@ def _close(a, b, path=""):
         assert a == pytest.approx(b, rel=1e-12, abs=1e-300), path
     else:
         assert a == b, path
+
+
+def test_run_engine_python_takes_the_per_step_loop_with_the_same_log():
+    """``run.engine = "python"``: the per-step loop, whatever the scenario; the same log as the compiled loop."""
+    auto = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=1"])
+    python = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=1", 'run.engine="python"'])
+    assert (auto.engine, python.engine) == ("compiled", "python")
+    for c in auto.log.columns:
+        np.testing.assert_array_equal(auto.log[c].to_numpy(), python.log[c].to_numpy(), err_msg=c)

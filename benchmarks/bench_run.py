@@ -1,0 +1,82 @@
+"""A whole run of the 3.3.4 roll case, the compiled closed loop beside the per-step loop, measured side by side.
+
+Two rows, each printed for ``run.engine = "auto"`` (the compiled closed loop) and ``"python"`` (the
+per-step loop), interleaved over the repeats so that machine-speed drift hits both alike:
+
+1. in-process: ``run_scenario(scenarios/thesis/3_3_4_roll.toml)`` with no output directory (load,
+   build, the run, the log DataFrame and the summary metrics), 10 s simulated; the real-time factor
+   is simulated seconds per wall second (target of the issue: 5,000x);
+2. from the command line with log and figures: ``flightmfsmc run ... --set run.t_final_s=110`` minus
+   ``... =10`` (the cost of 100 extra simulated seconds, start-up cancelled), as simulated seconds
+   per wall second of the difference (target: 100x).
+
+The first in-process call (numba's kernels loaded from the on-disk cache, or compiled) is timed
+apart. Usage: ``python benchmarks/bench_run.py [--repeats 5]``.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "thesis" / "3_3_4_roll.toml"
+ENGINES = ("auto", "python")
+
+
+def in_process(engine, t_final_s=10.0):
+    from flightmfsmc.runner import run_scenario
+
+    t0 = time.perf_counter()
+    out = run_scenario(SCENARIO, [f"run.t_final_s={t_final_s}", f'run.engine="{engine}"'])
+    return time.perf_counter() - t0, out.engine
+
+
+def cli(engine, t_final_s):
+    with tempfile.TemporaryDirectory() as d:
+        cmd = [sys.executable, "-m", "flightmfsmc", "run", str(SCENARIO), "--set", f"run.t_final_s={t_final_s}",
+               "--set", f'run.engine="{engine}"', "--out", str(Path(d) / "r")]
+        t0 = time.perf_counter()
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+        if r.returncode != 0:
+            raise SystemExit(f"{' '.join(cmd)} failed: {r.stderr.strip()}")
+        return wall
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    from flightmfsmc import kernels  # noqa: F401  (imports numba)
+    first, engine = in_process("auto", 0.1)
+    print(f"first call in this process (import, kernels from numba's cache or compiled, 0.1 s run): "
+          f"{time.perf_counter() - t0:.2f} s ({engine})")
+    inproc = {e: [] for e in ENGINES}
+    diff = {e: [] for e in ENGINES}
+    for _ in range(args.repeats):
+        for e in ENGINES:
+            inproc[e].append(in_process(e)[0])
+    for _ in range(max(1, args.repeats // 2)):
+        for e in ENGINES:
+            long_, short = cli(e, 110.0), cli(e, 10.0)
+            diff[e].append(long_ - short)
+    print(f"in-process run_scenario, 10 s simulated, median of {args.repeats}:")
+    for e in ENGINES:
+        m = statistics.median(inproc[e])
+        print(f"  engine {e:6s}: {m * 1e3:8.1f} ms  {10.0 / m:8.0f}x real time (target 5,000x)")
+    r = statistics.median(inproc["python"]) / statistics.median(inproc["auto"])
+    print(f"  compiled / per-step speed-up: {r:.1f}x")
+    print(f"command line with log and figures, 110 s minus 10 s, median of {len(diff['auto'])}:")
+    for e in ENGINES:
+        m = statistics.median(diff[e])
+        print(f"  engine {e:6s}: {m:6.2f} s for 100 s  {100.0 / m:6.0f}x real time (target 100x)")
+
+
+if __name__ == "__main__":
+    main()
