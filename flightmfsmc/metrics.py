@@ -146,7 +146,7 @@ def limit_activity(t, d, dt, rate_limit_ps, position_limit, changes=(), t_from=0
 
 
 class _Running:
-    """A running max (nan propagates, like ``np.max``), a running sum and count, and the last value."""
+    """A running max (nan propagates, like ``np.max``), a running sum and a count."""
 
     __slots__ = ("max", "sum", "n")
 

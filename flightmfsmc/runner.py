@@ -28,8 +28,8 @@ from .metrics import RunStats, summarize
 from . import simulation
 from .simulation import RunResult, log_columns, simulate, stop_reason
 
-__all__ = ["VERSIONED", "ENGINES", "RunOutput", "versions", "run_scenario", "BYTES_PER_VALUE_CSV", "BYTES_PER_VALUE_PARQUET",
-           "write_run", "read_run", "log_completeness"]
+__all__ = ["VERSIONED", "ENGINES", "RunOutput", "versions", "run_scenario", "BYTES_PER_VALUE_CSV",
+           "BYTES_PER_VALUE_PARQUET", "write_run", "read_run", "log_completeness"]
 
 
 VERSIONED = ("flightmfsmc", "numpy", "scipy", "control", "pandas", "matplotlib", "jsbsim")
@@ -205,8 +205,8 @@ def _simulate(cfg, path, setup, sink):
             take(frame)
             return take_interrupt()
 
-        res = batched.simulate_spec(spec, keep_log=True, chunk_steps=simulation.CHUNK_STEPS * run["controller_every"],
-                                    on_chunk=on_chunk)
+        res = batched.simulate_spec(spec, keep_log=True, on_chunk=on_chunk,
+                                    chunk_steps=simulation.CHUNK_STEPS * run["controller_every"])
         if res.log is None or len(res.log):   # on_chunk runs after every chunk (the first included) and takes them
             raise RuntimeError("the compiled loop left log rows that no chunk took")
         s = res.summary

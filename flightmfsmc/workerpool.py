@@ -251,7 +251,7 @@ class _Pool:
     def _retire(self, w, results):
         """Worker ``w`` is gone: replace it (the loop spawns), and requeue its job or hand it to ``on_death``."""
         self.workers.remove(w)
-        w.proc.join(0.5)      # a worker whose pipe just closed is exiting: let it give its own exit code
+        w.proc.join(5.0)      # a worker whose pipe just closed is exiting (slowly on a loaded machine): its own exit code
         w.stop(graceful=False)
         code, job = w.proc.exitcode, w.job
         if job is not None and w.started:
