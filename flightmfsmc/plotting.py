@@ -25,7 +25,8 @@ plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "f
                      "legend.fontsize": 8, "axes.titlesize": 10})
 
 
-__all__ = ["FIGURE_BINS", "FigureData", "metric_label", "attitude_figure", "FIGURE_FORMATS", "UNITS", "unit_text", "split_name",
+__all__ = ["FIGURE_BINS", "SLIDING_WINDOW", "FigureData", "metric_label", "attitude_figure", "FIGURE_FORMATS", "UNITS", "unit_text",
+           "split_name",
            "tracking_figure", "control_figure", "sliding_figure", "estimator_figure", "bmatrix_figure",
            "write_run_figures", "overlay_figure", "bode_fit_figure", "sweep_histogram_figure",
            "sweep_envelope_figure"]
