@@ -77,12 +77,14 @@ def stop_reason(exc, t):
     return "stopped", f"{type(exc).__name__}: {exc} at t = {t:.4f} s", t
 
 
-def _coordinated(channels, per_ref):
-    """The channels whose reference is coordinated online; their sampled references become writable lists."""
-    coord = [(i, ch.coordination) for i, ch in enumerate(channels) if getattr(ch, "coordination", None) is not None]
-    for i, _ in coord:
-        per_ref[i] = [tuple(r) for r in per_ref[i]]
-    return coord
+def _coordinated(channels):
+    """``(index, coordination)`` of the channels whose reference is coordinated online.
+
+    Their sampled references are written in place as the terms are added
+    (:func:`_reference_now`): :meth:`flightmfsmc.commands.Reference.chunks`
+    yields writable lists, one per chunk.
+    """
+    return [(i, ch.coordination) for i, ch in enumerate(channels) if getattr(ch, "coordination", None) is not None]
 
 
 def _reference_now(refs_at, j, coord, per_ref, meas):
@@ -277,7 +279,6 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
 
     def next_refs():
         per_ref = [next(c) for c in ref_chunks]
-        _coordinated(channels, per_ref)
         return per_ref, (list(zip(*per_ref)) if per_ref else [()] * CHUNK_STEPS)
 
     def flush(k0, per_ref):
@@ -296,7 +297,7 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
 
     k0 = 0
     per_ref, refs_at = next_refs()
-    coord = [(i, ch.coordination) for i, ch in enumerate(channels) if getattr(ch, "coordination", None) is not None]
+    coord = _coordinated(channels)
     chunk_rows = CHUNK_STEPS * every
     k_flush = chunk_rows
     status, reason, t_stop = "ok", None, n_steps * dt
