@@ -50,3 +50,18 @@ try:      # the fuzz tests' budgets: "ci" by default, "long" with --hypothesis-p
     _hyp_settings.load_profile("ci")
 except ImportError:
     pass
+
+
+def assert_summaries_close(a, b, path=""):
+    """Two summaries equal, floats within 1e-12 relative: metrics streamed a chunk at a time sum in
+    another order than metrics over the whole log (the same additions)."""
+    import pytest
+
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            assert_summaries_close(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-300), path
+    else:
+        assert a == b, path

@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 
-from conftest import SCENARIOS, THESIS
+from conftest import SCENARIOS, THESIS, assert_summaries_close
 from flightmfsmc import scenario as scn
 from flightmfsmc.runner import run_scenario
 from flightmfsmc.simulation import simulate
@@ -86,21 +86,8 @@ def test_a_streamed_compiled_run_writes_the_files_of_a_per_step_run(tmp_path):
     cfg, path = scn.load(THESIS / "3_3_4_roll.toml", ov)
     want = json.loads(json.dumps(summarize(ref, scn.build(cfg, path)), default=str))
     got = json.loads((tmp_path / "c" / "summary.json").read_text())
-    _close(got, want)
+    assert_summaries_close(got, want)
     assert json.loads((tmp_path / "c" / "meta.json").read_text())["engine"] == "compiled"
-
-
-def _close(a, b, path=""):
-    """Equal, floats within 1e-12 relative: the streamed metrics sum a chunk at a time (another order of
-    the same additions) where the whole-log metrics sum once."""
-    if isinstance(a, dict):
-        assert set(a) == set(b), path
-        for k in a:
-            _close(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, float) and isinstance(b, float):
-        assert a == pytest.approx(b, rel=1e-12, abs=1e-300), path
-    else:
-        assert a == b, path
 
 
 def test_run_engine_python_takes_the_per_step_loop_with_the_same_log():

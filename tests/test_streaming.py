@@ -21,7 +21,7 @@ import pandas as pd
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from conftest import SCENARIOS, THESIS
+from conftest import SCENARIOS, THESIS, assert_summaries_close
 from flightmfsmc import simulation
 from flightmfsmc.logio import LogWriter, iter_log, write_log
 from flightmfsmc.metrics import ChannelStats, chatter_index, limit_activity, step_figures, total_variation
@@ -52,17 +52,6 @@ def test_chunking_does_not_change_the_log(monkeypatch, scenario, overrides):
     assert chunked.summary["status"] == whole.summary["status"]
 
 
-def _close(a, b, path=""):
-    if isinstance(a, dict):
-        assert set(a) == set(b), path
-        for k in a:
-            _close(a[k], b[k], f"{path}.{k}")
-    elif isinstance(a, float) and isinstance(b, float):
-        assert a == pytest.approx(b, rel=1e-12, abs=1e-300), path
-    else:
-        assert a == b, path
-
-
 @pytest.mark.parametrize("fmt", ["csv", "parquet"])
 def test_a_streamed_run_writes_what_the_whole_log_writer_writes(tmp_path, monkeypatch, fmt):
     monkeypatch.setattr(simulation, "CHUNK_STEPS", 500)    # a 3 s run in 7 chunks
@@ -76,7 +65,7 @@ def test_a_streamed_run_writes_what_the_whole_log_writer_writes(tmp_path, monkey
         assert (tmp_path / "whole" / name).read_bytes() == (tmp_path / "streamed" / name).read_bytes()
     log, meta, summary = read_run(tmp_path / "streamed")
     _logs_equal(whole.log, log)
-    _close(json.loads((tmp_path / "whole" / "summary.json").read_text()), summary)
+    assert_summaries_close(json.loads((tmp_path / "whole" / "summary.json").read_text()), summary)
     m_whole = json.loads((tmp_path / "whole" / "meta.json").read_text())
     assert meta["columns"] == m_whole["columns"] == list(whole.log.columns)
 
