@@ -451,3 +451,32 @@ def test_a_changed_kernel_source_drops_the_whole_cache(tmp_path):
     assert drop_stale_cache(tmp_path) == 0 and (cache / "b.g-1.py311.nbi").exists()   # sources unchanged
     (tmp_path / "a.py").write_text("x = 3\n")                                          # an edit of another file
     assert drop_stale_cache(tmp_path) == 1 and not list(cache.glob("*.nb?"))
+
+
+@pytest.mark.skipif(bool(os.environ.get("NUMBA_DISABLE_JIT")), reason="no dispatchers without the JIT")
+def test_no_two_compiled_builds_share_a_cache_entry():
+    """numba's on-disk cache names an entry after the function's file, qualified name and first line,
+    not after its options: two dispatchers of one Python function (a serial and a parallel build)
+    load one machine code, and the parallel sweep engine ran on one thread that way.  Oracle: every
+    dispatcher of the kernel package, grouped by that cache name, is alone in its group."""
+    import importlib
+    import pkgutil
+
+    import numba.core.registry
+
+    import flightmfsmc.kernels as pkg
+
+    seen = {}
+    for info in pkgutil.iter_modules(pkg.__path__):
+        mod = importlib.import_module(f"{pkg.__name__}.{info.name}")
+        for obj in vars(mod).values():
+            if isinstance(obj, numba.core.registry.CPUDispatcher):
+                code = obj.py_func.__code__
+                key = (code.co_filename, obj.py_func.__qualname__, code.co_firstlineno)
+                seen.setdefault(key, set()).add(id(obj))
+    assert seen, "no compiled kernel found"
+    shared = {k: len(v) for k, v in seen.items() if len(v) > 1}
+    assert not shared, f"dispatchers sharing one cache entry: {shared}"
+    from flightmfsmc.kernels.closed_loop import closed_loop_chunk, closed_loop_chunk_parallel
+    assert closed_loop_chunk_parallel.targetoptions.get("parallel") is True
+    assert not closed_loop_chunk.targetoptions.get("parallel")

@@ -306,10 +306,27 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
     rows[r] = k1
 
 
-def _chunk(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
-           sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-           in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
-           MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+# Two functions, not one compiled twice: numba's on-disk cache names an entry after the function
+# (qualified name and line), not after its options, so ``kernel(f)`` and ``parallel_kernel(f)`` of
+# one ``f`` share one cache entry and whichever was compiled first is loaded for both (the parallel
+# build then ran on one thread; tests/test_kernels.py checks the two builds are distinct).
+def _chunk_serial(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
+                  sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+                  in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+                  MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+    for r in range(X.shape[0]):
+        if status[r] == RUNNING:
+            _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
+                       sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+                       in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+                       MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
+                       bad_value)
+
+
+def _chunk_parallel(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
+                    sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+                    in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+                    MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in prange(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
@@ -360,9 +377,9 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
     """
 
 
-closed_loop_chunk = kernel(_chunk)
+closed_loop_chunk = kernel(_chunk_serial)
 closed_loop_chunk.__doc__ = _DOC
-closed_loop_chunk_parallel = parallel_kernel(_chunk)
+closed_loop_chunk_parallel = parallel_kernel(_chunk_parallel)
 closed_loop_chunk_parallel.__doc__ = _DOC
 
 
