@@ -26,7 +26,7 @@ from .controllers.mfsmc import SisoMfsmcLaw, law_kwargs
 from .discretize import zoh
 from .errors import ScenarioError
 from .plants.linear import load_linear_model, output_derivative_rows, scale_input_matrices
-from .units import unit_suffix
+from .simulation import column_names, gain_pairs
 from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND, MF_DU2, MF_HI, MF_LO, MF_MAXDU,
                                   MF_MAXDU_LATE, MF_MAXE, MF_MAXU, MF_PHIMAX, MF_PHIMIN, MF_POS_THR, MF_RATE_THR,
                                   MF_SGN, MF_SUM_E2, MF_TV, MF_TV_AFTER, MF_TV_LP, MF_TV_LPA, MF_Y_OS, MF_YF,
@@ -663,6 +663,7 @@ class _Engine:
             chunk_steps = int(max(every, min(self.n_steps + 1, 2 ** 25 / per_step)))
         self.chunk_steps = max(every, (int(chunk_steps) // every) * every)
         self.logbuf = np.empty((max(1, len(self.keep)), self.chunk_steps if self.keep else 1, width))
+        self._diag_names = None
         self.kernel = closed_loop_chunk_parallel if _use_parallel(N, parallel) else closed_loop_chunk
 
     # ------------------------------------------------------------ set-up
@@ -819,45 +820,38 @@ class _Engine:
 
     def history_frame(self, r, blocks, k0):
         """The log rows of run ``r`` in ``blocks`` (row blocks of :attr:`hist`), the first at plant step ``k0``,
-        as a DataFrame of the single-run columns (:func:`flightmfsmc.simulation.log_columns`)."""
+        as a DataFrame of the single-run columns (:func:`flightmfsmc.simulation.column_names`)."""
         import pandas as pd
 
         width = log_width(self.q, self.m, self.C)
-        data = np.concatenate(blocks) if blocks else np.zeros((0, width))
+        data = blocks[0] if len(blocks) == 1 else np.concatenate(blocks) if blocks else np.zeros((0, width))
         n = data.shape[0]
         kk = np.arange(k0, k0 + n, dtype=np.int64)
-        df = {"t_s": kk * self.dt, "k": kk}
-        q, m = self.q, self.m
-        for i, c in enumerate(self.out_names):
-            df[c] = data[:, i]
-        for i, c in enumerate(self.in_names):
-            df[c] = data[:, q + i]
-        for i, c in enumerate(self.in_names):
-            df[f"{c}_cmd"] = data[:, q + m + i]
-        base = q + 2 * m
         chans = self.specs[0].channels
+        values = [kk * self.dt, kk] + [data[:, i] for i in range(self.q + 2 * self.m)]
+        base = self.q + 2 * self.m
         for c, ch in enumerate(chans):
-            df[f"{ch.y}_ref"] = data[:, base + 3 * c]
-            df[f"{ch.ydot}_ref"] = data[:, base + 3 * c + 1]
-            if ch.yddot:
-                df[f"{ch.yddot}_ref"] = data[:, base + 3 * c + 2]
+            values += [data[:, base + 3 * c + i] for i in range(3 if ch.yddot else 2)]
         spec = self.specs[r]
-        derivs = [ch.yddot or ch.ydot for ch in chans]
-        gain_cols = [f"{ch.name}_b_true_{unit_suffix(ch.yddot or ch.ydot)}_per_{unit_suffix(ch.input)}" for ch in chans]
-        gains = [spec.D[spec.output_names.index(o), spec.input_names.index(ch.input)] for o, ch in zip(derivs, chans)]
-        if len(chans) > 1:
-            gain_cols += [f"B_true_{o}_by_{ch.input}" for o in derivs for ch in chans]
-            gains += [spec.D[spec.output_names.index(o), spec.input_names.index(ch.input)]
-                      for o in derivs for ch in chans]
-        for c, v in zip(gain_cols, gains):
-            df[c] = np.full(n, float(v))
+        values += [np.full(n, float(spec.D[spec.output_names.index(o), spec.input_names.index(i)]))
+                   for o, i in gain_pairs(chans)]
         base += 3 * self.C
-        for c, ch in enumerate(chans):
-            law = SisoMfsmcLaw(self.cdt, **ch.law)
-            names = law.diagnostic_names(ch.name, ch.y, ch.ydot, ch.yddot or ch.ydot, ch.input)
-            for i, name in enumerate(names):
-                df[name] = data[:, base + N_DIAG * c + i]
-        return pd.DataFrame(df)
+        values += [data[:, base + i] for i in range(N_DIAG * self.C)]
+        names = column_names(self.out_names, self.in_names, chans, self._diagnostic_names())
+        if len(names) != len(values):
+            raise RuntimeError(f"the compiled loop's row has {len(values)} values, the log {len(names)} columns")
+        # each column its own block, a view of the rows (no copy: the blocks are the engine's fresh copies)
+        return pd.DataFrame(dict(zip(names, values)), copy=False)
+
+    def _diagnostic_names(self):
+        """The laws' diagnostic columns, channel after channel (:meth:`SisoMfsmcLaw.diagnostic_names`)."""
+        if self._diag_names is None:
+            names = []
+            for ch in self.specs[0].channels:
+                law = SisoMfsmcLaw(self.cdt, **ch.law)
+                names += law.diagnostic_names(ch.name, ch.y, ch.ydot, ch.yddot or ch.ydot, ch.input)
+            self._diag_names = names
+        return self._diag_names
 
     # ------------------------------------------------------------ summaries
     def _summary_values(self):
@@ -1112,7 +1106,4 @@ def log_columns(engine):
     names = list(engine.out_names) + list(engine.in_names) + [f"{c}_cmd" for c in engine.in_names]
     for ch in chans:
         names += [f"{ch.y}_ref", f"{ch.ydot}_ref", f"{ch.yddot}_ref" if ch.yddot else ""]
-    for ch in chans:
-        law = SisoMfsmcLaw(engine.cdt, **ch.law)
-        names += law.diagnostic_names(ch.name, ch.y, ch.ydot, ch.yddot or ch.ydot, ch.input)
-    return names
+    return names + engine._diagnostic_names()

@@ -26,7 +26,8 @@ from .interrupts import take_interrupt
 from .units import unit_suffix
 
 
-__all__ = ["CHUNK_STEPS", "Channel", "Instrumentation", "RunResult", "log_columns", "simulate", "stop_reason"]
+__all__ = ["CHUNK_STEPS", "Channel", "Instrumentation", "RunResult", "column_names", "gain_columns", "gain_pairs",
+           "log_columns", "simulate", "stop_reason"]
 
 
 # controller steps per log chunk: the rows of a chunk (times controller_every) are the most the loop holds
@@ -139,30 +140,66 @@ def log_columns(plant, controller, channels, instrumentation=None):
     Returns
     -------
     list of str
-        ``t_s``, ``k``, the plant's outputs and applied inputs, the commands
-        ``<input>_cmd``, with sensors the ``<signal>_meas`` columns, with faults
-        the ``<input>_plant`` columns, the references, the true gains and the
-        controller's diagnostics.
+        :func:`column_names` of the run's plant, controller and instrumentation.
     """
     inst = instrumentation
-    cols = ["t_s", "k"] + list(plant.output_names) + list(plant.input_names)
-    cols += [f"{name}_cmd" for name in plant.input_names]
-    if inst is not None and inst.sensors is not None:
-        cols += [f"{n}_meas" for n in inst.sensors.measured_names]
-    if inst is not None and inst.faults is not None:
-        cols += [f"{n}_plant" for n in plant.input_names]
+    measured = inst.sensors.measured_names if inst is not None and inst.sensors is not None else ()
+    faults = inst is not None and inst.faults is not None
+    return column_names(plant.output_names, plant.input_names, channels, controller.diagnostic_names,
+                        measured, faults)
+
+
+def column_names(output_names, input_names, channels, diagnostic_names, measured_names=(), faults=False):
+    """The log's columns from the names they are made of (:func:`log_columns`; the compiled loop's frames).
+
+    Parameters
+    ----------
+    output_names, input_names : sequence of str
+        The plant's outputs and inputs.
+    channels : sequence of Channel
+    diagnostic_names : sequence of str
+        The controller's diagnostics, in its order.
+    measured_names : sequence of str
+        With sensors: the measured signals.
+    faults : bool
+        With faults: the ``<input>_plant`` columns.
+
+    Returns
+    -------
+    list of str
+        ``t_s``, ``k``, the outputs and applied inputs, the commands ``<input>_cmd``, the
+        ``<signal>_meas`` columns, the ``<input>_plant`` columns, the references
+        (``y_ref``, ``ydot_ref`` and, for a second-order channel, ``yddot_ref``), the true gains
+        (:func:`gain_columns`) and the diagnostics.
+    """
+    cols = ["t_s", "k"] + list(output_names) + list(input_names)
+    cols += [f"{name}_cmd" for name in input_names]
+    cols += [f"{n}_meas" for n in measured_names]
+    if faults:
+        cols += [f"{n}_plant" for n in input_names]
     for ch in channels:
         cols += [f"{ch.y}_ref", f"{ch.ydot}_ref"] + ([f"{ch.yddot}_ref"] if ch.yddot else [])
-    cols += _gain_columns(channels)
-    return cols + list(controller.diagnostic_names)
+    cols += gain_columns(channels)
+    return cols + list(diagnostic_names)
 
 
-def _gain_columns(channels):
+def gain_pairs(channels):
+    """The ``(derivative, input)`` pairs of the true-gain columns (:func:`gain_columns`), in their order:
+    per channel its ``yddot`` (or ``ydot``) and input; with more than one channel then every derivative
+    by every input, row-major (the whole matrix, for the B_hat figures)."""
     derivs = [ch.yddot or ch.ydot for ch in channels]
-    cols = [f"{ch.name}_b_true_{unit_suffix(ch.yddot or ch.ydot)}_per_{unit_suffix(ch.input)}" for ch in channels]
-    if len(channels) > 1:  # the whole matrix, for the B_hat figures
-        cols += [f"B_true_{o}_by_{ch.input}" for o in derivs for ch in channels]
-    return cols
+    pairs = [(o, ch.input) for o, ch in zip(derivs, channels)]
+    if len(channels) > 1:
+        pairs += [(o, ch.input) for o in derivs for ch in channels]
+    return pairs
+
+
+def gain_columns(channels):
+    """The names of the true-gain columns of :func:`gain_pairs`: per channel
+    ``<name>_b_true_<unit of the derivative>_per_<unit of the input>``, then ``B_true_<derivative>_by_<input>``."""
+    pairs = gain_pairs(channels)
+    cols = [f"{ch.name}_b_true_{unit_suffix(o)}_per_{unit_suffix(i)}" for ch, (o, i) in zip(channels, pairs)]
+    return cols + [f"B_true_{o}_by_{i}" for o, i in pairs[len(channels):]]
 
 
 class _SinkError(Exception):
@@ -245,10 +282,7 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
     true = y + d
     meas = sensors.measure(true) if sensors is not None else true
     u = [0.0] * n_in
-    derivs = [ch.yddot or ch.ydot for ch in channels]
-    gains = [(o, ch.input) for o, ch in zip(derivs, channels)]
-    if len(channels) > 1:  # the whole matrix, for the B_hat figures
-        gains += [(o, ch.input) for o in derivs for ch in channels]
+    gains = gain_pairs(channels)
     varying_gain = getattr(plant, "gains_time_varying", True)
 
     def true_gains(t):
