@@ -1,14 +1,16 @@
-"""Batched linear engine: N runs of a linear plant with SISO MFSMC laws advanced in lock-step as numpy arrays.
+"""Batched linear engine: N runs of a linear plant with SISO MFSMC laws on the compiled closed loop.
 
 Owns :func:`simulate_batched` (N runs of a linear state-space plant, first-order actuators with rate and
-position limits and one :class:`~flightmfsmc.controllers.mfsmc.SisoMfsmcLaw` per channel, estimator and
-online identification off, stepped together with the run axis last), the per-run description
-:class:`RunSpec` read from a resolved scenario configuration (:func:`run_spec`), the rule that scales a
-plant's input matrix per run (:func:`scale_input_matrices`), the on-the-fly metrics of ``summary.json``
-and the test :func:`unsupported` that says which scenarios it cannot reproduce.  It reproduces
-:func:`flightmfsmc.simulation.simulate` operation by operation (same discretization, step order,
-timing, stop rules and messages), keeps no time histories unless asked, and must not change the
-single-run loop, the plants, the controllers or the scenario files it reads.
+position limits and one :class:`~flightmfsmc.controllers.mfsmc.SisoMfsmcLaw` per channel, the thesis
+estimator on or off, online identification off, advanced together in resumable chunks by
+:func:`flightmfsmc.kernels.closed_loop.closed_loop_chunk`, over the cores when there are many), the
+per-run description :class:`RunSpec` read from a resolved scenario configuration (:func:`run_spec`),
+the rule that scales a plant's input matrix per run (:func:`scale_input_matrices`), the summaries of
+``summary.json`` from the loop's on-the-fly metrics and the test :func:`unsupported` that says which
+scenarios it cannot reproduce.  It reproduces :func:`flightmfsmc.simulation.simulate` operation by
+operation (the same step kernels, discretization, step order, timing, stop rules and messages),
+keeps no time histories unless asked, and must not change the single-run loop, the plants, the
+controllers or the scenario files it reads.
 """
 from __future__ import annotations
 
@@ -122,7 +124,7 @@ def unsupported(cfg):
     Returns
     -------
     str or None
-        A one-line reason (plant or controller type, the thesis estimator or online identification
+        A one-line reason (plant or controller type, online identification or zero tuning
         switched on, or a key the engine does not know with a non-neutral value).
     """
     plant, ctrl = cfg.get("plant", {}), cfg.get("controller", {})
@@ -151,8 +153,6 @@ def unsupported(cfg):
             if k not in KNOWN_KEYS["command"] and not _neutral(v):
                 return f"key channels.{name}.command.{k} (not known to the batched engine)"
         law = ctrl.get(name, {})
-        if law.get("estimator", {}).get("enabled"):
-            return f"controller.{name}.estimator.enabled = true (the thesis estimator is not batched)"
         for k, v in law.items():
             if k not in KNOWN_KEYS["law"] and not _neutral(v):
                 return f"key controller.{name}.{k} (not known to the batched engine)"

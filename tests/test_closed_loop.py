@@ -39,9 +39,11 @@ def _same(x, y):
     return type(x) is type(y) and x == y
 
 
-@pytest.mark.parametrize("path", [ROLL, YAW])
-def test_one_run_on_the_compiled_loop_is_the_single_run(path):
-    over = ["run.t_final_s=1.5"]
+@pytest.mark.parametrize("path, extra", [(ROLL, []), (YAW, []),
+                                         (ROLL, ["controller.aileron.estimator.enabled=true",
+                                                 "controller.rudder.estimator.enabled=true"])])
+def test_one_run_on_the_compiled_loop_is_the_single_run(path, extra):
+    over = ["run.t_final_s=1.5"] + extra
     cfg, p = scn.load(path, over)
     res = simulate_spec(run_spec(cfg, p))
     single, summary = single_run_scaled(path, over)

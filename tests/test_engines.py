@@ -24,6 +24,15 @@ CASES = [
     (THESIS / "ablation/3_3_4_roll_actuator2_nolag.toml", ["run.t_final_s=2"]),
     (SCENARIOS / "robustness/thesis_roll.toml", ["run.t_final_s=2", "run.controller_every=3"]),
     (THESIS / "3_3_4_roll.toml", ["run.t_final_s=2", "run.max_abs_command=5"]),  # stops at a command bound
+    # the thesis estimator (3.228-3.236) in the loop: as printed (stops at a bound), on both channels, and
+    # with the reversed sign, the negated inside-layer error and constant forgetting
+    (THESIS / "3_3_4_roll_as_printed.toml", []),
+    (THESIS / "3_3_4_roll.toml", ["run.t_final_s=3", "controller.aileron.estimator.enabled=true",
+                                  "controller.rudder.estimator.enabled=true"]),
+    (THESIS / "3_3_4_yaw.toml", ["run.t_final_s=3", "controller.rudder.estimator.enabled=true",
+                                 'controller.rudder.estimator.sign="reversed"',
+                                 'controller.rudder.estimator.inside_layer="negate"',
+                                 'controller.rudder.estimator.forgetting="constant"']),
 ]
 
 

@@ -24,7 +24,7 @@ import pytest
 
 from conftest import SCENARIOS, THESIS, single_run_scaled
 from flightmfsmc import scenario as scn
-from flightmfsmc.batched import METRICS, run_spec, simulate_batched
+from flightmfsmc.batched import METRICS, run_spec, simulate_batched, unsupported
 from flightmfsmc.plants.linear import scale_input_matrices
 from flightmfsmc.errors import ScenarioError
 from flightmfsmc.simulation import simulate
@@ -427,6 +427,28 @@ def test_batched_runs_with_different_ramp_slopes_equal_single_runs(tmp_path):
     for res, single in zip(out, singles):
         pd.testing.assert_frame_equal(res.log, single.log, check_exact=True)
     assert out[0].log["r_radps_ref"].iloc[-1] != out[1].log["r_radps_ref"].iloc[-1]
+
+
+def test_batched_runs_with_and_without_the_thesis_estimator_equal_single_runs():
+    # runs that differ in the estimator (3.228-3.236: on or off, its sign, its inside-layer rule) share a
+    # batch; oracle: each run's own single run, bit for bit (the estimator moves b_hat: the logs differ)
+    variants = [["controller.aileron.estimator.enabled=false"],
+                ["controller.aileron.estimator.enabled=true"],
+                ["controller.aileron.estimator.enabled=true", 'controller.aileron.estimator.sign="reversed"',
+                 'controller.aileron.estimator.inside_layer="zero"']]
+    specs, singles = [], []
+    for extra in variants:
+        ovr = ["run.t_final_s=0.5"] + extra
+        cfg, path = scn.load(ROLL, ovr)
+        assert unsupported(cfg) is None
+        specs.append(run_spec(cfg, path))
+        setup = scn.build(cfg, path)
+        singles.append(simulate(setup.plant, setup.actuators, setup.controller, setup.channels, 0.5))
+    out = simulate_batched(specs, keep=range(len(specs)))
+    for res, single in zip(out, singles):
+        pd.testing.assert_frame_equal(res.log, single.log, check_exact=True)
+    b_hat = [res.log["aileron_b_hat_radps2_per_rad"].iloc[-1] for res in out]
+    assert b_hat[0] != b_hat[1] and b_hat[1] != b_hat[2]
 
 
 def test_batched_tells_plus_from_minus_zero_parameters():

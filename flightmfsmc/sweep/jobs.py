@@ -34,8 +34,8 @@ def choose_engine(plan):
             if top not in KNOWN_TABLES:
                 why = f"varied key {p['key']!r} (not modelled by the batched engine)"
                 break
-            if p["key"].endswith(("estimator.enabled", "identification.enabled")):
-                why = f"varied key {p['key']!r} (estimator / identification are not batched)"
+            if p["key"].endswith("identification.enabled"):
+                why = f"varied key {p['key']!r} (online identification is not batched)"
                 break
     if why is None:
         extra = [m for m in plan.cfg["metrics"] if m not in batched.METRICS]
