@@ -11,7 +11,7 @@ Oracles:
 * ``scipy.signal.cont2discrete`` / ``dlsim`` for the linear plant and ``scipy.signal.lfilter`` for
   the first-order filter (another implementation of the same recursions): 1e-12 relative.
 * The same kernels run as plain Python (``NUMBA_DISABLE_JIT=1``, in a subprocess): bit for bit
-  equal to the compiled ones, and the law tests pass there.
+  equal to the compiled ones (the MIMO law step included), and the law tests pass there.
 """
 import itertools
 import json
@@ -377,8 +377,9 @@ from flightmfsmc.kernels.mfsmc import law_parameters, law_initial_state, siso_mf
 from flightmfsmc.kernels.actuator import actuator_step
 from flightmfsmc.kernels.linear import affine_terms, linear_step
 from flightmfsmc.kernels.filters import first_order_run, second_order_run
+from flightmfsmc.controllers.mfsmc_mimo import MimoMfsmcLaw
 rng = np.random.default_rng(1)
-out = {"jit_disabled": JIT_DISABLED, "law": [], "act": [], "plant": [], "f1": [], "f2": []}
+out = {"jit_disabled": JIT_DISABLED, "law": [], "mimo": [], "act": [], "plant": [], "f1": [], "f2": []}
 for order, mem, var, sign, est in [(1, "actuator1", True, False, True), (2, "command2", False, False, True),
                                    (1, "actuator2", True, True, False), (2, "command1", True, False, True)]:
     p = law_parameters(0.001, order, 6.0, 0.2, 0.2, 0.2, 0.2, mem, var, sign, est, -1.0, 2, 2.0, 50.0, True)
@@ -388,6 +389,11 @@ for order, mem, var, sign, est in [(1, "actuator1", True, False, True), (2, "com
     for row in rng.normal(0.0, 0.1, (300, 7)):
         u, status = siso_mfsmc_step(p, st, diag, 1, *row)
         out["law"] += [float(u), int(status)] + diag.ravel().tolist() + st.ravel().tolist()
+for order, mem, var, sign in [(1, "actuator1", "varying", "sat"), (2, "command2", "constant", "sign")]:
+    law = MimoMfsmcLaw(0.001, [[7.0, 5.0], [3.0, 4.0]], [[5.0, 3.0], [1.0, 2.0]], order=order, lam=[20.0, 10.0],
+                       eta=[4.0, 1.5], memory=mem, boundary_layer=var, switching=sign)
+    for row in rng.normal(0.0, 0.3, (300, 7, 2)):
+        out["mimo"] += law.update(*row) + law.diag + law.state.ravel().tolist()
 d = 0.0
 for u in rng.normal(0.0, 1.0, 300):
     d = actuator_step(d, u, 0.01, 0.003, 0.4)
@@ -430,7 +436,8 @@ def test_law_tests_pass_without_jit():
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                           "tests/test_mfsmc_law.py", "tests/test_actuator.py", "tests/test_commands.py",
-                          "tests/test_kernels.py", "-k", "not without_jit and not plain_python"],
+                          "tests/test_kernels.py", "tests/test_mimo_kernel.py", "-k",
+                          "not without_jit and not plain_python"],
                          capture_output=True, text=True, env=env, cwd=ROOT, timeout=600)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
 

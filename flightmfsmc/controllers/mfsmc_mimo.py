@@ -4,8 +4,9 @@ Owns :class:`MimoMfsmcLaw` (m channels, one 2x2 or m x m input-influence
 matrix ``B_hat`` and bound ratio ``beta`` computed elementwise from ``B_upp``
 and ``B_low`` as the appendix does, with a sign-preserving option; the matrix
 and per-channel readings of ``beta``; the memory readings of the SISO law;
-per-channel boundary layers with the derived branch test) and
-:class:`MfsmcMimo`, the controller around it, which can take ``B_hat`` from an
+per-channel boundary layers with the derived branch test), a thin wrapper over the compiled
+step :func:`flightmfsmc.kernels.mimo.mimo_mfsmc_step`, and :class:`MfsmcMimo`, the controller
+around it, which can take ``B_hat`` from an
 online :class:`~flightmfsmc.identification.IncrementalRLS`.  Equations are
 those the project derived (docs/method.md, MIMO section).  It must not know about
 plants, actuators or scenario files beyond its own parameters.
@@ -17,6 +18,11 @@ import math
 import numpy as np
 
 from .. import identification, zero_tuning
+from ..kernels.mfsmc import STEP_OK
+from ..kernels.mimo import (C_BETA_ETA, C_BETA_II, C_ETA, C_LAM, I_D, I_Y, I_YD, I_YDDOT, I_YDDOTD,
+                             I_YDOT, I_YDOTD, M_AB1, M_ABS, M_B, M_BINV, N_CH, N_DIAG, N_INPUT, N_MAT,
+                             N_STATE, N_WORK, S_D_PREV, S_E_INT, S_HAS_D_PREV, S_PHI, S_U1, S_U2,
+                             mimo_mfsmc_step, mimo_parameters)
 from ..units import unit_suffix
 from .mfsmc import MEMORY_READINGS
 
@@ -135,11 +141,18 @@ class MimoMfsmcLaw:
             abs_beta_1 = np.abs(beta - 1.0)                                  # |beta - 1|
             abs_beta_sigma = np.abs(beta * (1.0 + self.sigma_u) - 1.0)       # |beta (1 + sigma_u) - 1|
         self.beta = beta
-        self.beta_list = beta.tolist()
-        self.abs_beta_1 = abs_beta_1.tolist()
-        self.abs_beta_sigma = abs_beta_sigma.tolist()
-        self.beta_eta = (beta @ np.asarray(self.eta)).tolist()              # beta eta
-        self.beta_ii = [beta[i, i] for i in range(m)]
+        # the constants of the compiled step (flightmfsmc.kernels.mimo), once
+        self.params = mimo_parameters(self.dt, order, memory, self.varying_bl, self.use_sign)
+        self.ch = np.empty((N_CH, m))
+        self.ch[C_LAM], self.ch[C_ETA] = self.lam, self.eta
+        self.ch[C_BETA_II] = np.diag(beta)
+        self.ch[C_BETA_ETA] = beta @ np.asarray(self.eta)                   # beta eta
+        self.mat = np.empty((N_MAT, m, m))
+        self.mat[M_AB1], self.mat[M_ABS] = abs_beta_1, abs_beta_sigma
+        self._inp = np.zeros((N_INPUT, m))
+        self._work = np.zeros((N_WORK, m))
+        self._u = np.zeros(m)
+        self._diag = np.zeros(N_DIAG * m)
         self.reset()
 
     def _per_channel(self, v, name, positive=False):
@@ -153,32 +166,47 @@ class MimoMfsmcLaw:
 
     def reset(self):
         """Recreate all state: integrals, memory, boundary layers, B_hat."""
-        m = self.m
-        self.e_int = [0.0] * m
-        self.u1 = [0.0] * m        # u[k-1]
-        self.u2 = [0.0] * m        # u[k-2]
-        self.d_prev = None
+        self.state = np.zeros((N_STATE, self.m))
         self.set_B_hat(self.B_hat0)
         # 3.210: phi(0) = diag(beta_ii / lambda_i) K_d(0), K_d(0) = beta eta
-        self.phi = ([self.beta_ii[i] * self.beta_eta[i] / self.lam[i] for i in range(m)] if self.varying_bl
-                    else list(self.phi_const))
-        self.diag = [0.0] * (11 * m)   # 11 diagnostics per channel, as update() writes them
+        self.state[S_PHI] = ([self.ch[C_BETA_II, i] * self.ch[C_BETA_ETA, i] / self.lam[i] for i in range(self.m)]
+                             if self.varying_bl else self.phi_const)
+        self._diag[:] = 0.0
 
     def set_B_hat(self, B):
         """Use ``B`` (m x m) as ``B_hat`` from now on (for an online source)."""
         B = np.asarray(B, dtype=float)
         if B.shape != (self.m, self.m):
             raise ValueError(f"B_hat must be {self.m} x {self.m}, got {B.shape}")
-        self.B_hat = B.tolist()
-        self.B_inv = np.linalg.inv(B).tolist()
+        self.mat[M_B] = B
+        self.mat[M_BINV] = np.linalg.inv(B)
+
+    # the state, by name (lists read from the arrays the compiled step advances)
+    e_int = property(lambda self: self.state[S_E_INT].tolist(), doc="error integrals (order 1)")
+    u1 = property(lambda self: self.state[S_U1].tolist(), lambda self, v: self.state.__setitem__(S_U1, v),
+                  doc="u[k-1], the command memory (what was sent)")
+    u2 = property(lambda self: self.state[S_U2].tolist(), doc="u[k-2]")
+    phi = property(lambda self: self.state[S_PHI].tolist(), doc="boundary-layer thicknesses (units of s)")
+    B_hat = property(lambda self: self.mat[M_B].tolist(), doc="B_hat in use (list of rows)")
+    B_inv = property(lambda self: self.mat[M_BINV].tolist(), doc="its inverse (list of rows)")
+
+    @property
+    def d_prev(self):
+        """The applied positions of the previous step, ``None`` before the first."""
+        return self.state[S_D_PREV].tolist() if self.state[S_HAS_D_PREV, 0] != 0.0 else None
+
+    @property
+    def diag(self):
+        """The diagnostics of the last :meth:`update` (a new list, 11 per channel: :data:`PER_CHANNEL`)."""
+        return self._diag.tolist()
 
     def update(self, y, ydot, yddot, d, yd, ydotd, yddotd):
-        """One step of the law; all arguments are length-``m`` sequences.
+        """One step of the law (:func:`flightmfsmc.kernels.mimo.mimo_mfsmc_step`).
 
         Parameters
         ----------
         y, ydot, yddot : sequence of float
-            Measured outputs and derivatives (``yddot`` used by order 2 only).
+            Measured outputs and derivatives (``yddot`` used by order 2 only), length ``m``.
         d : sequence of float
             Applied actuator positions now, in channel order.
         yd, ydotd, yddotd : sequence of float
@@ -188,70 +216,19 @@ class MimoMfsmcLaw:
         -------
         list of float
             Commands ``u[k]``, in channel order.
+
+        Raises
+        ------
+        ZeroDivisionError
+            A boundary layer is exactly zero under ``sat(s/phi)``.
         """
-        m = self.m
-        rm = range(m)
-        lam = self.lam
-        if self.order == 1:
-            e1 = [y[i] - yd[i] for i in rm]
-            e0 = list(self.e_int)
-            e2 = [ydot[i] - ydotd[i] for i in rm]
-        else:
-            e0 = [y[i] - yd[i] for i in rm]
-            e1 = [ydot[i] - ydotd[i] for i in rm]
-            e2 = [yddot[i] - yddotd[i] for i in rm]
-        s = [e1[i] + lam[i] * e0[i] for i in rm]           # 3.237 / 3.101, per channel
-        sdot = [e2[i] + lam[i] * e1[i] for i in rm]
-        if self.use_actuator:
-            m2 = list(d)
-            m1 = m2 if self.d_prev is None else self.d_prev
-            self.d_prev = m2
-        else:
-            m1, m2 = self.u2, self.u1
-        B = self.B_hat
-        dm = [m2[j] - m1[j] for j in rm]
-        eps = [sum(B[i][j] * dm[j] for j in rm) for i in rm]           # B_hat (m2 - m1)
-        ab1, abs_, beta_eta = self.abs_beta_1, self.abs_beta_sigma, self.beta_eta
-        a_e2 = [abs(v) for v in e2]
-        a_le1 = [abs(lam[i] * e1[i]) for i in rm]
-        a_eps = [abs(v) for v in eps]
-        K = [sum(ab1[i][j] * (a_e2[j] + a_le1[j]) + abs_[i][j] * a_eps[j] for j in rm) + beta_eta[i]
-             for i in rm]                                               # 3.206
-        Kd = [sum(abs_[i][j] * a_eps[j] for j in rm) + beta_eta[i] for i in rm]   # 3.207 (beta_d = beta)
-        phi, phidot, Kbar, sw = self.phi, [0.0] * m, list(K), [0.0] * m
-        for i in rm:
-            bi = self.beta_ii[i]
-            if self.varying_bl:
-                # per-channel branch test as derived (3.208/3.209 with the branches the right way round)
-                if Kd[i] >= lam[i] * phi[i] / bi:
-                    phidot[i] = bi * Kd[i] - lam[i] * phi[i]
-                    Kbar[i] = K[i] - phidot[i] / bi
-                else:
-                    phidot[i] = Kd[i] / bi - lam[i] * phi[i] / (bi * bi)
-                    Kbar[i] = K[i] - bi * phidot[i]
-            if self.use_sign:
-                sw[i] = 1.0 if s[i] > 0 else (-1.0 if s[i] < 0 else 0.0)
-            else:
-                sw[i] = max(-1.0, min(1.0, s[i] / phi[i]))
-        v = [-e2[i] - lam[i] * e1[i] - Kbar[i] * sw[i] for i in rm]
-        Binv = self.B_inv
-        if self.double_memory:
-            mem = [2.0 * m2[i] - m1[i] for i in rm]
-        else:
-            mem = list(m2)
-        u = [sum(Binv[i][j] * v[j] for j in rm) + mem[i] for i in rm]          # 3.205
-        diag = []
-        for i in rm:
-            a_s = abs(s[i])
-            ok = 1.0 if s[i] * sdot[i] <= (phidot[i] - self.eta[i]) * a_s else 0.0
-            diag += [s[i], sdot[i], phi[i], phidot[i], K[i], Kbar[i], B[i][i], ok, eps[i], e0[i],
-                     1.0 if a_s < phi[i] else 0.0]
-        self.diag = diag
-        self.phi = [phi[i] + self.dt * phidot[i] for i in rm]
-        if self.order == 1:
-            self.e_int = [e0[i] + self.dt * e1[i] for i in rm]
-        self.u2, self.u1 = self.u1, u
-        return u
+        inp = self._inp
+        inp[I_Y], inp[I_YDOT], inp[I_YDDOT], inp[I_D] = y, ydot, yddot, d
+        inp[I_YD], inp[I_YDOTD], inp[I_YDDOTD] = yd, ydotd, yddotd
+        if mimo_mfsmc_step(self.params, self.ch, self.mat, self.state, inp, self._work, self._u,
+                           self._diag) != STEP_OK:
+            raise ZeroDivisionError("float division by zero")
+        return self._u.tolist()
 
 
 PER_CHANNEL = ("s", "sdot", "phi", "phidot", "K", "Kbar", "b_hat", "sliding_ok", "eps_hat", "e0", "inside_layer")
