@@ -1,6 +1,7 @@
 """PI/PID rate loops, one per channel, with a documented tuning rule and clamping anti-windup.
 
-Owns :func:`tuning_rule`, :class:`PidLaw` (one channel) and
+Owns :func:`tuning_rule`, :class:`PidLaw` (one channel, a thin wrapper over the compiled step
+:func:`flightmfsmc.kernels.pid.pid_step`) and
 :class:`PidController` (one law per channel, no cross-coupling).  It reads the
 plant only for a channel's effectiveness ``b`` when the scenario gives none
 and the actuators only for their position limits; it must not step or change
@@ -30,7 +31,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ..errors import ScenarioError
+from ..kernels.pid import N_DIAG, N_PARAMS, N_STATE, S_D, S_HAS_Y_PREV, S_I, S_Y_PREV, pid_parameters, pid_step
 from ..schema import Field
 from .indi import plant_effectiveness
 from ..units import unit_suffix
@@ -99,32 +103,36 @@ class PidLaw:
         self.dt, self.K_p, self.K_i, self.K_d, self.T_f = float(dt), float(K_p), float(K_i), float(K_d), float(T_f)
         self.b, self.feedforward = float(b), bool(feedforward)
         self.limit, self.anti_windup = float(limit), bool(anti_windup)
+        # the one-law arrays of the compiled step (flightmfsmc.kernels.pid)
+        self._p = pid_parameters(self.dt, self.K_p, self.K_i, self.K_d, self.T_f, self.b, self.feedforward,
+                                 self.limit, self.anti_windup).reshape(1, N_PARAMS)
+        self._diag = np.zeros((1, N_DIAG))
         self.reset()
 
     def reset(self):
-        self.I = 0.0
-        self.D = 0.0
-        self.y_prev = None
-        self.diag = [0.0] * 6
+        """Recreate all state: integrator, derivative filter, previous output."""
+        self._st = np.zeros((1, N_STATE))
+        self._diag[:] = 0.0
+
+    # the state, by name (views of the arrays the compiled step advances)
+    I = property(lambda self: float(self._st[0, S_I]), lambda self, v: self._st.__setitem__((0, S_I), v),  # noqa: E741
+                 doc="integrator (input unit)")
+    D = property(lambda self: float(self._st[0, S_D]), doc="filtered derivative term (input unit)")
+
+    @property
+    def y_prev(self):
+        """The output of the previous step, ``None`` before the first."""
+        return float(self._st[0, S_Y_PREV]) if self._st[0, S_HAS_Y_PREV] != 0.0 else None
+
+    @property
+    def diag(self):
+        """Diagnostics of the last :meth:`update`: ``-e, I, P, D, u_ff, clamped`` (a new list)."""
+        return self._diag[0].tolist()
 
     def update(self, y, yd, ydotd):
-        """One step: measured ``y``, desired ``y_d`` and ``ydot_d``; returns the command."""
-        e = yd - y
-        dt = self.dt
-        if self.K_d != 0.0:
-            dy = 0.0 if self.y_prev is None else y - self.y_prev
-            self.D = (self.T_f * self.D - self.K_d * dy) / (self.T_f + dt)
-        self.y_prev = y
-        P = self.K_p * e
-        ff = ydotd / self.b if self.feedforward else 0.0
-        raw = P + self.I + self.D + ff
-        lim = self.limit
-        u = lim if raw > lim else (-lim if raw < -lim else raw)
-        clamped = raw != u and self.anti_windup and (raw > 0) == (self.K_i * e > 0)
-        self.diag = [-e, self.I, P, self.D, ff, 1.0 if clamped else 0.0]
-        if not clamped:
-            self.I += self.K_i * dt * e
-        return u
+        """One step (:func:`flightmfsmc.kernels.pid.pid_step`): measured ``y``, desired ``y_d`` and
+        ``ydot_d``; returns the command."""
+        return pid_step(self._p, self._st, self._diag, 0, y, yd, ydotd)
 
 
 class PidController:

@@ -1,6 +1,7 @@
 """Classical model-based sliding mode rate control (thesis 3.1.9-3.1.10, Slotine and Li 7.1-7.2).
 
-Owns :class:`SmcLaw` (one channel's surface, gain and switching) and
+Owns :class:`SmcLaw` (one channel's surface, gain and switching; a thin wrapper over the compiled
+step :func:`flightmfsmc.kernels.smc.smc_step`) and
 :class:`SmcController` (one law per channel and the model's ``B`` to turn
 them into commands), the reference the model-free law is meant to replace:
 the model's ``f`` and ``b`` are known.  For a channel with output ``y`` (a
@@ -34,6 +35,7 @@ import math
 import numpy as np
 
 from ..errors import ScenarioError
+from ..kernels.smc import N_DIAG, N_PARAMS, N_STATE, S_E_INT, smc_parameters, smc_step
 from ..schema import Field
 from .lqr import derivative_rows, input_columns, linear_model_for
 from ..units import unit_suffix
@@ -85,37 +87,37 @@ class SmcLaw:
         # beta^-1 <= b/b_hat <= beta, so beta = max(1 + g, 1/(1 - g)) = 1/(1 - g) (Slotine 7.2)
         self.beta = 1.0 / (1.0 - b_uncertainty)
         self.use_sign = switching == "sign"
+        # the one-law arrays of the compiled step (flightmfsmc.kernels.smc)
+        self._p = smc_parameters(self.dt, self.lam, self.eta, self.F, self.phi, self.beta,
+                                 self.use_sign).reshape(1, N_PARAMS)
+        self._f = np.array([self.f], dtype=float).reshape(1, len(self.f))
+        self._x = np.zeros(len(self.f))
+        self._diag = np.zeros((1, N_DIAG))
         self.reset()
 
     def reset(self):
-        self.e_int = 0.0
-        self.diag = [0.0] * 9
+        """Recreate all state: the error integral."""
+        self._st = np.zeros((1, N_STATE))
+        self._diag[:] = 0.0
+
+    e_int = property(lambda self: float(self._st[0, S_E_INT]), doc="error integral (units of y times s)")
+
+    @property
+    def diag(self):
+        """Diagnostics of the last :meth:`update` (a new list): ``e, int e, s, sdot, phi, K, f_hat,
+        sliding_ok, inside_layer``."""
+        return self._diag[0].tolist()
 
     def update(self, y, ydot, x, yd, ydotd, dist=0.0):
-        """One step: measured ``y``, ``ydot``, states ``x``; desired ``y_d``, ``ydot_d``; returns ``w``.
+        """One step (:func:`flightmfsmc.kernels.smc.smc_step`): measured ``y``, ``ydot``, states ``x``;
+        desired ``y_d``, ``ydot_d``; returns ``w``.
 
         ``dist`` is the known input disturbance (units of ``ydot``) the controller
         subtracts from ``w`` afterwards; the gain bound uses the full equivalent
         control ``v - dist``.
         """
-        lam = self.lam
-        e = y - yd
-        s = e + lam * self.e_int
-        sdot = ydot - ydotd + lam * e
-        f_hat = sum(c * v for c, v in zip(self.f, x))
-        v = ydotd - f_hat - lam * e
-        beta = self.beta
-        K = beta * (self.F + self.eta) + (beta - 1.0) * abs(v - dist)
-        phi = self.phi
-        if self.use_sign:
-            sw = 1.0 if s > 0 else (-1.0 if s < 0 else 0.0)
-        else:
-            sw = max(-1.0, min(1.0, s / phi))
-        a_s = abs(s)
-        ok = 1.0 if s * sdot <= -self.eta * a_s else 0.0         # 3.14 (3.21 with phidot = 0)
-        self.diag = [e, self.e_int, s, sdot, phi, K, f_hat, ok, 1.0 if a_s < phi else 0.0]
-        self.e_int += self.dt * e
-        return v - K * sw
+        self._x[:] = x
+        return smc_step(self._p, self._f, self._st, self._diag, 0, y, ydot, self._x, yd, ydotd, dist)
 
 
 COUPLINGS = ("inverse", "measured", "none")
