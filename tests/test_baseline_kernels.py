@@ -1,7 +1,9 @@
-"""The compiled PID and SMC law steps (flightmfsmc.kernels.pid, .smc) against the code they replaced.
+"""The compiled baseline law steps (flightmfsmc.kernels.pid, .smc, .lqr, .indi) against the code they replaced.
 
-Oracles: ``OldPidLaw`` and ``OldSmcLaw``, the plain-Python ``PidLaw.update`` and ``SmcLaw.update``
-before the kernels (constants, ``reset`` and ``update`` verbatim).  The kernels do the same float
+Oracles: ``OldPidLaw``, ``OldSmcLaw``, ``OldLqrUpdate`` and ``OldIndiUpdate``, the plain-Python
+``PidLaw.update``, ``SmcLaw.update``, ``LqrController.update`` and ``IndiController.update`` before
+the kernels (constants, ``reset`` and ``update`` verbatim; LQR on random gains, INDI with
+``B_hat`` changed between steps).  The kernels do the same float
 operations in the same order, so commands, diagnostics and state must be equal bit for bit
 (tolerance: none) over random samples that saturate the command both ways, clamp and release the
 integrator, and cross the boundary layer.  The closed-form PID and SMC oracles (integrator ramps,
@@ -126,3 +128,94 @@ def test_smc_kernel_bit_identical_to_the_code_before_it(kw):
     assert inside == {0.0, 1.0}                        # inside and outside the boundary layer
     new.reset()
     assert new.e_int == 0.0 and new.diag == [0.0] * 9
+
+
+# ---------------------------------------------------------------- LQR and INDI (controller level)
+class OldLqrUpdate:
+    """``LqrController.update`` before the kernel, on the controller's gains as lists."""
+
+    def __init__(self, ctrl):
+        self.Kz, self.Ki, self.F = ctrl.Kz.tolist(), ctrl.Ki.tolist(), ctrl.F.tolist()
+        self.iz, self.iy, self.m, self.dt, self.b_design = ctrl.iz, ctrl.iy, ctrl.m, ctrl.dt, ctrl.b_design
+        self.xi, self._diag = [0.0] * self.m, []
+
+    def update(self, y, r):
+        rm = range(self.m)
+        z = [y[i] for i in self.iz]
+        e = [y[self.iy[i]] - r[i][0] for i in rm]
+        xi = self.xi
+        u, diag = [], []
+        for i in rm:
+            ff = sum(f * c[0] for f, c in zip(self.F[i], r))
+            ui = ff - sum(k * v for k, v in zip(self.Kz[i], z)) - sum(k * v for k, v in zip(self.Ki[i], xi))
+            u.append(ui)
+            diag += [e[i], xi[i], ff, self.b_design[i]]
+        self._diag = diag
+        self.xi = [xi[i] + self.dt * e[i] for i in rm]
+        return u
+
+
+class OldIndiUpdate:
+    """``IndiController.update`` before the kernel (fixed ``B_hat``, no dither), on the controller's constants."""
+
+    def __init__(self, ctrl):
+        self.c = ctrl
+        self.e_int = [0.0] * ctrl.m
+
+    def update(self, y, r):
+        c = self.c
+        rm = range(c.m)
+        d = [y[i] for i in c.iu]
+        ydot = [y[i] for i in c.iyd]
+        e = [y[c.iy[i]] - r[i][0] for i in rm]
+        ei = self.e_int
+        nu = [r[i][1] - c.K_p[i] * e[i] - c.K_i[i] * ei[i] for i in rm]
+        dn = [nu[i] - ydot[i] for i in rm]
+        Binv = c.B_inv
+        u = [d[i] + sum(Binv[i][j] * dn[j] for j in rm) for i in rm]
+        B = c.B_hat
+        diag = []
+        for i in rm:
+            diag += [e[i], ei[i], nu[i], B[i][i]]
+        diag += [v for row in B for v in row]
+        self._diag = diag
+        self.e_int = [ei[i] + c.dt * e[i] for i in rm]
+        return u
+
+
+MEAS = ["p_radps", "r_radps", "pdot_radps2", "rdot_radps2", "da_rad", "dr_rad", "beta_rad", "phi_rad"]
+SPECS = [dict(name="aileron", y="p_radps", ydot="pdot_radps2", input="da_rad"),
+         dict(name="rudder", y="r_radps", ydot="rdot_radps2", input="dr_rad")]
+
+
+def test_lqr_kernel_bit_identical_to_the_code_before_it():
+    from flightmfsmc.controllers.lqr import LqrController
+
+    rng = np.random.default_rng(6)
+    design = {"K_z": rng.normal(size=(2, 5)), "K_i": rng.normal(size=(2, 2)), "F": rng.normal(size=(2, 2))}
+    ctrl = LqrController(DT, SPECS, MEAS, design, ["beta_rad", "p_radps", "r_radps", "phi_rad", "da_rad"], [3.0, -1.5])
+    old = OldLqrUpdate(ctrl)
+    for k in range(500):
+        y = list(rng.normal(size=len(MEAS)))
+        r = [list(rng.normal(size=3)) for _ in range(2)]
+        assert _bits(ctrl.update(y, r)) == _bits(old.update(y, r)), k
+        assert _bits(ctrl.diagnostics()) == _bits(old._diag), k
+        assert _bits(ctrl.xi) == _bits(old.xi), k
+    ctrl.reset()
+    assert ctrl.xi == [0.0, 0.0] and ctrl.diagnostics() == [0.0] * 8
+
+
+def test_indi_kernel_bit_identical_to_the_code_before_it():
+    from flightmfsmc.controllers.indi import IndiController
+
+    rng = np.random.default_rng(7)
+    ctrl = IndiController(DT, SPECS, MEAS, [[20.0, -3.0], [1.5, -8.0]], [8.8, 5.0], [29.0, 3.0])
+    old = OldIndiUpdate(ctrl)
+    for k in range(500):
+        if k == 250:                      # B_hat from an online source, between steps
+            ctrl.set_B_hat([[18.0, -2.0], [1.0, -9.0]])
+        y = list(rng.normal(size=len(MEAS)))
+        r = [list(rng.normal(size=3)) for _ in range(2)]
+        assert _bits(ctrl.update(y, r)) == _bits(old.update(y, r)), k
+        assert _bits(ctrl.diagnostics()) == _bits(old._diag), k
+        assert _bits(ctrl.e_int) == _bits(old.e_int), k

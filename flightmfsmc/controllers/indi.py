@@ -1,6 +1,7 @@
 """Incremental nonlinear dynamic inversion (INDI) rate controller with actuator-position feedback.
 
-Owns :class:`IndiController`: ``u_k = d_k + B_hat^-1 (nu_k - ydot_meas,k)``
+Owns :class:`IndiController` (its step the compiled :func:`flightmfsmc.kernels.indi.indi_step`):
+``u_k = d_k + B_hat^-1 (nu_k - ydot_meas,k)``
 with the virtual control ``nu = ydot_d + K_p (y_d - y) + K_i int(y_d - y)``
 per channel, ``d_k`` the applied actuator positions and ``ydot_meas`` the
 measured rate derivatives; ``B_hat`` (m x m, rows: channel derivatives,
@@ -25,6 +26,7 @@ import numpy as np
 
 from .. import identification
 from ..errors import ScenarioError
+from ..kernels.indi import I_D, I_Y, I_YD, I_YDOT, I_YDOTD, N_DIAG as INDI_N_DIAG, N_INPUT, indi_step
 from ..schema import Field, one_or_m
 from ..units import unit_suffix
 from .mfsmc_mimo import check_conditioning
@@ -123,17 +125,28 @@ class IndiController:
         if identifier is not None:
             diag += identifier.diagnostic_names(deriv, ins)[identifier.m * identifier.m_in:]
         self.diagnostic_names = tuple(diag)
+        # the arrays of the compiled step (flightmfsmc.kernels.indi)
+        self._K = np.array([self.K_p, self.K_i], dtype=float)
+        self._B, self._Binv = np.zeros((m, m)), np.zeros((m, m))
+        self._inp = np.zeros((N_INPUT, m))
+        self._u = np.zeros(m)
+        self._chdiag = np.zeros(INDI_N_DIAG * m)
         self.reset()
 
     def set_B_hat(self, B):
         """Use ``B`` (m x m) from now on; raises ``ValueError`` when it is singular or ill-conditioned."""
         B = np.asarray(B, dtype=float)
         check_conditioning(B, self.cond_max)
-        self.B_hat = B.tolist()
-        self.B_inv = np.linalg.inv(B).tolist()
+        self._B[:] = B
+        self._Binv[:] = np.linalg.inv(B)
+
+    B_hat = property(lambda self: self._B.tolist(), doc="B_hat in use (list of rows)")
+    B_inv = property(lambda self: self._Binv.tolist(), doc="its inverse (list of rows)")
+    e_int = property(lambda self: self._e_int.tolist(), doc="integrals of y - y_d (units of y times s)")
 
     def reset(self, seed=None):
-        self.e_int = [0.0] * self.m
+        """Recreate all state: integrators, ``B_hat``, the identification and the dither."""
+        self._e_int = np.zeros(self.m)
         if self.identifier is not None:
             self.identifier.reset()
             self.set_B_hat(self.identifier.B_law)
@@ -144,29 +157,25 @@ class IndiController:
         self._diag = [0.0] * len(self.diagnostic_names)
 
     def update(self, y, r):
-        rm = range(self.m)
+        """One step (:func:`flightmfsmc.kernels.indi.indi_step`): measurements ``y``, references ``r``."""
+        inp = self._inp
         d = [y[i] for i in self.iu]
         ydot = [y[i] for i in self.iyd]
         idt = self.identifier
         if idt is not None:
             self.set_B_hat(idt.update(ydot, d, [y[i] for i in self.ix]))
-        e = [y[self.iy[i]] - r[i][0] for i in rm]          # tracking error y - y_d
-        ei = self.e_int
-        nu = [r[i][1] - self.K_p[i] * e[i] - self.K_i[i] * ei[i] for i in rm]
-        dn = [nu[i] - ydot[i] for i in rm]
-        Binv = self.B_inv
-        u = [d[i] + sum(Binv[i][j] * dn[j] for j in rm) for i in rm]
+        inp[I_Y] = [y[i] for i in self.iy]
+        inp[I_YD] = [c[0] for c in r]
+        inp[I_YDOTD] = [c[1] for c in r]
+        inp[I_YDOT], inp[I_D] = ydot, d
+        indi_step(self._K, self._B, self._Binv, self.dt, self._e_int, inp, self._u, self._chdiag)
+        u = self._u.tolist()
         if self.dither is not None:
             u = [a + b for a, b in zip(u, self.dither.next())]
-        B = self.B_hat
-        diag = []
-        for i in rm:
-            diag += [e[i], ei[i], nu[i], B[i][i]]
-        diag += [v for row in B for v in row]
+        diag = self._chdiag.tolist() + self._B.ravel().tolist()
         if idt is not None:
             diag += idt.diagnostics()[idt.m * idt.m_in:]
         self._diag = diag
-        self.e_int = [ei[i] + self.dt * e[i] for i in rm]
         return u
 
     def diagnostics(self):

@@ -6,7 +6,8 @@ model: a ``model`` file, the plant's own ``A, B, C, D``, or the plant's
 channel's output from that model), :func:`design_lqr` (the augmented
 discrete model -- plant states, first-order actuator lags, integrators of the
 rate errors -- exact for the testbed's plant-step actuator convention, and its
-``control.dlqr`` gain and static feedforward) and :class:`LqrController`.
+``control.dlqr`` gain and static feedforward) and :class:`LqrController` (its step the compiled
+:func:`flightmfsmc.kernels.lqr.lqr_step`).
 It reads the plant and actuator objects only to obtain their model and
 constants at construction; it must never step them or change them.
 
@@ -38,6 +39,7 @@ import numpy as np
 
 from ..discretize import zoh
 from ..errors import ScenarioError
+from ..kernels.lqr import N_DIAG as LQR_N_DIAG, lqr_step
 from ..schema import Field, one_or_m
 from ..units import unit_suffix
 
@@ -297,10 +299,18 @@ class LqrController:
         self.iz = [names.index(s) for s in z_names]
         self.iy = [names.index(ch["y"]) for ch in channels]
         self.m = len(channels)
-        self.Kz = design["K_z"].tolist()
-        self.Ki = design["K_i"].tolist()
-        self.F = design["F"].tolist()
+        # the arrays of the compiled step (flightmfsmc.kernels.lqr)
+        self.Kz = np.ascontiguousarray(design["K_z"], dtype=float)
+        self.Ki = np.ascontiguousarray(design["K_i"], dtype=float)
+        self.F = np.ascontiguousarray(design["F"], dtype=float)
         self.b_design = [float(b) for b in b_design]
+        self._b = np.array(self.b_design, dtype=float)
+        m, nz = self.m, len(self.iz)
+        if self.F.shape != (m, m) or self.Kz.shape != (m, nz) or self.Ki.shape != (m, m):
+            raise ValueError(f"the design's gains must be F {m} x {m}, K_z {m} x {nz} and K_i {m} x {m}, got "
+                             f"{self.F.shape}, {self.Kz.shape} and {self.Ki.shape}")
+        self._z, self._y, self._yd = np.zeros(nz), np.zeros(m), np.zeros(m)
+        self._u = np.zeros(m)
         diag = []
         for ch in channels:
             yu = unit_suffix(ch["y"])
@@ -311,26 +321,23 @@ class LqrController:
         self.reset()
 
     def reset(self, seed=None):
-        self.xi = [0.0] * self.m
-        self._diag = [0.0] * (4 * self.m)
+        """Recreate all state: the integrators."""
+        self._xi = np.zeros(self.m)
+        self._diag = np.zeros(LQR_N_DIAG * self.m)
+
+    xi = property(lambda self: self._xi.tolist(), doc="integrals of y - y_d (units of y times s)")
 
     def update(self, y, r):
-        rm = range(self.m)
-        z = [y[i] for i in self.iz]
-        e = [y[self.iy[i]] - r[i][0] for i in rm]
-        xi = self.xi
-        u, diag = [], []
-        for i in rm:
-            ff = sum(f * c[0] for f, c in zip(self.F[i], r))
-            ui = ff - sum(k * v for k, v in zip(self.Kz[i], z)) - sum(k * v for k, v in zip(self.Ki[i], xi))
-            u.append(ui)
-            diag += [e[i], xi[i], ff, self.b_design[i]]
-        self._diag = diag
-        self.xi = [xi[i] + self.dt * e[i] for i in rm]
-        return u
+        """One step (:func:`flightmfsmc.kernels.lqr.lqr_step`): measurements ``y``, references ``r``."""
+        self._z[:] = [y[i] for i in self.iz]
+        self._y[:] = [y[i] for i in self.iy]
+        self._yd[:] = [c[0] for c in r]
+        lqr_step(self.F, self.Kz, self.Ki, self._b, self.dt, self._xi, self._z, self._y, self._yd, self._u,
+                 self._diag)
+        return self._u.tolist()
 
     def diagnostics(self):
-        return list(self._diag)
+        return self._diag.tolist()
 
 
 # ---------------------------------------------------------------- scenario hook

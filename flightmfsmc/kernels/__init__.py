@@ -2,17 +2,18 @@
 
 Plain functions over float arrays and scalars, compiled with ``numba.njit(cache=True)``
 (:mod:`.jit`); with ``NUMBA_DISABLE_JIT=1`` the same code runs as plain Python.  The classes users
-see (``SisoMfsmcLaw``, ``MimoMfsmcLaw``, ``PidLaw``, ``SmcLaw``, ``Actuator``, ``LinearPlant``, the
-command filters) are thin wrappers over them, and the batched engine's closed loop
-(:mod:`.closed_loop`) is built from the same functions, so a single run and a batch of runs do the
-same float operations.  This package imports nothing from the rest of ``flightmfsmc``.
+see (``SisoMfsmcLaw``, ``MimoMfsmcLaw``, ``PidLaw``, ``SmcLaw``, the LQR and INDI controllers,
+``Actuator``, ``LinearPlant``, the command filters) are thin wrappers over them, and the batched
+engine's closed loop (:mod:`.closed_loop`) is built from the same functions, so a single run and a
+batch of runs do the same float operations.  This package imports nothing from the rest of
+``flightmfsmc``.
 
 Modules: :mod:`.mfsmc` (the SISO MFSMC law step, thesis 3.148-3.153, 3.228-3.237), :mod:`.mimo`
-(the coupled-B MIMO MFSMC law step, thesis 3.205-3.210), :mod:`.pid` and :mod:`.smc` (the PID and
-model-based SMC baselines' steps), :mod:`.actuator` (first-order lag with rate and position
-limits), :mod:`.linear` (ZOH linear plant step), :mod:`.filters` (first- and second-order command
-filters, thesis 3.3.3/3.3.4), :mod:`.closed_loop` (N runs of plant, actuators, filters and SISO
-MFSMC laws with on-the-fly metrics).
+(the coupled-B MIMO MFSMC law step, thesis 3.205-3.210), :mod:`.pid`, :mod:`.smc`, :mod:`.lqr` and
+:mod:`.indi` (the baselines' steps: PID, model-based SMC, LQR servo, INDI), :mod:`.actuator`
+(first-order lag with rate and position limits), :mod:`.linear` (ZOH linear plant step),
+:mod:`.filters` (first- and second-order command filters, thesis 3.3.3/3.3.4), :mod:`.closed_loop`
+(N runs of plant, actuators, filters and SISO MFSMC laws with on-the-fly metrics).
 """
 from __future__ import annotations
 
