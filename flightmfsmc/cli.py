@@ -41,7 +41,8 @@ def cmd_run(args):
     from .runner import run_scenario
 
     out_dir = args.out or str(Path("runs") / Path(args.scenario).stem)
-    formats, dpi = _figure_options(args)          # before any work
+    # before any work; not with --no-figures, which then loads no plotting code (about 0.8 s)
+    formats, dpi = _figure_options(args) if not args.no_figures else (["png"], None)
     opts = {"formats": formats, "dpi": dpi, "deg": args.deg}
     with deferred_interrupts():      # the outer block: an interrupted run's summary is printed before exit 130
         out = run_scenario(args.scenario, args.set or (), out_dir=out_dir, figures=not args.no_figures,

@@ -13,10 +13,12 @@ import math
 
 import numpy as np
 
+from .kernels.filters import lowpass_run
 from .verdict import verdict
 
 __all__ = ["CHATTER_CUTOFF_HZ", "EMPTY_LOG_METRICS", "lowpass_first_order", "total_variation", "chatter_index",
-           "step_figures", "LIMIT_RTOL", "limit_activity", "ChannelStats", "channel_metrics", "RunStats", "single_step", "summarize"]
+           "step_figures", "LIMIT_RTOL", "limit_activity", "ChannelStats", "channel_metrics", "RunStats", "single_step",
+           "summarize"]
 
 
 CHATTER_CUTOFF_HZ = 5.0
@@ -32,13 +34,12 @@ def lowpass_first_order(u, dt, cutoff_hz=CHATTER_CUTOFF_HZ):
     With ``0 < a < 1`` each output is a convex combination of the previous
     output and the new input, so the total variation never grows.
     """
-    u = np.asarray(u, dtype=float)
+    u = np.ascontiguousarray(u, dtype=float)
     if u.size == 0:
         return u
-    from scipy.signal import lfilter
-
     a = math.exp(-2.0 * math.pi * cutoff_hz * dt)
-    y, _ = lfilter([1.0 - a], [1.0, -a], u, zi=[a * u[0]])
+    y = np.empty_like(u)
+    lowpass_run(a, 1.0 - a, a * u[0], u, y)      # scipy.signal.lfilter([1 - a], [1, -a], u, zi=[a u0])
     return y
 
 
@@ -303,14 +304,14 @@ class ChannelStats:
 
     def _lowpass(self, state, u):
         """Advance the chatter low-pass (:func:`lowpass_first_order`) over ``u``; its output's total variation."""
-        from scipy.signal import lfilter
-
         a = math.exp(-2.0 * math.pi * CHATTER_CUTOFF_HZ * self.dt)
+        u = np.ascontiguousarray(u, dtype=float)
         if state is None:
-            zi, last, tv = [a * u[0]], None, 0.0
+            zi, last, tv = a * u[0], None, 0.0
         else:
             zi, last, tv = state
-        yl, zf = lfilter([1.0 - a], [1.0, -a], u, zi=zi)
+        yl = np.empty_like(u)
+        zf = lowpass_run(a, 1.0 - a, zi, u, yl)      # scipy.signal.lfilter([1 - a], [1, -a], u, zi=[zi])
         v = yl if last is None else np.concatenate(([last], yl))
         tv += float(np.sum(np.abs(np.diff(v)))) if v.size > 1 else 0.0
         return zf, yl[-1], tv

@@ -349,6 +349,32 @@ def test_first_order_filter_bit_identical_and_against_lfilter():
     assert _bits([g.step(a, b) for a, b in zip(u[:100], udot[:100])]) == _bits(got[:100])
 
 
+def test_chatter_lowpass_bit_identical_to_lfilter_whole_and_in_chunks():
+    """The chatter metric's low-pass (kernels.filters.lowpass_run) is lfilter's recursion: oracle
+    scipy.signal.lfilter([1 - a], [1, -a]) with the same initial state, bit for bit (the same float
+    operations), over one call and over uneven chunks carried by the state; a non-finite sample
+    propagates as lfilter propagates it."""
+    from flightmfsmc.kernels.filters import lowpass_run
+    from flightmfsmc.metrics import lowpass_first_order
+
+    rng = np.random.default_rng(9)
+    a = math.exp(-2.0 * math.pi * 5.0 * 0.001)
+    u = np.concatenate([np.sign(rng.normal(size=3000)) * 0.2, rng.normal(size=2000)])
+    want, zf = signal.lfilter([1.0 - a], [1.0, -a], u, zi=[a * u[0]])
+    assert _bits(lowpass_first_order(u, 0.001)) == _bits(want)
+    got, z = [], a * u[0]
+    for lo, hi in [(0, 1), (1, 1000), (1000, 1000), (1000, 4321), (4321, 5000)]:
+        out = np.empty(hi - lo)
+        z = lowpass_run(a, 1.0 - a, z, u[lo:hi], out)
+        got += out.tolist()
+    assert _bits(got) == _bits(want) and _bits([z]) == _bits(zf)
+    bad = u[:50].copy()
+    bad[20] = math.inf
+    out = np.empty(50)
+    lowpass_run(a, 1.0 - a, 0.0, bad, out)
+    assert _bits(out) == _bits(signal.lfilter([1.0 - a], [1.0, -a], bad, zi=[0.0])[0])
+
+
 @pytest.mark.parametrize("numerator", ["unity", "printed"])
 def test_second_order_filter_bit_identical_and_against_scipy(numerator):
     f = SecondOrderFilter(2.0, 0.8, 1.3, numerator, 0.001)

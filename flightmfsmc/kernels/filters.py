@@ -5,14 +5,14 @@ the yaw filter): ``y/u = G w_n^2/(s^2 + 2 zeta w_n s + w_n^2)``.  Both are discr
 for an input held over each step (the ZOH coefficients ``a, b`` / ``Ad, Bd`` are computed once,
 outside, by ``flightmfsmc.discretize.zoh``).  A step returns the desired value and its first and
 second derivatives *now* (from the continuous equations at the current state and input), then
-advances the state.  Units: the command's (rad/s for a rate command), seconds.  Imports nothing of
-the package.
+advances the state.  Also :func:`lowpass_run`, the first-order low-pass of the chatter metric.
+Units: the command's (rad/s for a rate command), seconds.  Imports nothing of the package.
 """
 from __future__ import annotations
 
 from .jit import inline_kernel, kernel
 
-__all__ = ["first_order_step", "second_order_step", "first_order_run", "second_order_run"]
+__all__ = ["first_order_step", "second_order_step", "first_order_run", "second_order_run", "lowpass_run"]
 
 
 @inline_kernel
@@ -90,3 +90,36 @@ def second_order_run(y, ydot, u, w2, c, g, a0, a1, a2, a3, b0, b1, out):
         out[k, 1] = r1
         out[k, 2] = r2
     return y, ydot
+
+
+@kernel
+def lowpass_run(a, b, z, u, out):
+    """The first-order low-pass ``y[k] = a y[k-1] + b u[k]`` over the samples of ``u``, resumable.
+
+    The recursion of ``scipy.signal.lfilter([b], [1, -a], u, zi=[z])`` (direct form II transposed,
+    the same float operations in the same order, so the outputs are equal bit for bit): ``y[k] =
+    z + b u[k]``, then ``z = 0 u[k] + a y[k]``.  Kept here because importing ``scipy.signal`` costs
+    about a second per process, a fifth of a short command-line run.
+
+    Parameters
+    ----------
+    a, b : float
+        Pole and input coefficient.
+    z : float
+        The filter's state (``lfilter``'s ``zi``/``zf``): ``a y[-1]``.
+    u : (n,) float
+        Input samples.
+    out : (n,) float
+        Outputs (written).
+
+    Returns
+    -------
+    float
+        The state after the last sample.
+    """
+    for k in range(u.shape[0]):
+        x = u[k]
+        y = z + b * x
+        out[k] = y
+        z = 0.0 * x + a * y
+    return z
