@@ -1,6 +1,7 @@
 """Online identification of the input-influence (effectiveness) matrix.
 
-Owns :class:`IncrementalRLS`: recursive least squares with bounded-gain
+Owns :class:`IncrementalRLS` (its step the compiled :func:`flightmfsmc.kernels.rls.rls_update`):
+recursive least squares with bounded-gain
 forgetting on the incremental model ``ydot_k - ydot_{k-1} = B (d_k - d_{k-1})
 + A (x_k - x_{k-1})`` (the thesis's future work: real-time estimation of the
 input-influence matrix), with a dead zone on weak
@@ -16,6 +17,7 @@ import math
 
 import numpy as np
 
+from .kernels.rls import N_SCALARS, RLS_NOT_FINITE, RLS_UPDATED, S_HAS_PREV, S_LAM, S_UPDATED, project, rls_update
 
 __all__ = ["IncrementalRLS", "ID_SCHEMA", "from_config", "Dither"]
 
@@ -98,7 +100,7 @@ class IncrementalRLS:
         if signs is None:
             self.signs = np.zeros(B0.shape)
         else:
-            self.signs = np.asarray(signs, dtype=float)
+            self.signs = np.ascontiguousarray(signs, dtype=float)
             if self.signs.shape != B0.shape or not np.all(np.isin(self.signs, (-1.0, 0.0, 1.0))):
                 raise ValueError(f"signs must be a {B0.shape} matrix of -1, 0, +1, got {np.asarray(signs).tolist()!r}")
         self.min_abs = float(min_abs)
@@ -111,11 +113,8 @@ class IncrementalRLS:
         self.reset()
 
     def _project(self, B):
-        """Apply the bounds and sign constraints to ``B`` in place; return it."""
-        np.clip(B, -self.max_abs, self.max_abs, out=B)
-        pos, neg = self.signs > 0, self.signs < 0
-        B[pos] = np.maximum(B[pos], self.min_abs)
-        B[neg] = np.minimum(B[neg], -self.min_abs)
+        """Apply the bounds and sign constraints to ``B`` (m x m_in) in place (:func:`~flightmfsmc.kernels.rls.project`); return it."""
+        project(B, B.shape[1], self.max_abs, self.signs, self.min_abs)
         return B
 
     def reset(self):
@@ -123,14 +122,43 @@ class IncrementalRLS:
         self.theta = np.zeros((self.m, self.n_par))
         self.theta[:, :self.m_in] = self._project(self.B0.copy())
         self.P = np.eye(self.n_par) * self.P0
-        self.prev = None
+        self._prev = np.zeros(self.m + self.n_par)
+        self._cur = np.zeros(self.m + self.n_par)
+        self._sc = np.zeros(N_SCALARS)
+        self._sc[S_LAM] = 1.0
         self.B_law = self.theta[:, :self.m_in].copy()
-        self.lam = 1.0
         self.err = np.zeros(self.m)
-        self.updated = False
+        # the sample of the last step (target, regressor), views of the increments, for residual statistics
+        self._inc = np.zeros(self.m + self.n_par)
+        self.z, self.phi = self._inc[:self.m], self._inc[self.m:]
+        self._Pphi, self._gain = np.zeros(self.n_par), np.zeros(self.n_par)
+
+    lam = property(lambda self: float(self._sc[S_LAM]), doc="forgetting factor of the last update")
+    updated = property(lambda self: self._sc[S_UPDATED] != 0.0, doc="whether the last sample updated the estimate")
+
+    @property
+    def prev(self):
+        """The previous sample (``ydot``, ``d``, ``x``), ``None`` before the first."""
+        return self._prev.copy() if self._sc[S_HAS_PREV] != 0.0 else None
+
+    def _cond(self, B):
+        """2-norm condition number of the square ``B``: closed form for 1 x 1 and 2 x 2 (as
+        ``numpy.linalg.cond`` up to rounding, without its per-call cost), numpy's otherwise."""
+        if self.m == 1:
+            return 1.0 if B[0, 0] != 0.0 else math.inf
+        if self.m == 2:
+            a, b, c, d = float(B[0, 0]), float(B[0, 1]), float(B[1, 0]), float(B[1, 1])
+            det = abs(a * d - b * c)
+            if det == 0.0:
+                return math.inf
+            f = a * a + b * b + c * c + d * d           # s1^2 + s2^2; s1 s2 = |det|
+            s1 = math.sqrt(0.5 * (f + math.sqrt(max(f * f - 4.0 * det * det, 0.0))))
+            return s1 * s1 / det                       # s1 / s2 = s1^2 / (s1 s2)
+        return float(np.linalg.cond(B))
 
     def update(self, ydot, d, x=()):
-        """Take sample ``k``; return ``B_hat`` for the law, shape ``(m, m_in)``.
+        """Take sample ``k`` (:func:`flightmfsmc.kernels.rls.rls_update`); return ``B_hat`` for the law,
+        shape ``(m, m_in)``.
 
         Parameters
         ----------
@@ -140,38 +168,32 @@ class IncrementalRLS:
             Applied actuator positions at ``k`` (held over the step that ended at ``k``).
         x : sequence of float
             Measured states at ``k`` (``n_states`` values).
+
+        Raises
+        ------
+        ValueError
+            Not ``m`` + ``m_in`` + ``n_states`` values in all.
+        ArithmeticError
+            The estimate became non-finite.
         """
-        cur = np.concatenate((np.asarray(ydot, float), np.asarray(d, float), np.asarray(x, float)))
-        if cur.size != self.m + self.n_par:
-            raise ValueError(f"need {self.m} ydot, {self.m_in} d and {self.n_states} x values, got {cur.size} in all")
-        prev, self.prev = self.prev, cur
-        self.updated = False
-        if prev is None:
-            return self.B_law
-        inc = (cur - prev) / self.dt
-        z, phi = inc[:self.m], inc[self.m:]
-        self.z, self.phi = z, phi     # the sample of this step (target, regressor), for residual statistics
-        theta = self.theta
-        self.err = z - theta @ phi
-        if np.max(np.abs(phi[:self.m_in])) < self.min_excitation:
-            return self.B_law
-        P = self.P
-        tr = float(np.trace(P))
-        lam = 1.0 - (1.0 - self.lam_min) * (1.0 - tr / self.trace_max)
-        lam = min(1.0, max(self.lam_min, lam))
-        Pphi = P @ phi
-        gain = Pphi / (lam + phi @ Pphi)
-        theta += np.outer(self.err, gain)
-        P = (P - np.outer(gain, Pphi)) / lam
-        self.P = 0.5 * (P + P.T)   # keep it symmetric against round-off
-        self._project(theta[:, :self.m_in])
-        self.lam = lam
-        self.updated = True
-        B = theta[:, :self.m_in]
-        if not np.all(np.isfinite(theta)):
+        m, m_in = self.m, self.m_in
+        if len(ydot) != m or len(d) != m_in or len(x) != self.n_states:
+            raise ValueError(f"need {m} ydot, {m_in} d and {self.n_states} x values, got "
+                             f"{len(ydot) + len(d) + len(x)} in all")
+        cur = self._cur
+        cur[:m] = ydot
+        cur[m:m + m_in] = d
+        if self.n_states:
+            cur[m + m_in:] = x
+        st = rls_update(self.theta, self.P, self._prev, cur, self._sc, self.err, self._inc, self._Pphi, self._gain,
+                        m_in, self.dt, self.lam_min, self.trace_max, self.min_excitation, self.max_abs, self.signs,
+                        self.min_abs)
+        if st == RLS_UPDATED:
+            B = self.theta[:, :m_in]
+            if not self.square or self._cond(B) <= self.cond_max:
+                self.B_law = B.copy()
+        elif st == RLS_NOT_FINITE:
             raise ArithmeticError("the effectiveness estimate became non-finite")
-        if not self.square or np.linalg.cond(B) <= self.cond_max:
-            self.B_law = B.copy()
         return self.B_law
 
     @property
