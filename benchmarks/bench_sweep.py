@@ -93,7 +93,11 @@ def repeated(fn, repeats):
 
 
 def batched_two_processes(n, t_final):
-    with ProcessPoolExecutor(max_workers=2) as ex:
+    import multiprocessing
+
+    # spawned, as the sweep's processes backend spawns: a fork after the parent ran the parallel kernel
+    # (GNU OpenMP) aborts the child ("fork() called from a process already using GNU OpenMP")
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as ex:
         list(ex.map(_run_part, [2, 2], [0.01, 0.01], [1, 2]))    # start the workers and import first
         t0 = time.perf_counter()
         list(ex.map(_run_part, [n // 2, n - n // 2], [t_final, t_final], [1, 2]))
