@@ -113,7 +113,8 @@ class IncrementalRLS:
         self.reset()
 
     def _project(self, B):
-        """Apply the bounds and sign constraints to ``B`` (m x m_in) in place (:func:`~flightmfsmc.kernels.rls.project`); return it."""
+        """Apply the bounds and sign constraints to ``B`` (m x m_in) in place
+        (:func:`~flightmfsmc.kernels.rls.project`); return it."""
         project(B, B.shape[1], self.max_abs, self.signs, self.min_abs)
         return B
 
