@@ -195,6 +195,17 @@ def test_mimo_zero_layer_raises_as_before():
         old.update(*smp)
     with pytest.raises(ZeroDivisionError, match="^float division by zero$"):
         law.update(*smp)
+    # with the varying layer the code before the kernel divided by a numpy scalar (its phi came from
+    # beta_ii, a numpy float64): a layer at exactly zero gave sat(s/0) = +-1 or nan with a warning
+    # instead of the error; the kernel stops the run there as with a constant layer (deliberate)
+    varying = MimoMfsmcLaw(DT, BU, BL)
+    old_varying = OldMimoLaw(DT, BU, BL)
+    varying.state[S_PHI, 1] = 0.0
+    old_varying.phi[1] = np.float64(0.0)
+    with np.errstate(all="ignore"):
+        assert len(old_varying.update(*smp)) == 2          # no error before
+    with pytest.raises(ZeroDivisionError, match="^float division by zero$"):
+        varying.update(*smp)
     sign = MimoMfsmcLaw(DT, BU, BL, boundary_layer="constant", phi_const=0.1, switching="sign")
     sign.state[S_PHI, 1] = 0.0         # sign(s) divides by nothing
     assert np.isfinite(sign.update(*smp)).all()
