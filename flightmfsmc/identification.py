@@ -204,8 +204,9 @@ class IncrementalRLS:
 
     def diagnostics(self):
         """``B_hat`` (row-major), ``tr P``, forgetting factor, prediction errors, update flag."""
-        return (list(self.B_law.ravel()) + [float(np.trace(self.P)), self.lam] + list(self.err)
-                + [1.0 if self.updated else 0.0])
+        sc = self._sc
+        return (self.B_law.ravel().tolist() + [float(self.P.trace()), float(sc[S_LAM])] + self.err.tolist()
+                + [1.0 if sc[S_UPDATED] != 0.0 else 0.0])
 
     def diagnostic_names(self, ydot_names, input_names, prefix="id"):
         """Column names (with units) of :meth:`diagnostics`."""
