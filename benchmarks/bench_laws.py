@@ -58,25 +58,17 @@ def _cases(n, rng):
     lqr = LqrController(DT, SPECS, MEAS, design, ["beta_rad", "p_radps", "r_radps", "phi_rad", "da_rad"],
                         [3.0, -1.5])
     s = [(rng.normal(size=len(MEAS)).tolist(), rng.normal(size=(2, 3)).tolist()) for _ in range(n)]
-    out.append(("LQR (2 ch)", lqr, OldLqrUpdate(lqr), lambda o, a: (o.update(*a), _diag(o)), s))
-    indi = IndiController(DT, SPECS, MEAS, [[20.0, -3.0], [1.5, -8.0]], [8.8, 5.0], [29.0, 3.0])
-    out.append(("INDI (2 ch)", indi, OldIndiUpdate(indi), lambda o, a: (o.update(*a), _diag(o)), s))
+    out.append(("LQR (2 ch)", lqr, OldLqrUpdate(lqr), lambda o, a: (o.update(*a), o.diagnostics()), s))
+    B0 = [[20.0, -3.0], [1.5, -8.0]]
+    indi = IndiController(DT, SPECS, MEAS, B0, [8.8, 5.0], [29.0, 3.0])
+    out.append(("INDI (2 ch)", indi, OldIndiUpdate(indi, B0), lambda o, a: (o.update(*a), o.diagnostics()), s))
     for m, ns in ((1, 0), (2, 4)):
         rls = IncrementalRLS(0.005, np.eye(m) * 2.0, n_states=ns)
         s = [(rng.normal(size=m).tolist(), rng.normal(size=m).tolist(), rng.normal(size=ns).tolist())
              for _ in range(n)]
-        out.append((f"RLS ({m} out, {ns} states)", rls, OldRLS(rls), lambda o, a: (o.update(*a), _rls_diag(o)), s))
+        out.append((f"RLS ({m} out, {ns} states)", rls, OldRLS(rls), lambda o, a: (o.update(*a), o.diagnostics()),
+                    s))
     return out
-
-
-def _diag(o):
-    return o.diagnostics() if hasattr(o, "diagnostics") else list(o._diag)
-
-
-def _rls_diag(o):
-    if hasattr(o, "diagnostics"):
-        return o.diagnostics()
-    return (list(o.B_law.ravel()) + [float(np.trace(o.P)), o.lam] + list(o.err) + [1.0 if o.updated else 0.0])
 
 
 def _time(obj, call, samples):

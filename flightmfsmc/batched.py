@@ -24,7 +24,7 @@ import numpy as np
 
 from . import commands
 from .actuators import Actuator
-from .controllers.mfsmc import SisoMfsmcLaw, law_kwargs
+from .controllers.mfsmc import SisoMfsmcLaw, check_layer_start, law_kwargs
 from .discretize import zoh
 from .errors import ScenarioError
 from .plants.linear import load_linear_model, output_derivative_rows, scale_input_matrices
@@ -358,6 +358,8 @@ def run_spec(cfg, file=None, B_scale=None):
             if ch[sig] and ch[sig] not in outputs:
                 raise ScenarioError(file, f"{key}.{sig}", "a plant output: " + ", ".join(outputs), ch[sig])
         _reference(ch["command"], cdt, file, f"{key}.command")  # validation of the filter
+        law = cfg["controller"][name]
+        check_layer_start(law["eta"], law["boundary_layer"], law["switching"], file, f"controller.{name}.eta")
         chans.append(ChannelSpec(name, ch["input"], ch["y"], ch["ydot"], ch["yddot"] or None, ch["command"],
                                  law_kwargs(cfg["controller"][name])))
     meas = outputs + inputs

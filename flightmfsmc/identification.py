@@ -135,7 +135,8 @@ class IncrementalRLS:
         self._Pphi, self._gain = np.zeros(self.n_par), np.zeros(self.n_par)
 
     lam = property(lambda self: float(self._sc[S_LAM]), doc="forgetting factor of the last update")
-    updated = property(lambda self: self._sc[S_UPDATED] != 0.0, doc="whether the last sample updated the estimate")
+    updated = property(lambda self: bool(self._sc[S_UPDATED] != 0.0),
+                       doc="whether the last sample updated the estimate")
 
     @property
     def prev(self):

@@ -65,3 +65,12 @@ def assert_summaries_close(a, b, path=""):
         assert a == pytest.approx(b, rel=1e-12, abs=1e-300), path
     else:
         assert a == b, path
+
+
+def float_bits(v):
+    """The exact bits of a sequence of floats, every ``nan`` alike (its payload is no part of any contract
+    here): ``(int64 views with nan as 0, nan mask)``, for bit-for-bit comparisons."""
+    import numpy as np
+
+    v = np.asarray(v, dtype=float)
+    return np.where(np.isnan(v), 0, v.view(np.int64)).tolist(), np.isnan(v).tolist()

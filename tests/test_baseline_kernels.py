@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import float_bits
 from flightmfsmc.controllers.pid import PidLaw
 from flightmfsmc.controllers.smc import SmcLaw
 
@@ -80,11 +81,6 @@ class OldSmcLaw:
         return v - K * sw
 
 
-def _bits(v):
-    v = np.asarray(v, dtype=float)
-    return np.where(np.isnan(v), 0, v.view(np.int64)).tolist(), np.isnan(v).tolist()
-
-
 PID_CASES = [dict(K_p=2.0, K_i=8.0),
              dict(K_p=-1.5, K_i=-20.0, K_d=0.3, T_f=0.02, b=-4.0, feedforward=True, limit=0.4),
              dict(K_p=3.0, K_i=50.0, K_d=-0.1, limit=0.2, anti_windup=False),
@@ -98,9 +94,9 @@ def test_pid_kernel_bit_identical_to_the_code_before_it(kw):
     clamped = set()
     for k, (y, yd, ydd) in enumerate(rng.normal(scale=(0.2, 0.3, 2.0), size=(800, 3))):
         yd = yd + (1.0 if k < 400 else -1.0)           # long one-signed errors: the integrator clamps
-        assert _bits([new.update(y, yd, ydd)]) == _bits([old.update(y, yd, ydd)]), k
-        assert _bits(new.diag) == _bits(old.diag), k
-        assert _bits([new.I, new.D, new.y_prev]) == _bits([old.I, old.D, old.y_prev]), k
+        assert float_bits([new.update(y, yd, ydd)]) == float_bits([old.update(y, yd, ydd)]), k
+        assert float_bits(new.diag) == float_bits(old.diag), k
+        assert float_bits([new.I, new.D, new.y_prev]) == float_bits([old.I, old.D, old.y_prev]), k
         clamped.add(old.diag[5])
     if kw.get("limit", math.inf) < 1.0 and kw.get("anti_windup", True) and kw["K_i"] != 0.0:
         assert clamped == {0.0, 1.0}                   # both the clamped and the free integrator ran
@@ -121,9 +117,9 @@ def test_smc_kernel_bit_identical_to_the_code_before_it(kw):
     for k in range(800):
         y, ydot, yd, ydotd, dist = rng.normal(scale=(0.05, 1.0, 0.05, 1.0, 3.0))
         x = list(rng.normal(size=n))
-        assert _bits([new.update(y, ydot, x, yd, ydotd, dist)]) == _bits([old.update(y, ydot, x, yd, ydotd, dist)]), k
-        assert _bits(new.diag) == _bits(old.diag), k
-        assert _bits([new.e_int]) == _bits([old.e_int]), k
+        assert float_bits([new.update(y, ydot, x, yd, ydotd, dist)]) == float_bits([old.update(y, ydot, x, yd, ydotd, dist)]), k
+        assert float_bits(new.diag) == float_bits(old.diag), k
+        assert float_bits([new.e_int]) == float_bits([old.e_int]), k
         inside.add(old.diag[8])
     assert inside == {0.0, 1.0}                        # inside and outside the boundary layer
     new.reset()
@@ -154,13 +150,25 @@ class OldLqrUpdate:
         self.xi = [xi[i] + self.dt * e[i] for i in rm]
         return u
 
+    def diagnostics(self):
+        return list(self._diag)
+
 
 class OldIndiUpdate:
     """``IndiController.update`` before the kernel (fixed ``B_hat``, no dither), on the controller's constants."""
 
-    def __init__(self, ctrl):
-        self.c = ctrl
+    def __init__(self, ctrl, B_hat):
+        self.c = ctrl                       # its constants only (gains, indices, dt); B_hat is the oracle's own
         self.e_int = [0.0] * ctrl.m
+        self.set_B_hat(B_hat)
+
+    def set_B_hat(self, B):
+        B = np.asarray(B, dtype=float)
+        self.B_hat = B.tolist()
+        self.B_inv = np.linalg.inv(B).tolist()
+
+    def diagnostics(self):
+        return list(self._diag)
 
     def update(self, y, r):
         c = self.c
@@ -171,9 +179,9 @@ class OldIndiUpdate:
         ei = self.e_int
         nu = [r[i][1] - c.K_p[i] * e[i] - c.K_i[i] * ei[i] for i in rm]
         dn = [nu[i] - ydot[i] for i in rm]
-        Binv = c.B_inv
+        Binv = self.B_inv
         u = [d[i] + sum(Binv[i][j] * dn[j] for j in rm) for i in rm]
-        B = c.B_hat
+        B = self.B_hat
         diag = []
         for i in rm:
             diag += [e[i], ei[i], nu[i], B[i][i]]
@@ -198,9 +206,9 @@ def test_lqr_kernel_bit_identical_to_the_code_before_it():
     for k in range(500):
         y = list(rng.normal(size=len(MEAS)))
         r = [list(rng.normal(size=3)) for _ in range(2)]
-        assert _bits(ctrl.update(y, r)) == _bits(old.update(y, r)), k
-        assert _bits(ctrl.diagnostics()) == _bits(old._diag), k
-        assert _bits(ctrl.xi) == _bits(old.xi), k
+        assert float_bits(ctrl.update(y, r)) == float_bits(old.update(y, r)), k
+        assert float_bits(ctrl.diagnostics()) == float_bits(old.diagnostics()), k
+        assert float_bits(ctrl.xi) == float_bits(old.xi), k
     ctrl.reset()
     assert ctrl.xi == [0.0, 0.0] and ctrl.diagnostics() == [0.0] * 8
 
@@ -209,13 +217,25 @@ def test_indi_kernel_bit_identical_to_the_code_before_it():
     from flightmfsmc.controllers.indi import IndiController
 
     rng = np.random.default_rng(7)
-    ctrl = IndiController(DT, SPECS, MEAS, [[20.0, -3.0], [1.5, -8.0]], [8.8, 5.0], [29.0, 3.0])
-    old = OldIndiUpdate(ctrl)
+    B0 = [[20.0, -3.0], [1.5, -8.0]]
+    ctrl = IndiController(DT, SPECS, MEAS, B0, [8.8, 5.0], [29.0, 3.0])
+    old = OldIndiUpdate(ctrl, B0)
     for k in range(500):
         if k == 250:                      # B_hat from an online source, between steps
             ctrl.set_B_hat([[18.0, -2.0], [1.0, -9.0]])
+            old.set_B_hat([[18.0, -2.0], [1.0, -9.0]])
         y = list(rng.normal(size=len(MEAS)))
         r = [list(rng.normal(size=3)) for _ in range(2)]
-        assert _bits(ctrl.update(y, r)) == _bits(old.update(y, r)), k
-        assert _bits(ctrl.diagnostics()) == _bits(old._diag), k
-        assert _bits(ctrl.e_int) == _bits(old.e_int), k
+        assert float_bits(ctrl.update(y, r)) == float_bits(old.update(y, r)), k
+        assert float_bits(ctrl.diagnostics()) == float_bits(old.diagnostics()), k
+        assert float_bits(ctrl.e_int) == float_bits(old.e_int), k
+
+
+def test_pid_feedforward_refuses_a_zero_effectiveness():
+    """The old code raised ZeroDivisionError on ydot_d / b at the first step; the kernel would return inf
+    (numpy's error model), so the law refuses b = 0 with the feedforward when it is built."""
+    with pytest.raises(ZeroDivisionError):
+        OldPidLaw(DT, 1.0, 1.0, b=0.0, feedforward=True).update(0.0, 0.1, 0.2)
+    with pytest.raises(ValueError, match="feedforward"):
+        PidLaw(DT, 1.0, 1.0, b=0.0, feedforward=True)
+    assert PidLaw(DT, 1.0, 1.0, b=0.0, feedforward=False).update(0.0, 0.1, 0.2) == pytest.approx(0.1)

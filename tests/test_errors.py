@@ -81,3 +81,24 @@ def test_cli_bad_input_exit_code_2_without_traceback(tmp_path):
     assert r.returncode == 2
     assert "Traceback" not in r.stderr
     assert "run.dt_s" in r.stderr and str(p) in r.stderr
+
+
+@pytest.mark.parametrize("engine", ["auto", "python"])
+def test_eta_zero_with_a_varying_sat_layer_is_refused_at_load_on_both_engines(engine):
+    """phi(0) = beta^2 eta / lambda (3.153) is 0 for eta = 0, and sat(s/phi) divides by it: refused when the
+    scenario loads, naming the channel's key, on the compiled loop and the per-step loop alike (before,
+    the SISO run stopped at t = 0 with a division by zero)."""
+    with pytest.raises(ScenarioError) as e:
+        run_scenario(THESIS / "3_3_4_roll.toml", ["controller.aileron.eta=0.0", f'run.engine="{engine}"'])
+    assert e.value.key == "controller.aileron.eta" and "phi(0)" in str(e.value)
+    # the same eta is fine with sign switching (no division) or a constant layer
+    for ok in ('controller.aileron.switching="sign"', 'controller.aileron.boundary_layer="constant"'):
+        out = run_scenario(THESIS / "3_3_4_roll.toml", ["controller.aileron.eta=0.0", ok, "run.t_final_s=0.2",
+                                                        f'run.engine="{engine}"'])
+        assert out.summary["t_stop_s"] == pytest.approx(0.2)
+
+
+def test_eta_zero_with_varying_sat_layers_is_refused_for_the_mimo_law():
+    with pytest.raises(ScenarioError) as e:
+        run_scenario(THESIS / "3_3_6_roll.toml", ["controller.eta=[0.0, 0.1]"])
+    assert e.value.key == "controller.eta" and "phi(0)" in str(e.value)

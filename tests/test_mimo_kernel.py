@@ -17,6 +17,7 @@ oracle of ``tests/test_mimo.py``.
 import numpy as np
 import pytest
 
+from conftest import float_bits
 from flightmfsmc.controllers.mfsmc_mimo import MimoMfsmcLaw, bhat_beta
 from flightmfsmc.kernels.mimo import S_PHI
 
@@ -136,11 +137,6 @@ class OldMimoLaw:
         return u
 
 
-def _bits(v):
-    v = np.asarray(v, dtype=float)
-    return np.where(np.isnan(v), 0, v.view(np.int64)).tolist(), np.isnan(v).tolist()
-
-
 CASES = [dict(order=1, memory="actuator1"),
          dict(order=2, memory="actuator2", beta_mode="per_channel"),
          dict(order=1, memory="command2", switching="sign"),
@@ -164,10 +160,10 @@ def test_mimo_kernel_bit_identical_to_the_code_before_it(kw):
             new.set_B_hat(B)
             old.set_B_hat(B)
         a, b = new.update(*smp), old.update(*smp)
-        assert _bits(a) == _bits(b), k
-        assert _bits(new.diag) == _bits(old.diag), k
-        assert _bits(new.phi + new.e_int + new.u1 + new.u2) == _bits(old.phi + old.e_int + old.u1 + old.u2), k
-        assert (new.d_prev is None) == (old.d_prev is None) and _bits(new.d_prev or []) == _bits(old.d_prev or [])
+        assert float_bits(a) == float_bits(b), k
+        assert float_bits(new.diag) == float_bits(old.diag), k
+        assert float_bits(new.phi + new.e_int + new.u1 + new.u2) == float_bits(old.phi + old.e_int + old.u1 + old.u2), k
+        assert (new.d_prev is None) == (old.d_prev is None) and float_bits(new.d_prev or []) == float_bits(old.d_prev or [])
         branches.add(tuple(np.sign(np.array(old.diag)[[3, 14]]).tolist()))
     if kw.get("boundary_layer", "varying") == "varying":
         assert len(branches) > 1          # phidot of both signs: both branches of 3.208/3.209 ran
@@ -182,7 +178,7 @@ def test_mimo_dither_writes_the_command_memory():
         u = new.update(*smp)
         old.update(*smp)
         new.u1 = old.u1 = [u[0] + 0.01, u[1] - 0.02]
-    assert _bits(new.update(*smp)) == _bits(old.update(*smp))
+    assert float_bits(new.update(*smp)) == float_bits(old.update(*smp))
 
 
 def test_mimo_zero_layer_raises_as_before():

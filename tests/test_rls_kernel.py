@@ -7,9 +7,9 @@ Oracles:
   which may sum in another order and fuse multiply-adds, so the kernel's products (summed in
   index order) can differ in the last bit each sample; the recursion is contracting (forgetting
   factor at most 1, P kept symmetric), so the differences stay at rounding level.  Tolerance:
-  1e-9 relative to each quantity's scale over 3000 samples (measured: about 1e-12).  The
-  elementwise parts -- dead zone, forgetting factor, bounds, sign constraints, the update flag
-  -- must agree exactly.
+  1e-9 relative to each quantity's scale over 3000 samples (measured: about 1e-12), the forgetting
+  factor to 1e-12 absolute (it follows tr P).  The dead-zone decision and the update flag must
+  agree exactly, and the signs of B_hat (the sign constraints).
 * ``numpy.linalg.cond`` for the closed-form condition numbers of 1 x 1 (exact) and 2 x 2
   estimates.  Both carry the smallest singular value to an absolute error of about ``eps
   sigma_max``, i.e. a relative error of ``eps`` times the condition number in the result
@@ -83,6 +83,10 @@ class OldRLS:
             self.B_law = B.copy()
         return self.B_law
 
+    def diagnostics(self):
+        return (list(self.B_law.ravel()) + [float(np.trace(self.P)), self.lam] + list(self.err)
+                + [1.0 if self.updated else 0.0])
+
 
 def _close(a, b, what, k):
     a, b = np.asarray(a, float), np.asarray(b, float)
@@ -119,7 +123,9 @@ def test_rls_kernel_follows_the_numpy_code_before_it(kw):
         ydot = B_true @ d + A_true @ x + rng.normal(scale=1e-3, size=m)
         args = (ydot.tolist(), d.tolist(), x.tolist())
         b_new, b_old = new.update(*args), old.update(*args)
-        assert new.updated == old.updated and new.lam == old.lam, k   # elementwise: exact
+        assert isinstance(new.updated, bool) and new.updated == old.updated, k   # the dead-zone decision: exact
+        # lam follows tr P, which carries the products' last-bit differences: to rounding, as P
+        assert abs(new.lam - old.lam) <= 1e-12, k
         flags.add(new.updated)
         _close(b_new, b_old, "B_law", k)
         _close(new.theta, old.theta, "theta", k)
@@ -129,14 +135,9 @@ def test_rls_kernel_follows_the_numpy_code_before_it(kw):
     assert flags == {True, False}                   # updates and dead-zone samples both ran
     if "max_abs" in kw and kw["max_abs"] == 4.0:
         assert np.array_equal(new.B_law, [[-4.0, 4.0]])  # both bounds held
-    _close(new.diagnostics(), old_diagnostics(old), "diagnostics", -1)
+    _close(new.diagnostics(), old.diagnostics(), "diagnostics", -1)
     new.reset()
     assert new.prev is None and not new.updated and new.lam == 1.0
-
-
-def old_diagnostics(old):
-    return (list(old.B_law.ravel()) + [float(np.trace(old.P)), old.lam] + list(old.err)
-            + [1.0 if old.updated else 0.0])
 
 
 def test_rls_kernel_keeps_the_non_finite_check():

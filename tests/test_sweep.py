@@ -50,7 +50,7 @@ CASES = [   # (overrides, B scale): different B, law parameters, command amplitu
      None),                                                       # diverges (actuator2 without lag)
     (["controller.aileron.memory=\"actuator2\"", "controller.rudder.memory=\"actuator2\""], 0.9),  # same group, tracks
     (["controller.aileron.memory=\"command2\"", "controller.rudder.memory=\"command2\""], None),   # the printed law
-    (["controller.aileron.eta=0.0"], None),                       # phi(0) = 0: division by zero at k = 0
+    (["controller.aileron.eta=5e-324"], None),     # phi(0) = beta0^2 eta / lambda underflows to 0: division by zero at k = 0
     (["controller.rudder.boundary_layer=\"constant\"", "controller.rudder.phi_const=0.05",
       "controller.aileron.switching=\"sign\""], 1.1),
     (["run.transient_s=50.0", "actuator.rate_limit_ps=50.0"], None),   # no row after the transient: None

@@ -30,7 +30,7 @@ from ..kernels.mfsmc import (N_DIAG, N_PARAMS, N_STATE, P_BETA, P_C_B, S_D_PREV,
 from ..units import unit_suffix
 
 __all__ = ["MEMORY_READINGS", "ESTIMATOR_SIGNS", "INSIDE_LAYER", "SisoMfsmcLaw", "MfsmcSiso", "ESTIMATOR_SCHEMA",
-           "CHANNEL_SCHEMA", "law_kwargs", "SCHEMA", "check_sign", "from_config"]
+           "CHANNEL_SCHEMA", "LAYER_START", "check_layer_start", "law_kwargs", "SCHEMA", "check_sign", "from_config"]
 
 
 MEMORY_READINGS = ("command2", "command1", "actuator2", "actuator1")
@@ -99,6 +99,9 @@ class SisoMfsmcLaw:
             raise ValueError(f"lambda must be positive, got {lam!r}")
         if not eta >= 0:
             raise ValueError(f"eta must be >= 0, got {eta!r}")
+        if boundary_layer == "varying" and switching == "sat" and not eta > 0:
+            raise ValueError(f"eta must be positive with the varying boundary layer and sat switching (phi(0) = "
+                             f"beta^2 eta / lambda would be 0), got {eta!r}")
         if not (g_upp >= 0 and 0 <= g_low < 1):
             raise ValueError(f"need g_upp >= 0 and 0 <= g_low < 1, got {g_upp!r}, {g_low!r}")
         if not (b_upp0 * b_low0 > 0 and math.isfinite(b_upp0 * b_low0)):
@@ -393,6 +396,18 @@ CHANNEL_SCHEMA = {
 }
 
 
+LAYER_START = ("a positive value with boundary_layer = 'varying' and switching = 'sat': the layer starts at "
+               "phi(0) = beta^2 eta / lambda (3.153), 0 for eta = 0, and sat(s/phi) divides by it")
+
+
+def check_layer_start(eta, boundary_layer, switching, file=None, key="controller.eta"):
+    """Refuse ``eta = 0`` (any entry of a list) where the varying boundary layer would start at zero
+    under ``sat(s/phi)``; raises :class:`~flightmfsmc.errors.ScenarioError` naming ``key``."""
+    etas = eta if isinstance(eta, (list, tuple)) else [eta]
+    if boundary_layer == "varying" and switching == "sat" and not all(e > 0 for e in etas):
+        raise ScenarioError(file, key, LAYER_START, eta)
+
+
 def law_kwargs(cfg):
     """Keyword arguments of :class:`SisoMfsmcLaw` from a validated channel table."""
     est = cfg["estimator"]
@@ -461,6 +476,7 @@ def from_config(channel_cfgs, channels, measurement_names, dt, file=None, plant=
                 if c[k] is None:
                     raise ScenarioError(file, f"controller.{ch.name}.{k}", "a number (required unless "
                                         "controller.zero_tuning.enabled = true)")
+        check_layer_start(c["eta"], c["boundary_layer"], c["switching"], file, f"controller.{ch.name}.eta")
         p = law_kwargs(c)
         specs.append(dict(name=ch.name, y=ch.y, ydot=ch.ydot, yddot=ch.yddot, input=ch.input, params=p))
         if not zt_on and not idc["enabled"] and plant is not None:

@@ -24,7 +24,7 @@ from ..kernels.mimo import (C_BETA_ETA, C_BETA_II, C_ETA, C_LAM, I_D, I_Y, I_YD,
                              N_STATE, N_WORK, S_D_PREV, S_E_INT, S_HAS_D_PREV, S_PHI, S_U1, S_U2,
                              mimo_mfsmc_step, mimo_parameters)
 from ..units import unit_suffix
-from .mfsmc import MEMORY_READINGS
+from .mfsmc import MEMORY_READINGS, check_layer_start
 
 
 __all__ = ["bhat_beta", "check_conditioning", "MimoMfsmcLaw", "PER_CHANNEL", "MfsmcMimo", "SCHEMA", "from_config"]
@@ -120,6 +120,9 @@ class MimoMfsmcLaw:
         self.m, self.dt, self.order = m, float(dt), order
         self.lam = self._per_channel(lam, "lambda", positive=True)
         self.eta = self._per_channel(eta, "eta")
+        if boundary_layer == "varying" and switching == "sat" and not all(e > 0 for e in self.eta):
+            raise ValueError(f"eta must be positive with the varying boundary layers and sat switching (phi(0) = "
+                             f"beta_ii (beta eta)_i / lambda_i would be 0), got {eta!r}")
         self.phi_const = self._per_channel(phi_const, "phi_const", positive=True)
         if not sigma_u >= 0:
             raise ValueError(f"sigma_u must be >= 0, got {sigma_u!r}")
@@ -415,6 +418,7 @@ def from_config(cfg, channels, measurement_names, dt, file=None, plant=None, act
         if np.asarray(cfg[key]).shape != (m, m):
             raise ScenarioError(file, f"controller.{key}", f"a {m} x {m} matrix (one row and column per channel)",
                                 cfg[key])
+    check_layer_start(cfg["eta"], cfg["boundary_layer"], cfg["switching"], file, "controller.eta")
     kw = dict(order=cfg["order"], sigma_u=cfg["sigma_u"], memory=cfg["memory"], beta_mode=cfg["beta_mode"],
               boundary_layer=cfg["boundary_layer"],
               phi_const=one_or_m(cfg["phi_const"], m, file, "controller.phi_const"),

@@ -97,6 +97,8 @@ class PidLaw:
             raise ValueError(f"the derivative filter T_f must be positive, got {T_f!r}")
         if not limit > 0:
             raise ValueError(f"the position limit must be positive, got {limit!r}")
+        if feedforward and not (b != 0 and math.isfinite(b)):
+            raise ValueError(f"the feedforward ydot_d / b needs a finite, non-zero b, got {b!r}")
         for name, v in (("K_p", K_p), ("K_i", K_i), ("K_d", K_d)):
             if not math.isfinite(v):
                 raise ValueError(f"{name} must be finite, got {v!r}")

@@ -18,7 +18,8 @@ then the elementwise bounds and sign constraints on ``B_hat`` (the first ``m_in`
 update in the dead zone (``|phi_d|_inf < min_excitation``) or on the first sample.  The float
 operations are those of the numpy code it replaced, except that the matrix-vector products are
 summed in index order here (numpy hands them to BLAS, whose order and fused multiply-adds may
-differ in the last bit).  Units: those of the identified derivatives and regressors, seconds.
+differ in the last bit), and so is ``tr P`` (numpy sums 8 or more terms pairwise, another order,
+from 8 regressors on).  Units: those of the identified derivatives and regressors, seconds.
 Imports nothing of the package.
 """
 from __future__ import annotations
@@ -110,7 +111,8 @@ def rls_update(theta, P, prev, cur, sc, err, inc, Pphi, gain, m_in, dt, lam_min,
     for i in range(1, n):
         tr += P[i, i]
     lam = 1.0 - (1.0 - lam_min) * (1.0 - tr / trace_max)
-    lam = lam if lam > lam_min else lam_min           # max(lam_min, lam), lam_min for nan (tr P >= 0 keeps lam >= lam_min)
+    # max(lam_min, lam), lam_min for nan (tr P >= 0 keeps lam >= lam_min anyway)
+    lam = lam if lam > lam_min else lam_min
     lam = lam if lam < 1.0 else 1.0                   # min(1, lam)
     den = 0.0
     for i in range(n):
