@@ -123,8 +123,6 @@ class SisoMfsmcLaw:
         self.inside_layer = inside_layer
         self.P0, self.lambda0, self.k0 = float(P0), float(lambda0), float(k0)
         self.bounded_forgetting = forgetting == "bounded"
-        self.double_memory = memory in ("command2", "actuator2")
-        self.use_actuator = memory.startswith("actuator")
         # the constants of the compiled step (flightmfsmc.kernels.mfsmc), once
         self.params = law_parameters(self.dt, order, self.lam, self.eta, self.sigma_u, self.g_upp, self.g_low,
                                      memory, self.varying_bl, self.use_sign, self.estimator, self.est_sign,

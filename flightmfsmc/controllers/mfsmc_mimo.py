@@ -128,8 +128,6 @@ class MimoMfsmcLaw:
             raise ValueError(f"sigma_u must be >= 0, got {sigma_u!r}")
         self.sigma_u = float(sigma_u)
         self.memory = memory
-        self.double_memory = memory in ("command2", "actuator2")
-        self.use_actuator = memory.startswith("actuator")
         self.varying_bl = boundary_layer == "varying"
         self.use_sign = switching == "sign"
         self.cond_max = float(cond_max)

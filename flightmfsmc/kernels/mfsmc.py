@@ -26,7 +26,7 @@ __all__ = ["P_LAM", "P_DT", "P_BETA", "P_C_B", "P_C_EPS", "P_C_BETA1", "P_BETA_E
            "P_USE_ACT", "P_DOUBLE", "P_VARYING", "P_USE_SIGN", "P_ESTIMATE", "P_EST_SIGN", "P_INSIDE_MODE",
            "P_LAMBDA0", "P_K0", "P_BOUNDED", "N_PARAMS", "S_G_HAT", "S_P", "S_E_INT", "S_M1", "S_M2",
            "S_D_PREV", "S_HAS_D_PREV", "S_PHI", "N_STATE", "N_DIAG", "D_B_HAT", "D_PHI", "D_OK", "D_INSIDE",
-           "STEP_OK", "STEP_ZERO_DIVISION", "law_parameters", "law_initial_state", "siso_mfsmc_step"]
+           "STEP_OK", "STEP_ZERO_DIVISION", "memory_flags", "law_parameters", "law_initial_state", "siso_mfsmc_step"]
 
 # constants (p)
 P_LAM, P_DT, P_BETA, P_C_B, P_C_EPS, P_C_BETA1, P_BETA_ETA, P_ETA = 0, 1, 2, 3, 4, 5, 6, 7
@@ -41,6 +41,13 @@ N_DIAG = 13
 D_B_HAT, D_PHI, D_OK, D_INSIDE = 6, 2, 9, 12
 # status of a step
 STEP_OK, STEP_ZERO_DIVISION = 0, 1
+
+
+def memory_flags(memory):
+    """``(use_actuator, double)`` of a memory reading, as 1.0/0.0: the ``actuator*`` readings take the
+    applied positions, the ``*2`` readings the two-step term ``2 m[k-1] - m[k-2]`` (3.148)."""
+    return (1.0 if memory.startswith("actuator") else 0.0,
+            1.0 if memory in ("command2", "actuator2") else 0.0)
 
 
 def law_parameters(dt, order, lam, eta, sigma_u, g_upp, g_low, memory, varying, use_sign, estimator,
@@ -74,8 +81,7 @@ def law_parameters(dt, order, lam, eta, sigma_u, g_upp, g_low, memory, varying, 
     p[P_BETA_ETA] = beta * eta
     p[P_ETA] = eta
     p[P_ORDER1] = 1.0 if order == 1 else 0.0
-    p[P_USE_ACT] = 1.0 if memory.startswith("actuator") else 0.0
-    p[P_DOUBLE] = 1.0 if memory in ("command2", "actuator2") else 0.0
+    p[P_USE_ACT], p[P_DOUBLE] = memory_flags(memory)
     p[P_VARYING] = 1.0 if varying else 0.0
     p[P_USE_SIGN] = 1.0 if use_sign else 0.0
     p[P_ESTIMATE] = 1.0 if estimator else 0.0

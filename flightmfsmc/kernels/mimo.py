@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from .jit import kernel
-from .mfsmc import STEP_OK, STEP_ZERO_DIVISION
+from .mfsmc import STEP_OK, STEP_ZERO_DIVISION, memory_flags
 
 __all__ = ["P_DT", "P_ORDER1", "P_USE_ACT", "P_DOUBLE", "P_VARYING", "P_USE_SIGN", "N_PARAMS",
            "C_LAM", "C_ETA", "C_BETA_II", "C_BETA_ETA", "N_CH", "M_AB1", "M_ABS", "M_B", "M_BINV", "N_MAT",
@@ -63,8 +63,7 @@ def mimo_parameters(dt, order, memory, varying, use_sign):
     p = np.empty(N_PARAMS)
     p[P_DT] = dt
     p[P_ORDER1] = 1.0 if order == 1 else 0.0
-    p[P_USE_ACT] = 1.0 if memory.startswith("actuator") else 0.0
-    p[P_DOUBLE] = 1.0 if memory in ("command2", "actuator2") else 0.0
+    p[P_USE_ACT], p[P_DOUBLE] = memory_flags(memory)
     p[P_VARYING] = 1.0 if varying else 0.0
     p[P_USE_SIGN] = 1.0 if use_sign else 0.0
     return p
