@@ -30,12 +30,20 @@ from ..kernels.mfsmc import (N_DIAG, N_PARAMS, N_STATE, P_BETA, P_C_B, S_D_PREV,
 from ..units import unit_suffix
 
 __all__ = ["MEMORY_READINGS", "ESTIMATOR_SIGNS", "INSIDE_LAYER", "SisoMfsmcLaw", "MfsmcSiso", "ESTIMATOR_SCHEMA",
-           "CHANNEL_SCHEMA", "LAYER_START", "check_layer_start", "law_kwargs", "SCHEMA", "check_sign", "from_config"]
+           "CHANNEL_SCHEMA", "layer_starts_at_zero", "LAYER_START", "check_layer_start", "law_kwargs", "SCHEMA",
+           "check_sign", "from_config"]
 
 
 MEMORY_READINGS = ("command2", "command1", "actuator2", "actuator1")
 ESTIMATOR_SIGNS = ("printed", "reversed")
 INSIDE_LAYER = ("as_is", "zero", "negate")
+
+
+def layer_starts_at_zero(eta, boundary_layer, switching):
+    """Whether a varying boundary layer under ``sat(s/phi)`` would start at ``phi(0) = 0`` (3.153, 3.210:
+    ``phi(0)`` is proportional to ``eta``): ``eta`` (one value or one per channel) not all positive."""
+    etas = eta if isinstance(eta, (list, tuple)) else [eta]
+    return boundary_layer == "varying" and switching == "sat" and not all(e > 0 for e in etas)
 
 
 class SisoMfsmcLaw:
@@ -99,7 +107,7 @@ class SisoMfsmcLaw:
             raise ValueError(f"lambda must be positive, got {lam!r}")
         if not eta >= 0:
             raise ValueError(f"eta must be >= 0, got {eta!r}")
-        if boundary_layer == "varying" and switching == "sat" and not eta > 0:
+        if layer_starts_at_zero(eta, boundary_layer, switching):
             raise ValueError(f"eta must be positive with the varying boundary layer and sat switching (phi(0) = "
                              f"beta^2 eta / lambda would be 0), got {eta!r}")
         if not (g_upp >= 0 and 0 <= g_low < 1):
@@ -400,9 +408,9 @@ LAYER_START = ("a positive value with boundary_layer = 'varying' and switching =
 
 def check_layer_start(eta, boundary_layer, switching, file=None, key="controller.eta"):
     """Refuse ``eta = 0`` (any entry of a list) where the varying boundary layer would start at zero
-    under ``sat(s/phi)``; raises :class:`~flightmfsmc.errors.ScenarioError` naming ``key``."""
-    etas = eta if isinstance(eta, (list, tuple)) else [eta]
-    if boundary_layer == "varying" and switching == "sat" and not all(e > 0 for e in etas):
+    under ``sat(s/phi)`` (:func:`layer_starts_at_zero`); raises :class:`~flightmfsmc.errors.ScenarioError`
+    naming ``key``."""
+    if layer_starts_at_zero(eta, boundary_layer, switching):
         raise ScenarioError(file, key, LAYER_START, eta)
 
 

@@ -24,7 +24,7 @@ from ..kernels.mimo import (C_BETA_ETA, C_BETA_II, C_ETA, C_LAM, I_D, I_Y, I_YD,
                              N_STATE, N_WORK, S_D_PREV, S_E_INT, S_HAS_D_PREV, S_PHI, S_U1, S_U2,
                              mimo_mfsmc_step, mimo_parameters)
 from ..units import unit_suffix
-from .mfsmc import MEMORY_READINGS, check_layer_start
+from .mfsmc import MEMORY_READINGS, check_layer_start, layer_starts_at_zero
 
 
 __all__ = ["bhat_beta", "check_conditioning", "MimoMfsmcLaw", "PER_CHANNEL", "MfsmcMimo", "SCHEMA", "from_config"]
@@ -120,7 +120,7 @@ class MimoMfsmcLaw:
         self.m, self.dt, self.order = m, float(dt), order
         self.lam = self._per_channel(lam, "lambda", positive=True)
         self.eta = self._per_channel(eta, "eta")
-        if boundary_layer == "varying" and switching == "sat" and not all(e > 0 for e in self.eta):
+        if layer_starts_at_zero(self.eta, boundary_layer, switching):
             raise ValueError(f"eta must be positive with the varying boundary layers and sat switching (phi(0) = "
                              f"beta_ii (beta eta)_i / lambda_i would be 0), got {eta!r}")
         self.phi_const = self._per_channel(phi_const, "phi_const", positive=True)
