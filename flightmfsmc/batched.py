@@ -664,11 +664,18 @@ class _Engine:
             per_step = 8 * (len(self.keep) * width + (N * C * 3 / every if self.vector_refs else 0)) + 1
             chunk_steps = int(max(every, min(self.n_steps + 1, 2 ** 25 / per_step)))
         self.chunk_steps = max(every, (int(chunk_steps) // every) * every)
-        self.logbuf = np.empty((max(1, len(self.keep)), self.chunk_steps if self.keep else 1, width))
+        self.logbuf = self._new_logbuf()
         self._diag_names = None
         self.kernel = closed_loop_chunk_parallel if _use_parallel(N, parallel) else closed_loop_chunk
 
     # ------------------------------------------------------------ set-up
+    def _new_logbuf(self):
+        """A buffer for one chunk of the kept runs' rows: (n_keep, log width, chunk steps), column-major
+        per run, so a chunk's block of one run is handed to :attr:`hist` as it is (no copy) and each log
+        column of it is contiguous."""
+        width = log_width(self.q, self.m, self.C)
+        return np.empty((max(1, len(self.keep)), width, self.chunk_steps if self.keep else 1))
+
     def _laws(self, specs, cdt):
         C, N = self.C, self.N
         cache, by_id = {}, {}
@@ -804,10 +811,15 @@ class _Engine:
                         self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
                         self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
                         self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
-            for r in self.keep:
-                n_new = int(self.rows[r]) - k0
-                if n_new > 0:
-                    self.hist[r].append(self.logbuf[self.keep_slot[r], :n_new].copy())
+            if self.keep:
+                for r in self.keep:
+                    n_new = int(self.rows[r]) - k0
+                    if n_new > 0:
+                        block = self.logbuf[self.keep_slot[r], :, :n_new]
+                        # a view of the chunk's buffer, or (a short tail) a copy that does not keep it alive
+                        self.hist[r].append(block if 2 * n_new >= self.chunk_steps else block.copy())
+                if k1 <= n_steps and np.any(self.status == RUNNING):
+                    self.logbuf = self._new_logbuf()    # the blocks handed over are not written again
             k0 = k1
             if on_chunk is not None and on_chunk(self, k1) and k1 <= n_steps:
                 interrupted = k1
@@ -821,28 +833,29 @@ class _Engine:
         return self.history_frame(r, self.hist.pop(r), 0)
 
     def history_frame(self, r, blocks, k0):
-        """The log rows of run ``r`` in ``blocks`` (row blocks of :attr:`hist`), the first at plant step ``k0``,
+        """The log rows of run ``r`` in ``blocks`` (blocks of :attr:`hist`, each (values, rows)), the first at plant step ``k0``,
         as a DataFrame of the single-run columns (:func:`flightmfsmc.simulation.column_names`)."""
         import pandas as pd
 
         width = log_width(self.q, self.m, self.C)
-        data = blocks[0] if len(blocks) == 1 else np.concatenate(blocks) if blocks else np.zeros((0, width))
-        n = data.shape[0]
+        data = (blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=1) if blocks
+                else np.zeros((width, 0)))
+        n = data.shape[1]
         kk = np.arange(k0, k0 + n, dtype=np.int64)
         chans = self.specs[0].channels
-        values = [kk * self.dt, kk] + [data[:, i] for i in range(self.q + 2 * self.m)]
+        values = [kk * self.dt, kk] + [data[i] for i in range(self.q + 2 * self.m)]
         base = self.q + 2 * self.m
         for c, ch in enumerate(chans):
-            values += [data[:, base + 3 * c + i] for i in range(3 if ch.yddot else 2)]
+            values += [data[base + 3 * c + i] for i in range(3 if ch.yddot else 2)]
         spec = self.specs[r]
         values += [np.full(n, float(spec.D[spec.output_names.index(o), spec.input_names.index(i)]))
                    for o, i in gain_pairs(chans)]
         base += 3 * self.C
-        values += [data[:, base + i] for i in range(N_DIAG * self.C)]
+        values += [data[base + i] for i in range(N_DIAG * self.C)]
         names = column_names(self.out_names, self.in_names, chans, self._diagnostic_names())
         if len(names) != len(values):
             raise RuntimeError(f"the compiled loop's row has {len(values)} values, the log {len(names)} columns")
-        # each column its own block, a view of the rows (no copy: the blocks are the engine's fresh copies)
+        # each column its own block, a contiguous view (no copy: no chunk writes into a block handed over)
         return pd.DataFrame(dict(zip(names, values)), copy=False)
 
     def _diagnostic_names(self):
@@ -1080,7 +1093,7 @@ def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chu
     The closed loop of :func:`simulate_batched` with one run, on the calling thread: the log (the
     columns of :func:`flightmfsmc.simulation.simulate`, bit for bit) and ``summary.json``'s metrics.
     A caller that streams the log reads the rows of each chunk in ``on_chunk(engine, k_end)``
-    (``engine.hist[0]``, a list of row blocks, the newest last; see :func:`log_columns`) and may
+    (``engine.hist[0]``, a list of blocks of rows, the newest last; see :func:`log_columns`) and may
     stop the run there (return ``True``: interrupted, as by Ctrl-C).
 
     Parameters
@@ -1101,7 +1114,8 @@ def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chu
 
 
 def log_columns(engine):
-    """The names of the values of a row block of ``engine.hist[r]`` (before the gains and ``t_s``, ``k``):
+    """The names of the rows of a block of ``engine.hist[r]`` (shape (values, log rows); before the gains
+    and ``t_s``, ``k``):
     outputs, applied positions, commands, then per channel ``y_ref, ydot_ref, yddot_ref`` (the last one
     named ``""`` where the channel has no ``yddot``), then per channel the law's 13 diagnostics."""
     chans = engine.specs[0].channels

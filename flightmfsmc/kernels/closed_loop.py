@@ -248,21 +248,21 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             kk = k - k0
             p = 0
             for i in range(q):
-                logbuf[slot, kk, p] = Y[r, i]
+                logbuf[slot, p, kk] = Y[r, i]
                 p += 1
             for i in range(m):
-                logbuf[slot, kk, p] = Dp[r, i]
+                logbuf[slot, p, kk] = Dp[r, i]
                 p += 1
             for i in range(m):
-                logbuf[slot, kk, p] = U[r, i]
+                logbuf[slot, p, kk] = U[r, i]
                 p += 1
             for c in range(C):
                 for i in range(3):
-                    logbuf[slot, kk, p] = R[r, c, i]
+                    logbuf[slot, p, kk] = R[r, c, i]
                     p += 1
             for c in range(C):
                 for i in range(N_DIAG):
-                    logbuf[slot, kk, p] = ldiag[r * C + c, i]
+                    logbuf[slot, p, kk] = ldiag[r * C + c, i]
                     p += 1
         if history_every > 0 and k % history_every == 0:
             h = k // history_every
@@ -368,7 +368,8 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
     MF, MI : (N, C, N_MF) float, (N, C, N_MI) int64
         Metric accumulators (``MF_*``, ``MI_*``); ``step_t0`` (C,): start of a step command (``inf``: none).
     keep_slot : (N,) int64
-        Row of ``logbuf`` (n_keep, k1 - k0, :func:`log_width`) a run's rows go to, or -1.
+        Block of ``logbuf`` (n_keep, :func:`log_width`, k1 - k0) a run's rows go to, or -1: value ``p``
+        of row ``k`` at ``logbuf[slot, p, k - k0]`` (column-major, so each log column is contiguous).
     history_every : int
         > 0: ``dec[3c + (0, 1, 2), k // history_every, r]`` = y, y_ref, command of channel c.
     status, stop_k, rows, bad_which, bad_value : (N,)
