@@ -240,7 +240,8 @@ class ChannelStats:
         self.e_after.add_max(np.abs(e[after]))
         self.e_after.n += int(after.sum())
         fin = np.isfinite(e)
-        self.e2.sum += float(np.sum(e[fin] ** 2))
+        with np.errstate(over="ignore"):       # a finite error beyond 1e154 squares to inf: the rms is then inf
+            self.e2.sum += float(np.sum(e[fin] ** 2))
         self.e2.n += int(fin.sum())
         self.u_abs.add_max(np.abs(u))
         uu = u if self.u_last is None else np.concatenate(([self.u_last], u))

@@ -91,3 +91,26 @@ def test_channel_metrics_on_a_synthetic_log_with_known_answers():
     info = control.step_info(y_step, t, yfinal=1.0, SettlingTimeThreshold=0.02)
     assert s["rise_time_s"] == pytest.approx(info["RiseTime"], abs=2 * DT)
     assert s["settling_time_s"] == pytest.approx(info["SettlingTime"], abs=2 * DT)
+
+
+def test_an_error_whose_square_overflows_gives_an_infinite_rms_quietly():
+    """A finite error beyond 1e154 squares to inf in float64: the rms error is then infinite (reported as
+    None, as every non-finite metric), the other metrics still computed, and no RuntimeWarning reaches a
+    user (oracle: IEEE arithmetic, (1e200)**2 = inf; the max error is the finite 1e200 itself)."""
+    import warnings
+
+    import pandas as pd
+
+    from flightmfsmc.metrics import ChannelStats
+    from flightmfsmc.simulation import Channel
+
+    ch = Channel(name="a", reference=None, input="u", y="y", ydot="yd")
+    n = 5
+    log = pd.DataFrame({"t_s": np.arange(n) * 0.1, "y": [0.0, 1e200, 1.0, 1.0, 1.0], "y_ref": np.ones(n),
+                        "u_cmd": np.zeros(n), "a_b_true_x": np.ones(n)})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        acc = ChannelStats(ch, 1.0, 0.0, 0.1)
+        acc.feed(log)
+        m = acc.result()
+    assert m["rms_error"] is None and m["max_abs_error"] == 1e200 and m["max_error_pct"] == 1e202
