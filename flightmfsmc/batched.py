@@ -1,10 +1,12 @@
-"""Batched linear engine: N runs of a linear plant with SISO MFSMC laws on the compiled closed loop.
+"""Batched linear engine: N runs of a linear plant with SISO MFSMC or PID laws on the compiled closed loop.
 
 Owns :func:`simulate_batched` (N runs of a linear state-space plant, first-order actuators with rate and
 position limits and one :class:`~flightmfsmc.controllers.mfsmc.SisoMfsmcLaw` per channel, the thesis
-estimator on or off, online identification off, advanced together in resumable chunks by
-:func:`flightmfsmc.kernels.closed_loop.closed_loop_chunk`, over the cores when there are many), the
-per-run description :class:`RunSpec` read from a resolved scenario configuration (:func:`run_spec`),
+estimator on or off, online identification off, or one PID baseline law per channel
+(:mod:`flightmfsmc.controllers.pid`, its gains from each run's own effectiveness), advanced together
+in resumable chunks by :func:`flightmfsmc.kernels.closed_loop.closed_loop_chunk`, over the cores when
+there are many), the per-run description :class:`RunSpec` read from a resolved scenario configuration
+(:func:`run_spec`),
 the rule that scales a plant's input matrix per run (:func:`scale_input_matrices`), the summaries of
 ``summary.json`` from the loop's on-the-fly metrics and the test :func:`unsupported` that says which
 scenarios it cannot reproduce.  It reproduces :func:`flightmfsmc.simulation.simulate` operation by
@@ -25,6 +27,7 @@ import numpy as np
 from . import commands
 from .actuators import Actuator
 from .controllers.mfsmc import SisoMfsmcLaw, check_layer_start, law_kwargs
+from .controllers import pid as pid_controller
 from .discretize import zoh
 from .errors import ScenarioError
 from .plants.linear import load_linear_model, output_derivative_rows, scale_input_matrices
@@ -35,13 +38,14 @@ from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND
                                   MI_ANY90, MI_CNT, MI_CNT_E, MI_DU_FIN, MI_K_HI, MI_K_LAST, MI_K_LO, MI_K_OUT,
                                   MI_N_IN, MI_N_OK, MI_N_OK_IN, MI_POS_HIT, MI_POS_HIT_AFTER, MI_RATE_HIT,
                                   MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
-                                  RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, closed_loop_chunk,
+                                  RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, LAW_MFSMC, LAW_PID, closed_loop_chunk,
                                   closed_loop_chunk_parallel, filter_max_abs, log_width)
 from .kernels.linear import affine_terms, linear_output
 from .kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
+from .kernels.pid import N_DIAG as PID_N_DIAG, N_PARAMS as PID_N_PARAMS, pid_parameters
 
 
-__all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "TOP_KEYS", "NEUTRAL",
+__all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "LAW_KINDS", "TOP_KEYS", "NEUTRAL",
            "METRICS", "INACTIVE", "unsupported", "ChannelSpec", "RunSpec", "run_spec",
            "BatchResult", "simulate_batched", "simulate_spec", "log_columns"]
 
@@ -86,7 +90,12 @@ KNOWN_KEYS = {
                 "sideslip_gain_ps"},
     "law": {"order", "lambda", "eta", "sigma_u", "g_upp", "g_low", "b_upp0", "b_low0", "memory", "boundary_layer",
             "phi_const", "switching", "estimator"},
+    # the PID baseline (flightmfsmc.controllers.pid): every key of its channel and controller tables
+    "pid_law": set(pid_controller.CHANNEL_SCHEMA),
+    "pid": set(pid_controller.SCHEMA),
 }
+# controller types the engine flies, and the law of each in the compiled loop
+LAW_KINDS = {"mfsmc_siso": LAW_MFSMC, "pid": LAW_PID}
 TOP_KEYS = ("meta", "run", "plant", "actuator", "channels", "controller")
 NEUTRAL = (None, False, 0, 0.0, "", "none", "off", [], {})
 
@@ -130,8 +139,9 @@ def unsupported(cfg):
     plant, ctrl = cfg.get("plant", {}), cfg.get("controller", {})
     if plant.get("type") != "linear":
         return f"plant type {plant.get('type')!r} (the batched engine runs linear plants)"
-    if ctrl.get("type") != "mfsmc_siso":
-        return f"controller type {ctrl.get('type')!r} (the batched engine runs mfsmc_siso)"
+    if ctrl.get("type") not in LAW_KINDS:
+        return f"controller type {ctrl.get('type')!r} (the batched engine runs {' and '.join(LAW_KINDS)})"
+    pid = ctrl.get("type") == "pid"
     if cfg.get("run", {}).get("engine", "auto") == "python":
         return "run.engine = 'python' (the per-step loop asked for)"
     if ctrl.get("identification", {}).get("enabled"):
@@ -154,10 +164,11 @@ def unsupported(cfg):
                 return f"key channels.{name}.command.{k} (not known to the batched engine)"
         law = ctrl.get(name, {})
         for k, v in law.items():
-            if k not in KNOWN_KEYS["law"] and not _neutral(v):
+            if k not in KNOWN_KEYS["pid_law" if pid else "law"] and not _neutral(v):
                 return f"key controller.{name}.{k} (not known to the batched engine)"
+    own = KNOWN_KEYS["pid"] if pid else ()
     for k, v in ctrl.items():
-        if k not in ("type", "identification", "zero_tuning") and k not in cfg.get("channels", {}) \
+        if k not in ("type", "identification", "zero_tuning") and k not in own and k not in cfg.get("channels", {}) \
                 and not _neutral(v):
             return f"key controller.{k} (not known to the batched engine)"
     return None
@@ -190,7 +201,12 @@ def _load_model(path):
 # ---------------------------------------------------------------- per-run description
 @dataclass
 class ChannelSpec:
-    """One controlled channel of a run: signal names, command table and law keyword arguments."""
+    """One controlled channel of a run: signal names, command table and law.
+
+    ``law`` is the SISO MFSMC law's keyword arguments (:func:`~flightmfsmc.controllers.mfsmc.law_kwargs`),
+    or for the PID baseline ``{"type": "pid", "table": <its channel table>, "model_scale": <factor>}``
+    (its gains follow from each run's own effectiveness, :func:`pid_law`).
+    """
 
     name: str
     input: str
@@ -267,8 +283,9 @@ class RunSpec:
         chans = []
         for ch in self.channels:
             law = ch.law
-            chans.append((ch.name, ch.input, ch.y, ch.ydot, ch.yddot, law["order"], law["memory"],
-                          law["boundary_layer"], law["switching"], _command_shape(ch.command)))
+            shape = (("pid",) if law.get("type") == "pid" else
+                     (law["order"], law["memory"], law["boundary_layer"], law["switching"]))
+            chans.append((ch.name, ch.input, ch.y, ch.ydot, ch.yddot) + shape + (_command_shape(ch.command),))
         return (self.dt_s, self.t_final_s, self.controller_every, self.transient_s, self.state_names,
                 self.input_names, self.output_names, tuple(chans))
 
@@ -359,11 +376,21 @@ def run_spec(cfg, file=None, B_scale=None):
                 raise ScenarioError(file, f"{key}.{sig}", "a plant output: " + ", ".join(outputs), ch[sig])
         _reference(ch["command"], cdt, file, f"{key}.command")  # validation of the filter
         law = cfg["controller"][name]
-        check_layer_start(law["eta"], law["boundary_layer"], law["switching"], file, f"controller.{name}.eta")
-        chans.append(ChannelSpec(name, ch["input"], ch["y"], ch["ydot"], ch["yddot"] or None, ch["command"],
-                                 law_kwargs(cfg["controller"][name])))
+        if cfg["controller"]["type"] == "pid":
+            kw = {"type": "pid", "table": law, "model_scale": cfg["controller"]["model_scale"]}
+        else:
+            check_layer_start(law["eta"], law["boundary_layer"], law["switching"], file, f"controller.{name}.eta")
+            kw = law_kwargs(law)
+        chans.append(ChannelSpec(name, ch["input"], ch["y"], ch["ydot"], ch["yddot"] or None, ch["command"], kw))
     meas = outputs + inputs
-    for ch in chans:
+    if cfg["controller"]["type"] == "pid":
+        for ch in chans:        # the single-run order: each law, then the controller's measurement check
+            pid_law(ch, np.asarray(D, dtype=float), outputs, inputs, acts, cdt, file)
+        for ch in chans:
+            if ch.y not in meas:
+                raise ScenarioError(file, "controller", f"channel {ch.name!r}: y = {ch.y!r} is not a measurement; "
+                                    f"expected one of {meas}")
+    for ch in (c for c in chans if c.law.get("type") != "pid"):
         try:
             law = SisoMfsmcLaw(cdt, **ch.law)
             if law.order == 2 and not ch.yddot:
@@ -382,6 +409,54 @@ def run_spec(cfg, file=None, B_scale=None):
                    B=np.array(B, dtype=float), C=np.array(C, dtype=float), D=np.array(D, dtype=float),
                    x0=np.array(x0 if x0 is not None else model["x0"], dtype=float), actuators=tuple(acts),
                    channels=tuple(chans), file=Path(file) if file else None)
+
+
+def pid_law(ch, D, output_names, input_names, actuators, cdt, file=None):
+    """The PID baseline's law of channel ``ch`` in a run whose direct-feedthrough matrix is ``D``.
+
+    As :func:`flightmfsmc.controllers.pid.from_config` builds it for a linear plant: ``b`` from the
+    table, or where it is 0 the plant's own ``D[ydot, input]`` (its ``input_gain``), times
+    ``model_scale``; the position limit of the channel's actuator.
+
+    Parameters
+    ----------
+    ch : ChannelSpec
+        A channel whose ``law`` is the PID form.
+    D : ndarray
+        The run's continuous ``D`` (rows ``output_names``, columns ``input_names``).
+    actuators : sequence of (tau_s, rate_limit_ps, position_limit)
+    cdt : float
+        Controller step (s).
+
+    Returns
+    -------
+    flightmfsmc.controllers.pid.PidLaw
+
+    Raises
+    ------
+    ScenarioError
+        The law's own refusal (``controller.<channel>``), as in a single run.
+    """
+    c = ch.law["table"]
+    j = list(input_names).index(ch.input)
+    b = c["b"] if c["b"] != 0 else float(D[list(output_names).index(ch.ydot), j])
+    if not (math.isfinite(b)):
+        raise ScenarioError(file, f"controller.{ch.name}.b", "an effectiveness: the plant's input gains are not "
+                            "all finite", [[b]])
+    return pid_controller.law_from_config(c, ch.law["model_scale"], b, float(actuators[j][2]), cdt, file,
+                                          f"controller.{ch.name}")
+
+
+def _pid_arrays(law):
+    """``(params, diagnostics at reset)`` rows of a :class:`~flightmfsmc.controllers.pid.PidLaw` in the
+    closed loop's law arrays: its constants (:func:`~flightmfsmc.kernels.pid.pid_parameters`), and its
+    ``b`` after the law's own diagnostics (the value logged in its ``b_hat`` column)."""
+    p = np.zeros(N_PARAMS)
+    p[:PID_N_PARAMS] = pid_parameters(law.dt, law.K_p, law.K_i, law.K_d, law.T_f, law.b, law.feedforward, law.limit,
+                                      law.anti_windup)
+    diag = np.zeros(N_DIAG)
+    diag[PID_N_DIAG] = law.b
+    return p, diag
 
 
 def _reference(cmd, cdt, file, key):
@@ -658,7 +733,7 @@ class _Engine:
         self.bad_which = np.full(N, -1, dtype=np.int64)
         self.bad_value = np.zeros(N)
         self.results = [None] * N
-        width = log_width(q, m, C)
+        self.width = width = log_width(q, m, C, int(self.ndiag.sum()))
         if chunk_steps is None:
             # bounded buffers: at most ~32 MiB of kept rows and of command samples per chunk
             per_step = 8 * (len(self.keep) * width + (N * C * 3 / every if self.vector_refs else 0)) + 1
@@ -673,8 +748,7 @@ class _Engine:
         """A buffer for one chunk of the kept runs' rows: (n_keep, log width, chunk steps), column-major
         per run, so a chunk's block of one run is handed to :attr:`hist` as it is (no copy) and each log
         column of it is contiguous."""
-        width = log_width(self.q, self.m, self.C)
-        return np.empty((max(1, len(self.keep)), width, self.chunk_steps if self.keep else 1))
+        return np.empty((max(1, len(self.keep)), self.width, self.chunk_steps if self.keep else 1))
 
     def _laws(self, specs, cdt):
         C, N = self.C, self.N
@@ -690,15 +764,31 @@ class _Engine:
             by_id[id(kw)] = (kw, cache[key])
             return cache[key]
 
-        laws = [[law(s.channels[c].law) for c in range(C)] for s in specs]
+        chans = specs[0].channels
+        self.lkind = np.array([LAW_PID if ch.law.get("type") == "pid" else LAW_MFSMC for ch in chans],
+                              dtype=np.int64)
+        # logged diagnostics: the MFSMC law's 13, the PID law's 6 and its b
+        self.ndiag = np.array([PID_N_DIAG + 1 if k == LAW_PID else N_DIAG for k in self.lkind], dtype=np.int64)
         self.lpar = np.empty((N, C, N_PARAMS))
-        self.lst = np.empty((N, C, N_STATE))
-        for r in range(N):
-            for c in range(C):
-                self.lpar[r, c] = laws[r][c].params
-                self.lst[r, c] = laws[r][c].initial_state()
+        self.lst = np.zeros((N, C, N_STATE))
         self.ldiag = np.zeros((N, C, N_DIAG))
-        self.channel_names = [ch.name for ch in specs[0].channels]
+        pid_cache = {}
+        for c in range(C):
+            if self.lkind[c] == LAW_PID:
+                for r, s in enumerate(specs):
+                    # the gains follow the run's own effectiveness (b = 0 in the table: D[ydot, input])
+                    key = (id(s.channels[c].law), s.D.tobytes(), s.actuators)
+                    hit = pid_cache.get(key)
+                    if hit is None or hit[0] is not s.channels[c].law:
+                        law = pid_law(s.channels[c], s.D, s.output_names, s.input_names, s.actuators, cdt, s.file)
+                        hit = pid_cache[key] = (s.channels[c].law, _pid_arrays(law))
+                    self.lpar[r, c], self.ldiag[r, c] = hit[1]
+            else:
+                for r, s in enumerate(specs):
+                    law_ = law(s.channels[c].law)
+                    self.lpar[r, c] = law_.params
+                    self.lst[r, c] = law_.initial_state()
+        self.channel_names = [ch.name for ch in chans]
 
     def _refs(self, specs, cdt):
         self.refs = []
@@ -806,7 +896,8 @@ class _Engine:
             self.kernel(k0, k1, n_steps, every, self.dt, every * self.dt, self.k_after, self.k_from_lim,
                         self.lp_a, self.lp_b, *self.step_terms, *self.out_terms, self.X, self.Xn, self.Y,
                         self.Dp, self.U, self.alpha, self.max_step, self.pos_lim, self.max_out, self.max_cmd,
-                        self.in_idx, self.iy, self.iyd, self.iydd, self.lpar.reshape(-1, N_PARAMS),
+                        self.in_idx, self.iy, self.iyd, self.iydd, self.lkind, self.ndiag,
+                        self.lpar.reshape(-1, N_PARAMS),
                         self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG),
                         self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
                         self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
@@ -837,9 +928,8 @@ class _Engine:
         as a DataFrame of the single-run columns (:func:`flightmfsmc.simulation.column_names`)."""
         import pandas as pd
 
-        width = log_width(self.q, self.m, self.C)
         data = (blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=1) if blocks
-                else np.zeros((width, 0)))
+                else np.zeros((self.width, 0)))
         n = data.shape[1]
         kk = np.arange(k0, k0 + n, dtype=np.int64)
         chans = self.specs[0].channels
@@ -851,7 +941,7 @@ class _Engine:
         values += [np.full(n, float(spec.D[spec.output_names.index(o), spec.input_names.index(i)]))
                    for o, i in gain_pairs(chans)]
         base += 3 * self.C
-        values += [data[base + i] for i in range(N_DIAG * self.C)]
+        values += [data[base + i] for i in range(int(self.ndiag.sum()))]
         names = column_names(self.out_names, self.in_names, chans, self._diagnostic_names())
         if len(names) != len(values):
             raise RuntimeError(f"the compiled loop's row has {len(values)} values, the log {len(names)} columns")
@@ -859,10 +949,14 @@ class _Engine:
         return pd.DataFrame(dict(zip(names, values)), copy=False)
 
     def _diagnostic_names(self):
-        """The laws' diagnostic columns, channel after channel (:meth:`SisoMfsmcLaw.diagnostic_names`)."""
+        """The laws' diagnostic columns, channel after channel (:meth:`SisoMfsmcLaw.diagnostic_names`,
+        :func:`flightmfsmc.controllers.pid.diagnostic_names`)."""
         if self._diag_names is None:
             names = []
             for ch in self.specs[0].channels:
+                if ch.law.get("type") == "pid":
+                    names += pid_controller.diagnostic_names(ch.name, ch.y, ch.ydot, ch.input)
+                    continue
                 law = SisoMfsmcLaw(self.cdt, **ch.law)
                 names += law.diagnostic_names(ch.name, ch.y, ch.ydot, ch.yddot or ch.ydot, ch.input)
             self._diag_names = names
@@ -884,7 +978,9 @@ class _Engine:
              "m_rate_hit": g(MI_RATE_HIT), "m_rate_hit_after": g(MI_RATE_HIT_AFTER), "m_pos_hit": g(MI_POS_HIT),
              "m_pos_hit_after": g(MI_POS_HIT_AFTER)}
         v["max_du"] = np.maximum(MF[:, :, MF_MAXDU], MF[:, :, MF_MAXDU_LATE]).T.tolist()  # before and after
-        v["b_hat"] = self.ldiag[:, :, D_B_HAT].T.tolist()
+        # the law's effectiveness: the MFSMC law's b_hat, the PID law's b
+        v["b_hat"] = [self.ldiag[:, c, PID_N_DIAG if k == LAW_PID else D_B_HAT].tolist()
+                      for c, k in enumerate(self.lkind)]
         v["steps"] = {c: {"valid": st["valid"].tolist(), "cnt": MI[:, c, MI_CNT].tolist(),
                           "yf": MF[:, c, MF_YF].tolist(), "any90": MI[:, c, MI_ANY90].tolist(),
                           "k_lo": MI[:, c, MI_K_LO].tolist(), "k_hi": MI[:, c, MI_K_HI].tolist(),
@@ -929,13 +1025,14 @@ class _Engine:
                     _f(_chatter(float(tv_after), float(v["m_tv_lpa"][c][p])))
                     if n_after > 1 and v["m_ufinite_after"][c][p] else None,
             }
-            n_ok, n_in, n_ok_in = int(v["m_n_ok"][c][p]), int(v["m_n_in"][c][p]), int(v["m_n_ok_in"][c][p])
-            out["sliding_condition_pct"] = _f(100.0 * (n_ok / rows))
-            out["sliding_condition_outside_pct"] = _f(100.0 * ((n_ok - n_ok_in) / (rows - n_in))) \
-                if rows - n_in > 0 else None
-            out["sliding_condition_inside_pct"] = _f(100.0 * (n_ok_in / n_in)) if n_in > 0 else None
-            out["inside_layer_pct"] = _f(100.0 * (n_in / rows))
-            out["phi_min"], out["phi_max"] = _f(v["m_phimin"][c][p]), _f(v["m_phimax"][c][p])
+            if self.lkind[c] == LAW_MFSMC:       # a sliding surface: as metrics.ChannelStats, none for PID
+                n_ok, n_in, n_ok_in = int(v["m_n_ok"][c][p]), int(v["m_n_in"][c][p]), int(v["m_n_ok_in"][c][p])
+                out["sliding_condition_pct"] = _f(100.0 * (n_ok / rows))
+                out["sliding_condition_outside_pct"] = _f(100.0 * ((n_ok - n_ok_in) / (rows - n_in))) \
+                    if rows - n_in > 0 else None
+                out["sliding_condition_inside_pct"] = _f(100.0 * (n_ok_in / n_in)) if n_in > 0 else None
+                out["inside_layer_pct"] = _f(100.0 * (n_in / rows))
+                out["phi_min"], out["phi_max"] = _f(v["m_phimin"][c][p]), _f(v["m_phimax"][c][p])
             late_ok = n_du and v["m_du_finite"][c][p]
             out["rms_u_rate"] = _f(math.sqrt(v["m_du2"][c][p] / n_du)) if late_ok else None
             out["max_abs_u_rate_after_transient"] = _f(v["m_maxdu_late"][c][p] / (self.every * self.dt)) \
@@ -1088,7 +1185,7 @@ def simulate_batched(specs, keep=(), history_every=0, chunk_steps=None, parallel
 
 
 def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chunk=None):
-    """One run of a linear plant with SISO MFSMC laws (no sensors, faults or turbulence) on the compiled loop.
+    """One run of a linear plant with SISO MFSMC or PID laws (no sensors, faults or turbulence) on the compiled loop.
 
     The closed loop of :func:`simulate_batched` with one run, on the calling thread: the log (the
     columns of :func:`flightmfsmc.simulation.simulate`, bit for bit) and ``summary.json``'s metrics.

@@ -171,7 +171,7 @@ ENGINES = ("compiled", "python")
 
 
 def _simulate(cfg, path, setup, sink):
-    """Run the built scenario on the compiled closed loop when it can (a linear plant flown by SISO MFSMC
+    """Run the built scenario on the compiled closed loop when it can (a linear plant flown by SISO MFSMC or PID
     with nothing else in the loop), else on :func:`flightmfsmc.simulation.simulate`; ``(RunResult, RunStats,
     engine name)``.  Both give the same log, bit for bit; the metrics are those of :class:`RunStats` either
     way, gathered from the log's chunks as they come (a ``sink`` sees every chunk after them)."""

@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import THESIS, single_run_scaled
+from conftest import SCENARIOS, THESIS, single_run_scaled
 from flightmfsmc import scenario as scn
 from flightmfsmc.batched import METRICS, run_spec, simulate_batched
 
@@ -80,3 +80,45 @@ def _same(x, y):
     if isinstance(x, float) and isinstance(y, float):
         return (x == y and math.copysign(1.0, x) == math.copysign(1.0, y)) or (math.isnan(x) and math.isnan(y))
     return type(x) is type(y) and x == y
+
+
+# ---------------------------------------------------------------- the PID baseline
+PID = SCENARIOS / "baselines" / "3_3_4_roll_pid.toml"
+
+
+def test_pid_runs_of_many_B_equal_single_runs_with_that_B():
+    """The PID baseline in a batch of runs with different B: each run's gains follow its own
+    effectiveness (the table's b = 0 takes the plant's D[ydot, input]), as a single run of the scenario
+    with that ``plant.B_scale`` builds them.  Oracle: that single run on the per-step loop
+    (``run.engine = "python"``); logs bit for bit, metrics to 1e-10 relative (the on-the-fly sums), and
+    the same metric names (no sliding-surface metric for a PID channel)."""
+    import json
+
+    from flightmfsmc.runner import run_scenario
+
+    ov = ["run.t_final_s=2"]
+    cfg, path = scn.load(PID, ov)
+    scales = _scales(4, seed=11)
+    specs = [run_spec(cfg, path, B_scale=s) for s in scales]
+    got = simulate_batched(specs, keep=range(len(specs)))
+    gains = set()
+    for i, (scale, res) in enumerate(zip(scales, got)):
+        ref = run_scenario(PID, ov + [f"plant.B_scale={json.dumps(scale.tolist())}", 'run.engine="python"'])
+        assert ref.engine == "python"
+        a, b = ref.log, res.log
+        assert list(a.columns) == list(b.columns) and len(a) == len(b)
+        for c in a.columns:
+            (xa, na), (xb, nb) = _bits(a[c].to_numpy(float)), _bits(b[c].to_numpy(float))
+            assert np.array_equal(na, nb) and np.array_equal(xa, xb), (i, c)
+        gains.add(float(b["aileron_b_hat_radps2_per_rad"].iloc[0]))
+        for y_name, m in ref.summary["channels"].items():
+            mb = res.summary["channels"][y_name]
+            assert set(m) & set(METRICS) == set(mb) & set(METRICS), (i, y_name)
+            assert "sliding_condition_pct" not in mb and "phi_min" not in mb
+            for key in set(m) & set(METRICS):
+                v, w = m[key], mb[key]
+                if isinstance(v, float) and isinstance(w, float):
+                    assert w == pytest.approx(v, rel=1e-10, abs=1e-300), (i, y_name, key)
+                else:
+                    assert v == w, (i, y_name, key, v, w)
+    assert len(gains) == len(scales)      # every run flew with its own b

@@ -1,10 +1,11 @@
 """The runner's two loops: the compiled closed loop and the per-step loop give the same run.
 
-``run_scenario`` flies a linear plant with SISO MFSMC and nothing else in the loop on the compiled
-closed loop (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
+``run_scenario`` flies a linear plant with SISO MFSMC or PID laws and nothing else in the loop on the
+compiled closed loop (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
 Oracle: the per-step loop itself, called directly on the same built scenario: the log must be equal
 bit for bit (every column, the sign of zero included) and the status, reason and stop time equal,
-for completed runs, runs stopped by an output or a command bound, and a held command (``controller_every`` > 1). The summary is then the same by construction (one
+for completed runs, runs stopped by an output or a command bound, and a held command (``controller_every`` > 1),
+with each law's own paths (the PID's clamped integrator included). The summary is then the same by construction (one
 metrics implementation reads both logs), which the last test checks through the files.
 """
 import json
@@ -33,6 +34,17 @@ CASES = [
                                  'controller.rudder.estimator.sign="reversed"',
                                  'controller.rudder.estimator.inside_layer="negate"',
                                  'controller.rudder.estimator.forgetting="constant"']),
+    # the PID baseline: both channels, with and without the feedforward and the derivative, a held command,
+    # and the integrator clamped at the position limit (a step beyond what the surface can hold: 0.3 rad
+    # of aileron travel and a roll command the loop saturates for)
+    (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=3"]),
+    (SCENARIOS / "baselines/3_3_4_yaw_pid.toml", ["run.t_final_s=2", "controller.rudder.feedforward=false",
+                                                  "controller.rudder.T_d_s=0.0"]),
+    (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=2", "run.controller_every=4"]),
+    (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=3", "actuator.position_limit=0.05",
+                                                   "controller.aileron.N_i=0.5"]),
+    (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=2", "run.max_abs_command=0.05"]),  # at t = 0
+    (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=2", "run.max_abs_output=40"]),    # at 0.08 s
 ]
 
 

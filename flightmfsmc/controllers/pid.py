@@ -40,7 +40,8 @@ from .indi import plant_effectiveness
 from ..units import unit_suffix
 
 
-__all__ = ["tuning_rule", "PidLaw", "PidController", "CHANNEL_SCHEMA", "SCHEMA", "from_config"]
+__all__ = ["tuning_rule", "PidLaw", "PidController", "CHANNEL_SCHEMA", "SCHEMA", "diagnostic_names", "from_config",
+           "law_from_config"]
 
 
 def tuning_rule(b, w_c, N_i=5.0, T_d=0.0):
@@ -137,6 +138,15 @@ class PidLaw:
         return pid_step(self._p, self._st, self._diag, 0, y, yd, ydotd)
 
 
+def diagnostic_names(name, y, ydot, input):
+    """The log columns of one channel's PID diagnostics, in the order of :meth:`PidController.diagnostics`:
+    ``-e``, ``I``, ``P``, ``D``, ``u_ff``, the clamping flag and the effectiveness ``b`` the law uses
+    (named ``b_hat``, as every controller's model of the channel's gain)."""
+    yu, iu = unit_suffix(y), unit_suffix(input)
+    return [f"{name}_e_{yu}", f"{name}_I_{iu}", f"{name}_P_{iu}", f"{name}_D_{iu}", f"{name}_u_ff_{iu}",
+            f"{name}_clamped_flag", f"{name}_b_hat_{unit_suffix(ydot)}_per_{iu}"]
+
+
 class PidController:
     """One :class:`PidLaw` per channel.
 
@@ -160,9 +170,7 @@ class PidController:
                                  f"{names}")
             self.laws.append(ch["law"])
             self.iy.append(names.index(ch["y"]))
-            p, yu, iu = ch["name"], unit_suffix(ch["y"]), unit_suffix(ch["input"])
-            diag += [f"{p}_e_{yu}", f"{p}_I_{iu}", f"{p}_P_{iu}", f"{p}_D_{iu}", f"{p}_u_ff_{iu}",
-                     f"{p}_clamped_flag", f"{p}_b_hat_{unit_suffix(ch['ydot'])}_per_{iu}"]
+            diag += diagnostic_names(ch["name"], ch["y"], ch["ydot"], ch["input"])
         self.gains = {ch["name"]: dict(K_p=ch["law"].K_p, K_i=ch["law"].K_i, K_d=ch["law"].K_d, b=ch["law"].b)
                       for ch in channels}
         self.diagnostic_names = tuple(diag)
@@ -211,21 +219,47 @@ def from_config(cfg, channels, measurement_names, dt, file=None, plant=None, act
         c = cfg[ch.name]
         key = f"controller.{ch.name}"
         b = c["b"] if c["b"] != 0 else float(plant_effectiveness(plant, [ch.ydot], [ch.input], file, f"{key}.b")[0, 0])
-        b *= cfg["model_scale"]
         limit = math.inf
         if actuators is not None and plant is not None and ch.input in plant.input_names:
             limit = actuators[list(plant.input_names).index(ch.input)].position_limit
-        try:
-            K_p, K_i, K_d = tuning_rule(b, c["crossover_radps"], c["N_i"], c["T_d_s"])
-            K_p = K_p if c["K_p"] is None else c["K_p"]
-            K_i = K_i if c["K_i"] is None else c["K_i"]
-            K_d = K_d if c["K_d"] is None else c["K_d"]
-            law = PidLaw(dt, K_p, K_i, K_d, c["derivative_filter_s"], b, c["feedforward"], limit,
-                         c["anti_windup"] == "clamping")
-        except ValueError as exc:
-            raise ScenarioError(file, key, str(exc)) from None
+        law = law_from_config(c, cfg["model_scale"], b, limit, dt, file, key)
         specs.append(dict(name=ch.name, y=ch.y, ydot=ch.ydot, input=ch.input, law=law))
     try:
         return PidController(dt, specs, measurement_names)
     except ValueError as exc:
         raise ScenarioError(file, "controller", str(exc)) from None
+
+
+def law_from_config(c, model_scale, b, limit, dt, file=None, key="controller"):
+    """One channel's :class:`PidLaw` from its validated table ``c``.
+
+    Parameters
+    ----------
+    c : dict
+        The channel's ``[controller.<channel>]`` table.
+    model_scale : float
+        ``controller.model_scale``, the factor on ``b``.
+    b : float
+        The channel's effectiveness before the factor: ``c["b"]``, or the plant's own where that is 0.
+    limit : float
+        The actuator's position limit (input unit), ``inf`` for none.
+    dt : float
+        Controller step (s).
+    file, key
+        For the error message.
+
+    Raises
+    ------
+    ScenarioError
+        Gains the rule cannot give or the law refuses (``key`` named).
+    """
+    b = b * model_scale
+    try:
+        K_p, K_i, K_d = tuning_rule(b, c["crossover_radps"], c["N_i"], c["T_d_s"])
+        K_p = K_p if c["K_p"] is None else c["K_p"]
+        K_i = K_i if c["K_i"] is None else c["K_i"]
+        K_d = K_d if c["K_d"] is None else c["K_d"]
+        return PidLaw(dt, K_p, K_i, K_d, c["derivative_filter_s"], b, c["feedforward"], limit,
+                      c["anti_windup"] == "clamping")
+    except ValueError as exc:
+        raise ScenarioError(file, key, str(exc)) from None

@@ -1,4 +1,4 @@
-"""The closed loop of N linear-plant runs with SISO MFSMC laws, compiled, in resumable chunks.
+"""The closed loop of N linear-plant runs with SISO MFSMC or PID laws, compiled, in resumable chunks.
 
 One function, :func:`closed_loop_chunk`, advances every run still going from plant step ``k0``
 to ``k1`` (exclusive): per run (an outer ``prange`` loop, parallel over the cores in the
@@ -7,11 +7,11 @@ step functions of this package in the order of ``flightmfsmc.simulation.simulate
 
 1. every ``every`` plant steps: the references (a common sampled trajectory, or the run's own
    command signal through :func:`~.filters.first_order_step` / :func:`~.filters.second_order_step`),
-   then each channel's :func:`~.mfsmc.siso_mfsmc_step` (a zero boundary layer or ``b_hat`` stops
-   the run: no row ``k``);
+   then each channel's law: :func:`~.mfsmc.siso_mfsmc_step` (a zero boundary layer or ``b_hat``
+   stops the run: no row ``k``) or the PID baseline's :func:`~.pid.pid_step`;
 2. the row's metrics, accumulated on the fly (the definitions of ``flightmfsmc.metrics``, row by
    row: largest and squared errors, command increments, the chatter low-pass filters, the sliding
-   condition counts, the boundary layer's extremes, the limit activity and the step-response
+   condition counts and the boundary layer's extremes of an MFSMC channel, the limit activity and the step-response
    samples); the row of a kept run into the log buffer, the decimated history;
 3. the stop rule: a command or an output not finite or outside its bound stops the run (row
    ``k`` kept), the first offender recorded (commands first, then outputs);
@@ -29,7 +29,8 @@ from .actuator import actuator_step
 from .filters import first_order_step, second_order_step
 from .jit import inline_kernel, kernel, parallel_kernel, prange
 from .linear import linear_step
-from .mfsmc import N_DIAG, STEP_OK, siso_mfsmc_step
+from .mfsmc import D_INSIDE, D_OK, D_PHI, N_DIAG, STEP_OK, siso_mfsmc_step
+from .pid import pid_step
 
 __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
            "MF_MAXE", "MF_SUM_E2", "MF_MAXU", "MF_BU", "MF_UPREV", "MF_LP", "MF_TV_LP", "MF_MAXDU", "MF_MAXDU_LATE",
@@ -38,7 +39,8 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
            "MI_CNT_E", "MI_UFIN", "MI_UFIN_AFTER", "MI_DU_FIN", "MI_N_OK", "MI_N_IN", "MI_N_OK_IN", "MI_RATE_HIT",
            "MI_RATE_HIT_AFTER", "MI_POS_HIT", "MI_POS_HIT_AFTER", "MI_CNT", "MI_K_LAST", "MI_ANY90", "MI_K_LO",
            "MI_K_HI", "MI_K_OUT", "N_MI", "REF_COMMON", "REF_SIGNAL", "FILTER_NONE", "FILTER_FIRST",
-           "FILTER_SECOND", "log_width", "closed_loop_chunk", "closed_loop_chunk_parallel", "filter_max_abs"]
+           "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "log_width", "closed_loop_chunk", "closed_loop_chunk_parallel",
+           "filter_max_abs"]
 
 # status of a run
 RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION = 0, 1, 2, 3
@@ -54,13 +56,15 @@ N_MF = 24
 N_MI = 17
 
 REF_COMMON, REF_SIGNAL = 0, 1
+# the law of a channel: the SISO MFSMC step (mfsmc.siso_mfsmc_step) or the PID baseline (pid.pid_step)
+LAW_MFSMC, LAW_PID = 0, 1
 FILTER_NONE, FILTER_FIRST, FILTER_SECOND = 0, 1, 2
 
 
-def log_width(q, m, n_channels):
-    """Values per row of the log buffer: outputs, positions, commands, 3 references and the law's
-    diagnostics per channel."""
-    return q + 2 * m + 3 * n_channels + N_DIAG * n_channels
+def log_width(q, m, n_channels, n_diag=None):
+    """Values per row of the log buffer: outputs, positions, commands, 3 references per channel and the
+    laws' diagnostics (``n_diag`` in all; default :data:`~.mfsmc.N_DIAG` per channel, the SISO MFSMC law's)."""
+    return q + 2 * m + 3 * n_channels + (N_DIAG * n_channels if n_diag is None else int(n_diag))
 
 
 @inline_kernel
@@ -94,7 +98,8 @@ def _fmin(a, b):
 @kernel
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-               in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+               in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0,
+               fkind, fpar, fst, R,
                MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
     C = in_idx.shape[0]
@@ -138,11 +143,14 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             failed = False
             for c in range(C):
                 j = in_idx[c]
-                u, st = siso_mfsmc_step(lpar, lst, ldiag, r * C + c, Y[r, iy[c]], Y[r, iyd[c]],
-                                        Y[r, iydd[c]], Dp[r, j], R[r, c, 0], R[r, c, 1], R[r, c, 2])
-                if st != STEP_OK:
-                    failed = True
-                    break
+                if lkind[c] == LAW_MFSMC:
+                    u, st = siso_mfsmc_step(lpar, lst, ldiag, r * C + c, Y[r, iy[c]], Y[r, iyd[c]],
+                                            Y[r, iydd[c]], Dp[r, j], R[r, c, 0], R[r, c, 1], R[r, c, 2])
+                    if st != STEP_OK:
+                        failed = True
+                        break
+                else:
+                    u = pid_step(lpar, lst, ldiag, r * C + c, Y[r, iy[c]], R[r, c, 0], R[r, c, 1])
                 U[r, j] = u
             if failed:
                 status[r] = STOPPED_ZERO_DIVISION
@@ -202,18 +210,19 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     lpa = lp_a * MF[r, c, MF_LPA] + MF[r, c, MF_BU]
                     MF[r, c, MF_TV_LPA] += abs(lpa - MF[r, c, MF_LPA])
                     MF[r, c, MF_LPA] = lpa
-            ok = ldiag[r * C + c, 9] != 0.0
-            inside = ldiag[r * C + c, 12] != 0.0
-            if ok:
-                MI[r, c, MI_N_OK] += 1
-            if inside:
-                MI[r, c, MI_N_IN] += 1
-            if ok and inside:
-                MI[r, c, MI_N_OK_IN] += 1
-            if new_ctrl:
-                phi = ldiag[r * C + c, 2]
-                MF[r, c, MF_PHIMIN] = _fmin(MF[r, c, MF_PHIMIN], phi)
-                MF[r, c, MF_PHIMAX] = _fmax(MF[r, c, MF_PHIMAX], phi)
+            if lkind[c] == LAW_MFSMC:        # the sliding counts and the boundary layer's extremes
+                ok = ldiag[r * C + c, D_OK] != 0.0
+                inside = ldiag[r * C + c, D_INSIDE] != 0.0
+                if ok:
+                    MI[r, c, MI_N_OK] += 1
+                if inside:
+                    MI[r, c, MI_N_IN] += 1
+                if ok and inside:
+                    MI[r, c, MI_N_OK_IN] += 1
+                if new_ctrl:
+                    phi = ldiag[r * C + c, D_PHI]
+                    MF[r, c, MF_PHIMIN] = _fmin(MF[r, c, MF_PHIMIN], phi)
+                    MF[r, c, MF_PHIMAX] = _fmax(MF[r, c, MF_PHIMAX], phi)
             d = Dp[r, j]
             if k > 0 and abs(d - MF[r, c, MF_DPREV]) >= MF[r, c, MF_RATE_THR]:
                 MI[r, c, MI_RATE_HIT] += 1
@@ -261,7 +270,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     logbuf[slot, p, kk] = R[r, c, i]
                     p += 1
             for c in range(C):
-                for i in range(N_DIAG):
+                for i in range(ndiag[c]):
                     logbuf[slot, p, kk] = ldiag[r * C + c, i]
                     p += 1
         if history_every > 0 and k % history_every == 0:
@@ -312,26 +321,30 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 # build then ran on one thread; tests/test_kernels.py checks the two builds are distinct).
 def _chunk_serial(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                  in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+                  in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0,
+                  fkind, fpar, fst, R,
                   MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in range(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                       in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0,
+                       fkind, fpar, fst, R,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
 
 def _chunk_parallel(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                    in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+                    in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0,
+                    fkind, fpar, fst, R,
                     MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in prange(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                       in_idx, iy, iyd, iydd, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0, fkind, fpar, fst, R,
+                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0,
+                       fkind, fpar, fst, R,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
@@ -357,8 +370,13 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         Actuators (:func:`~.actuator.actuator_step`); ``max_out, max_cmd`` (N,): stop bounds.
     in_idx, iy, iyd, iydd : (C,) int64
         Each channel's input and the output rows of y, ydot, yddot.
+    lkind, ndiag : (C,) int64
+        Each channel's law (``LAW_MFSMC``: :func:`~.mfsmc.siso_mfsmc_step`, ``LAW_PID``:
+        :func:`~.pid.pid_step`) and the number of its diagnostics logged (the first ``ndiag[c]`` of its
+        row of ``ldiag``).
     lpar, lst, ldiag : (N C, N_PARAMS), (N C, N_STATE), (N C, N_DIAG)
-        The laws (:func:`~.mfsmc.siso_mfsmc_step`), channel ``c`` of run ``r`` in row ``r C + c``.
+        The laws' constants, states and diagnostics in the layouts of their step functions (a PID row
+        uses the first columns), channel ``c`` of run ``r`` in row ``r C + c``.
     ref_mode : (C,) int64
         ``REF_COMMON``: ``traj[c, kc]`` (C, n_ctrl, 3), one trajectory for all runs; ``REF_SIGNAL``:
         ``sig[r, c, kc - sig_kc0]`` = (u, udot, uddot) of the run's command signal, through the filter

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import kernel
+from .jit import inline_kernel
 
 __all__ = ["P_DT", "P_KP", "P_KI", "P_KD", "P_TF", "P_B", "P_FF", "P_LIMIT", "P_ANTI_WINDUP", "N_PARAMS",
            "S_I", "S_D", "S_Y_PREV", "S_HAS_Y_PREV", "N_STATE", "N_DIAG", "pid_parameters", "pid_step"]
@@ -54,7 +54,7 @@ def pid_parameters(dt, K_p, K_i, K_d, T_f, b, feedforward, limit, anti_windup):
     return p
 
 
-@kernel
+@inline_kernel
 def pid_step(p, st, diag, row, y, yd, ydotd):
     """One step of the PID law of row ``row`` of ``p`` (N, N_PARAMS), ``st`` (N, N_STATE) and
     ``diag`` (N, N_DIAG); returns the command (input unit).
