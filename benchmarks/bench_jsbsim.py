@@ -25,8 +25,9 @@ Runs, side by side and interleaved (so machine-speed drift hits all alike):
 and prints the CPU time of each (``time.process_time``), the ratios of 5 to 1
 and to 2 (and of 4 to 2), the split of the extra time into the plant layer
 (3 - 2) and the rest (5 - 3), and the real-time factors.  Target:
-the testbed costs at most 1.5x bare JSBSim; the like-for-like ratio is 5 / 2
-(the testbed's own cost), 5 / 1 is printed beside it.
+the testbed costs at most 1.2x bare JSBSim (1.5x before the issue of the compiled laws); the
+like-for-like ratio is 5 / 2 (the testbed's own cost), 5 / 1 is printed beside it, and the plant
+layer's own ratio 3 / 2, which alone bounds what a compiled controller step could reach.
 
 Usage: ``python benchmarks/bench_jsbsim.py [--repeats N]``
 """
@@ -180,8 +181,9 @@ def main(argv=None):
     ratio = mt / mr
     print(f"  ratio testbed / bare same manoeuvre: {ratio:.2f} (best {min(t_bed) / min(t_rep):.2f})")
     print(f"  ratio testbed / bare hands off:      {mt / mb:.2f} (best {min(t_bed) / min(t_bare):.2f})")
-    print(f"  target <= 1.5 (same manoeuvre): {'met' if ratio <= 1.5 else 'MISSED'}; "
-          f"against hands-off stepping: {'met' if mt / mb <= 1.5 else 'MISSED'}")
+    print(f"  ratio plant layer alone / bare same manoeuvre: {mp / mr:.2f} (the floor of any controller around it)")
+    print(f"  target <= 1.2 (same manoeuvre): {'met' if ratio <= 1.2 else 'MISSED'}; "
+          f"against hands-off stepping: {'met' if mt / mb <= 1.2 else 'MISSED'}")
 
 
 if __name__ == "__main__":

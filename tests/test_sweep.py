@@ -402,6 +402,11 @@ def test_shipped_sweeps():
     assert choose_engine(plan)[0] == "batched" and plan.total == 1000
     S = np.array([plan.run(i)["params"]["plant.B_scale"] for i in range(200)])
     assert S.shape == (200, 4, 2) and S.min() >= 0.5 and S.max() <= 2.0
+    # the PID baseline under the same uncertainty: batched too, and run i flies the same B as run i above
+    pid = Plan(*load_sweep(SCENARIOS / "sweeps" / "thesis_B_uncertainty_pid.toml"))
+    assert choose_engine(pid)[0] == "batched" and pid.total == 1000
+    assert np.array_equal(np.array([pid.run(i)["params"]["plant.B_scale"] for i in range(200)]), S)
+    assert [pid.run(i)["seed"] for i in range(5)] == [plan.run(i)["seed"] for i in range(5)]
     g = Plan(*load_sweep(SCENARIOS / "sweeps" / "global5000_conditions.toml"))
     engine, why = choose_engine(g)
     assert engine == "single" and "jsbsim" in why and g.total == 16
@@ -472,3 +477,26 @@ def test_batched_tells_plus_from_minus_zero_parameters():
         signs_differ |= not np.array_equal(np.signbit(singles[0].log[c].to_numpy(float)),
                                            np.signbit(singles[1].log[c].to_numpy(float)))
     assert signs_differ   # the two runs really differ, so one shared law object would have failed above
+
+
+def test_the_shipped_pid_sweep_on_the_batched_engine_equals_its_single_runs(tmp_path):
+    """The shipped PID sweep (the baseline on the nominal b under the B uncertainty), cut to 6 runs of 1 s,
+    on the batched engine and on single runs (the oracle): the same table, metrics to 1e-10 relative (the
+    on-the-fly sums), and no sliding-surface metric for the PID's channels."""
+    src = SCENARIOS / "sweeps" / "thesis_B_uncertainty_pid.toml"
+    text = src.read_text()
+    base = (src.parent / "../baselines/3_3_4_roll_pid.toml").resolve()
+    for old, new in (("runs = 1000", "runs = 6"), ('base = "../baselines/3_3_4_roll_pid.toml"', f'base = "{base}"'),
+                     ('set = ["controller.aileron.b=36.4909"', 'set = ["run.t_final_s=1.0", "controller.aileron.b=36.4909"')):
+        assert old in text
+        text = text.replace(old, new)
+    a = run_sweep(_write(tmp_path, text, "pid.toml"), tmp_path / "a", progress=False, figures=False)
+    s = run_sweep(_write(tmp_path, text.replace('engine = "auto"', 'engine = "single"'), "pid_single.toml"),
+                  tmp_path / "s", progress=False, figures=False)
+    assert set(a["engine"]) == {"batched"} and set(s["engine"]) == {"single"} and len(a) == 6
+    pd.testing.assert_frame_equal(a[["run", "seed", "status", "param.plant.B_scale"]],
+                                  s[["run", "seed", "status", "param.plant.B_scale"]])
+    cols = [c for c in a.columns if c.startswith(("p_radps.", "r_radps."))]
+    assert cols and not any("sliding" in c for c in cols)
+    np.testing.assert_allclose(a[cols].to_numpy(float), s[cols].to_numpy(float), rtol=1e-10, atol=0)
+    assert a["p_radps.max_error_pct"].nunique() == 6       # the runs flew different plants
