@@ -27,7 +27,7 @@ import numpy as np
 from . import commands
 from .actuators import Actuator
 from .controllers.mfsmc import SisoMfsmcLaw, check_layer_start, law_kwargs
-from .controllers import pid as pid_controller
+from .controllers import mfsmc_mimo, pid as pid_controller
 from .discretize import zoh
 from .errors import ScenarioError
 from .plants.linear import load_linear_model, output_derivative_rows, scale_input_matrices
@@ -38,11 +38,13 @@ from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND
                                   MI_ANY90, MI_CNT, MI_CNT_E, MI_DU_FIN, MI_K_HI, MI_K_LAST, MI_K_LO, MI_K_OUT,
                                   MI_N_IN, MI_N_OK, MI_N_OK_IN, MI_POS_HIT, MI_POS_HIT_AFTER, MI_RATE_HIT,
                                   MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
-                                  RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, LAW_MFSMC, LAW_PID, closed_loop_chunk,
+                                  RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, LAW_MFSMC, LAW_MIMO, LAW_PID,
+                                  closed_loop_chunk,
                                   closed_loop_chunk_parallel, filter_max_abs, log_width)
 from .kernels.linear import affine_terms, linear_output
 from .kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 from .kernels.pid import N_DIAG as PID_N_DIAG, N_PARAMS as PID_N_PARAMS, pid_parameters
+from .kernels import mimo as mimo_kernel
 
 
 __all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "LAW_KINDS", "TOP_KEYS", "NEUTRAL",
@@ -93,9 +95,12 @@ KNOWN_KEYS = {
     # the PID baseline (flightmfsmc.controllers.pid): every key of its channel and controller tables
     "pid_law": set(pid_controller.CHANNEL_SCHEMA),
     "pid": set(pid_controller.SCHEMA),
+    # the coupled-B MIMO law (flightmfsmc.controllers.mfsmc_mimo): its controller table, online
+    # identification and zero tuning off (refused above when switched on)
+    "mimo": set(mfsmc_mimo.SCHEMA) - {"identification", "zero_tuning"},
 }
 # controller types the engine flies, and the law of each in the compiled loop
-LAW_KINDS = {"mfsmc_siso": LAW_MFSMC, "pid": LAW_PID}
+LAW_KINDS = {"mfsmc_siso": LAW_MFSMC, "pid": LAW_PID, "mfsmc_mimo": LAW_MIMO}
 TOP_KEYS = ("meta", "run", "plant", "actuator", "channels", "controller")
 NEUTRAL = (None, False, 0, 0.0, "", "none", "off", [], {})
 
@@ -166,7 +171,7 @@ def unsupported(cfg):
         for k, v in law.items():
             if k not in KNOWN_KEYS["pid_law" if pid else "law"] and not _neutral(v):
                 return f"key controller.{name}.{k} (not known to the batched engine)"
-    own = KNOWN_KEYS["pid"] if pid else ()
+    own = KNOWN_KEYS["pid"] if pid else KNOWN_KEYS["mimo"] if ctrl.get("type") == "mfsmc_mimo" else ()
     for k, v in ctrl.items():
         if k not in ("type", "identification", "zero_tuning") and k not in own and k not in cfg.get("channels", {}) \
                 and not _neutral(v):
@@ -283,8 +288,13 @@ class RunSpec:
         chans = []
         for ch in self.channels:
             law = ch.law
-            shape = (("pid",) if law.get("type") == "pid" else
-                     (law["order"], law["memory"], law["boundary_layer"], law["switching"]))
+            if law.get("type") == "pid":
+                shape = ("pid",)
+            elif law.get("type") == "mimo":
+                t = law["table"]
+                shape = ("mimo", t["order"], t["memory"], t["boundary_layer"], t["switching"])
+            else:
+                shape = (law["order"], law["memory"], law["boundary_layer"], law["switching"])
             chans.append((ch.name, ch.input, ch.y, ch.ydot, ch.yddot) + shape + (_command_shape(ch.command),))
         return (self.dt_s, self.t_final_s, self.controller_every, self.transient_s, self.state_names,
                 self.input_names, self.output_names, tuple(chans))
@@ -364,6 +374,7 @@ def run_spec(cfg, file=None, B_scale=None):
         acts.append((float(a["tau_s"]), float(a["rate_limit_ps"]), float(a["position_limit"])))
     cdt = dt * run["controller_every"]
     chans, used = [], set()
+    mimo = {"type": "mimo", "table": cfg["controller"]}
     for name, ch in cfg["channels"].items():
         key = f"channels.{name}"
         if ch["input"] not in inputs:
@@ -375,9 +386,11 @@ def run_spec(cfg, file=None, B_scale=None):
             if ch[sig] and ch[sig] not in outputs:
                 raise ScenarioError(file, f"{key}.{sig}", "a plant output: " + ", ".join(outputs), ch[sig])
         _reference(ch["command"], cdt, file, f"{key}.command")  # validation of the filter
-        law = cfg["controller"][name]
+        law = cfg["controller"].get(name)
         if cfg["controller"]["type"] == "pid":
             kw = {"type": "pid", "table": law, "model_scale": cfg["controller"]["model_scale"]}
+        elif cfg["controller"]["type"] == "mfsmc_mimo":
+            kw = mimo       # one coupled law, the same table on every channel
         else:
             check_layer_start(law["eta"], law["boundary_layer"], law["switching"], file, f"controller.{name}.eta")
             kw = law_kwargs(law)
@@ -390,7 +403,9 @@ def run_spec(cfg, file=None, B_scale=None):
             if ch.y not in meas:
                 raise ScenarioError(file, "controller", f"channel {ch.name!r}: y = {ch.y!r} is not a measurement; "
                                     f"expected one of {meas}")
-    for ch in (c for c in chans if c.law.get("type") != "pid"):
+    if cfg["controller"]["type"] == "mfsmc_mimo":
+        mimo_controller(chans, meas, cdt, file)     # the single-run builder's checks and messages
+    for ch in (c for c in chans if c.law.get("type") not in ("pid", "mimo")):
         try:
             law = SisoMfsmcLaw(cdt, **ch.law)
             if law.order == 2 and not ch.yddot:
@@ -445,6 +460,13 @@ def pid_law(ch, D, output_names, input_names, actuators, cdt, file=None):
                             "all finite", [[b]])
     return pid_controller.law_from_config(c, ch.law["model_scale"], b, float(actuators[j][2]), cdt, file,
                                           f"controller.{ch.name}")
+
+
+def mimo_controller(chans, measurement_names, cdt, file=None):
+    """The coupled-B MIMO controller (:class:`~flightmfsmc.controllers.mfsmc_mimo.MfsmcMimo`) of channels
+    ``chans`` (ChannelSpec, whose ``law`` is the MIMO form), built by the single-run builder
+    (:func:`flightmfsmc.controllers.mfsmc_mimo.from_config`): the same checks and messages."""
+    return mfsmc_mimo.from_config(chans[0].law["table"], chans, measurement_names, cdt, file)
 
 
 def _pid_arrays(law):
@@ -765,11 +787,13 @@ class _Engine:
             return cache[key]
 
         chans = specs[0].channels
-        self.lkind = np.array([LAW_PID if ch.law.get("type") == "pid" else LAW_MFSMC for ch in chans],
-                              dtype=np.int64)
-        # logged diagnostics: the MFSMC law's 13, the PID law's 6 and its b
-        self.ndiag = np.array([PID_N_DIAG + 1 if k == LAW_PID else N_DIAG for k in self.lkind], dtype=np.int64)
-        self.lpar = np.empty((N, C, N_PARAMS))
+        kinds = {"pid": LAW_PID, "mimo": LAW_MIMO}
+        self.lkind = np.array([kinds.get(ch.law.get("type"), LAW_MFSMC) for ch in chans], dtype=np.int64)
+        # logged diagnostics: the MFSMC law's 13, the PID law's 6 and its b; the MIMO law's 11 and a row of B_hat
+        per = {LAW_PID: PID_N_DIAG + 1, LAW_MIMO: mimo_kernel.N_DIAG + C}
+        self.ndiag = np.array([per.get(k, N_DIAG) for k in self.lkind], dtype=np.int64)
+        self._mimo_laws(specs, cdt)
+        self.lpar = np.zeros((N, C, N_PARAMS))
         self.lst = np.zeros((N, C, N_STATE))
         self.ldiag = np.zeros((N, C, N_DIAG))
         pid_cache = {}
@@ -783,12 +807,42 @@ class _Engine:
                         law = pid_law(s.channels[c], s.D, s.output_names, s.input_names, s.actuators, cdt, s.file)
                         hit = pid_cache[key] = (s.channels[c].law, _pid_arrays(law))
                     self.lpar[r, c], self.ldiag[r, c] = hit[1]
-            else:
+            elif self.lkind[c] == LAW_MFSMC:
                 for r, s in enumerate(specs):
                     law_ = law(s.channels[c].law)
                     self.lpar[r, c] = law_.params
                     self.lst[r, c] = law_.initial_state()
         self.channel_names = [ch.name for ch in chans]
+
+    def _mimo_laws(self, specs, cdt):
+        """The arrays of the coupled law of every run (:data:`mimo`; placeholders when the channels' laws
+        are their own), built by the single-run builder, with their diagnostics' names."""
+        N, C = self.N, self.C
+        k = mimo_kernel
+        if self.lkind[0] != LAW_MIMO:
+            self.mimo = (np.zeros((1, k.N_PARAMS)), np.zeros((1, k.N_CH, 1)), np.zeros((1, k.N_MAT, 1, 1)),
+                         np.zeros((1, k.N_STATE, 1)), np.zeros((1, k.N_INPUT, 1)), np.zeros((1, k.N_WORK, 1)),
+                         np.zeros((1, 1)), np.zeros((1, 1)))
+            self._mimo_names = None
+            return
+        mpar, mch = np.zeros((N, k.N_PARAMS)), np.zeros((N, k.N_CH, C))
+        mmat, mst = np.zeros((N, k.N_MAT, C, C)), np.zeros((N, k.N_STATE, C))
+        mdiag = np.zeros((N, k.N_DIAG * C + C * C))
+        meas = list(specs[0].output_names) + list(specs[0].input_names)
+        cache = {}
+        for r, s in enumerate(specs):
+            table = s.channels[0].law["table"]
+            hit = cache.get(id(table))
+            if hit is None or hit[0] is not table:
+                hit = cache[id(table)] = (table, mimo_controller(s.channels, meas, cdt, s.file))
+            ctrl = hit[1]
+            law = ctrl.law
+            mpar[r], mch[r], mmat[r], mst[r] = law.params, law.ch, law.mat, law.state
+            # the logged B_hat (constant: no identification), row by row as MfsmcMimo.diagnostics lists it
+            mdiag[r, k.N_DIAG * C:] = law.mat[k.M_B].ravel()
+        self._mimo_names = list(ctrl.diagnostic_names)
+        self.mimo = (mpar, mch, mmat, mst, np.zeros((N, k.N_INPUT, C)), np.zeros((N, k.N_WORK, C)),
+                     np.zeros((N, C)), mdiag)
 
     def _refs(self, specs, cdt):
         self.refs = []
@@ -898,7 +952,7 @@ class _Engine:
                         self.Dp, self.U, self.alpha, self.max_step, self.pos_lim, self.max_out, self.max_cmd,
                         self.in_idx, self.iy, self.iyd, self.iydd, self.lkind, self.ndiag,
                         self.lpar.reshape(-1, N_PARAMS),
-                        self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG),
+                        self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo,
                         self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
                         self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
                         self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
@@ -951,6 +1005,8 @@ class _Engine:
     def _diagnostic_names(self):
         """The laws' diagnostic columns, channel after channel (:meth:`SisoMfsmcLaw.diagnostic_names`,
         :func:`flightmfsmc.controllers.pid.diagnostic_names`)."""
+        if self._diag_names is None and self._mimo_names is not None:
+            self._diag_names = self._mimo_names
         if self._diag_names is None:
             names = []
             for ch in self.specs[0].channels:
@@ -979,7 +1035,8 @@ class _Engine:
              "m_pos_hit_after": g(MI_POS_HIT_AFTER)}
         v["max_du"] = np.maximum(MF[:, :, MF_MAXDU], MF[:, :, MF_MAXDU_LATE]).T.tolist()  # before and after
         # the law's effectiveness: the MFSMC law's b_hat, the PID law's b
-        v["b_hat"] = [self.ldiag[:, c, PID_N_DIAG if k == LAW_PID else D_B_HAT].tolist()
+        v["b_hat"] = [(self.mimo[7][:, mimo_kernel.N_DIAG * c + mimo_kernel.D_B_HAT] if k == LAW_MIMO else
+                       self.ldiag[:, c, PID_N_DIAG if k == LAW_PID else D_B_HAT]).tolist()
                       for c, k in enumerate(self.lkind)]
         v["steps"] = {c: {"valid": st["valid"].tolist(), "cnt": MI[:, c, MI_CNT].tolist(),
                           "yf": MF[:, c, MF_YF].tolist(), "any90": MI[:, c, MI_ANY90].tolist(),
@@ -1025,7 +1082,7 @@ class _Engine:
                     _f(_chatter(float(tv_after), float(v["m_tv_lpa"][c][p])))
                     if n_after > 1 and v["m_ufinite_after"][c][p] else None,
             }
-            if self.lkind[c] == LAW_MFSMC:       # a sliding surface: as metrics.ChannelStats, none for PID
+            if self.lkind[c] != LAW_PID:       # a sliding surface: as metrics.ChannelStats, none for PID
                 n_ok, n_in, n_ok_in = int(v["m_n_ok"][c][p]), int(v["m_n_in"][c][p]), int(v["m_n_ok_in"][c][p])
                 out["sliding_condition_pct"] = _f(100.0 * (n_ok / rows))
                 out["sliding_condition_outside_pct"] = _f(100.0 * ((n_ok - n_ok_in) / (rows - n_in))) \

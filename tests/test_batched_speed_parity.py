@@ -122,3 +122,45 @@ def test_pid_runs_of_many_B_equal_single_runs_with_that_B():
                 else:
                     assert v == w, (i, y_name, key, v, w)
     assert len(gains) == len(scales)      # every run flew with its own b
+
+
+# ---------------------------------------------------------------- the coupled-B MIMO law
+MIMO = THESIS / "3_3_6_roll.toml"
+
+
+def test_mimo_runs_of_many_B_and_gains_in_one_batch_equal_their_single_runs():
+    """The coupled-B MIMO law (3.205-3.210) in one batch whose runs differ in the plant's B, the law's
+    reaching gains and its B_hat bounds (per-run law arrays, one lock-step group).  Oracle: each run as a
+    single scenario on the per-step loop (``run.engine = "python"``): logs bit for bit, the same metric names
+    (the sliding-surface ones included) and values to 1e-10 relative."""
+    import json
+
+    from flightmfsmc.runner import run_scenario
+
+    scales = _scales(3, seed=5)
+    variants = [[], ["controller.eta=[2.0, 3.0]"], ["controller.B_upp=[[50.0, 9.7308], [0.58992, 4.0]]"]]
+    ovs = [["run.t_final_s=2", f"plant.B_scale={json.dumps(s.tolist())}"] + v for s, v in zip(scales, variants)]
+    specs = [run_spec(*scn.load(MIMO, ov)) for ov in ovs]
+    assert len({s.signature() for s in specs}) == 1          # one batch
+    got = simulate_batched(specs, keep=range(len(specs)))
+    for i, (ov, res) in enumerate(zip(ovs, got)):
+        ref = run_scenario(MIMO, ov + ['run.engine="python"'])
+        assert ref.engine == "python" and ref.summary["status"] == res.summary["status"] == "ok"
+        a, b = ref.log, res.log
+        assert list(a.columns) == list(b.columns) and len(a) == len(b)
+        for c in a.columns:
+            (xa, na), (xb, nb) = _bits(a[c].to_numpy(float)), _bits(b[c].to_numpy(float))
+            assert np.array_equal(na, nb) and np.array_equal(xa, xb), (i, c)
+        for y_name, m in ref.summary["channels"].items():
+            mb = res.summary["channels"][y_name]
+            assert set(m) & set(METRICS) == set(mb) & set(METRICS), (i, y_name)
+            assert "sliding_condition_pct" in mb
+            for key in set(m) & set(METRICS):
+                v, w = m[key], mb[key]
+                if isinstance(v, float) and isinstance(w, float):
+                    assert w == pytest.approx(v, rel=1e-10, abs=1e-300), (i, y_name, key)
+                else:
+                    assert v == w, (i, y_name, key, v, w)
+    # the variants flew different laws: their logged B_hat and boundary layers differ
+    assert got[2].log["aileron_b_hat_radps2_per_rad"].iloc[0] != got[0].log["aileron_b_hat_radps2_per_rad"].iloc[0]
+    assert got[1].log["aileron_phi_radps"].iloc[0] != got[0].log["aileron_phi_radps"].iloc[0]

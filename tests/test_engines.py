@@ -1,7 +1,7 @@
 """The runner's two loops: the compiled closed loop and the per-step loop give the same run.
 
-``run_scenario`` flies a linear plant with SISO MFSMC or PID laws and nothing else in the loop on the
-compiled closed loop (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
+``run_scenario`` flies a linear plant with SISO MFSMC, PID or coupled MIMO MFSMC laws and nothing else in
+the loop on the compiled closed loop (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
 Oracle: the per-step loop itself, called directly on the same built scenario: the log must be equal
 bit for bit (every column, the sign of zero included) and the status, reason and stop time equal,
 for completed runs, runs stopped by an output or a command bound, and a held command (``controller_every`` > 1),
@@ -45,6 +45,18 @@ CASES = [
                                                    "controller.aileron.N_i=0.5"]),
     (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=2", "run.max_abs_command=0.05"]),  # at t = 0
     (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=2", "run.max_abs_output=40"]),    # at 0.08 s
+    # the coupled-B MIMO law (3.205-3.210): the appendix B_hat, the true signs with and without their
+    # preservation, sign switching, the per-channel beta with the command memory (stops at an output bound
+    # at 1.065 s), a held command, the printed law (stops at 0.045 s) and a command bound at t = 0
+    (THESIS / "3_3_6_roll.toml", ["run.t_final_s=3"]),
+    (THESIS / "3_3_6_yaw.toml", ["run.t_final_s=2", "run.controller_every=3"]),
+    (THESIS / "3_3_6_roll_true_sign.toml", ["run.t_final_s=2"]),
+    (THESIS / "3_3_6_roll_true_sign_preserving.toml", ["run.t_final_s=2"]),
+    (THESIS / "3_3_6_roll.toml", ["run.t_final_s=3", 'controller.switching="sign"']),
+    (THESIS / "3_3_6_roll.toml", ["run.t_final_s=3", 'controller.beta_mode="per_channel"',
+                                  'controller.memory="command1"']),
+    (THESIS / "3_3_6_roll_as_printed.toml", []),
+    (THESIS / "3_3_6_roll.toml", ["run.t_final_s=2", "run.max_abs_command=1.0"]),
 ]
 
 

@@ -1,4 +1,4 @@
-"""The closed loop of N linear-plant runs with SISO MFSMC or PID laws, compiled, in resumable chunks.
+"""The closed loop of N linear-plant runs with SISO MFSMC, PID or coupled MIMO MFSMC laws, compiled, resumable.
 
 One function, :func:`closed_loop_chunk`, advances every run still going from plant step ``k0``
 to ``k1`` (exclusive): per run (an outer ``prange`` loop, parallel over the cores in the
@@ -8,11 +8,12 @@ step functions of this package in the order of ``flightmfsmc.simulation.simulate
 1. every ``every`` plant steps: the references (a common sampled trajectory, or the run's own
    command signal through :func:`~.filters.first_order_step` / :func:`~.filters.second_order_step`),
    then each channel's law: :func:`~.mfsmc.siso_mfsmc_step` (a zero boundary layer or ``b_hat``
-   stops the run: no row ``k``) or the PID baseline's :func:`~.pid.pid_step`;
+   stops the run: no row ``k``) or the PID baseline's :func:`~.pid.pid_step`, or one coupled
+   :func:`~.mimo.mimo_mfsmc_step` over all channels (a zero boundary layer stops the run);
 2. the row's metrics, accumulated on the fly (the definitions of ``flightmfsmc.metrics``, row by
    row: largest and squared errors, command increments, the chatter low-pass filters, the sliding
-   condition counts and the boundary layer's extremes of an MFSMC channel, the limit activity and the step-response
-   samples); the row of a kept run into the log buffer, the decimated history;
+   condition counts and the boundary layer's extremes of an MFSMC channel, the limit activity and the
+   step-response samples); the row of a kept run into the log buffer, the decimated history;
 3. the stop rule: a command or an output not finite or outside its bound stops the run (row
    ``k`` kept), the first offender recorded (commands first, then outputs);
 4. the actuators (:func:`~.actuator.actuator_step`) and the plant (:func:`~.linear.linear_step`).
@@ -30,6 +31,8 @@ from .filters import first_order_step, second_order_step
 from .jit import inline_kernel, kernel, parallel_kernel, prange
 from .linear import linear_step
 from .mfsmc import D_INSIDE, D_OK, D_PHI, N_DIAG, STEP_OK, siso_mfsmc_step
+from .mimo import (D_INSIDE as MIMO_D_INSIDE, D_OK as MIMO_D_OK, D_PHI as MIMO_D_PHI, I_D, I_Y, I_YD, I_YDDOT,
+                   I_YDDOTD, I_YDOT, I_YDOTD, N_DIAG as MIMO_N_DIAG, mimo_mfsmc_step)
 from .pid import pid_step
 
 __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
@@ -39,8 +42,8 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
            "MI_CNT_E", "MI_UFIN", "MI_UFIN_AFTER", "MI_DU_FIN", "MI_N_OK", "MI_N_IN", "MI_N_OK_IN", "MI_RATE_HIT",
            "MI_RATE_HIT_AFTER", "MI_POS_HIT", "MI_POS_HIT_AFTER", "MI_CNT", "MI_K_LAST", "MI_ANY90", "MI_K_LO",
            "MI_K_HI", "MI_K_OUT", "N_MI", "REF_COMMON", "REF_SIGNAL", "FILTER_NONE", "FILTER_FIRST",
-           "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "log_width", "closed_loop_chunk", "closed_loop_chunk_parallel",
-           "filter_max_abs"]
+           "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "log_width", "closed_loop_chunk",
+           "closed_loop_chunk_parallel", "filter_max_abs"]
 
 # status of a run
 RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION = 0, 1, 2, 3
@@ -56,8 +59,10 @@ N_MF = 24
 N_MI = 17
 
 REF_COMMON, REF_SIGNAL = 0, 1
-# the law of a channel: the SISO MFSMC step (mfsmc.siso_mfsmc_step) or the PID baseline (pid.pid_step)
-LAW_MFSMC, LAW_PID = 0, 1
+# the law of a channel: the SISO MFSMC step (mfsmc.siso_mfsmc_step), the PID baseline (pid.pid_step), or
+# (on every channel) the coupled-B MIMO law (mimo.mimo_mfsmc_step)
+LAW_MFSMC, LAW_PID, LAW_MIMO = 0, 1, 2
+
 FILTER_NONE, FILTER_FIRST, FILTER_SECOND = 0, 1, 2
 
 
@@ -98,7 +103,7 @@ def _fmin(a, b):
 @kernel
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-               in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0,
+               in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, ref_mode, traj, sig, sig_kc0,
                fkind, fpar, fst, R,
                MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
@@ -141,7 +146,24 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                         fst[r, c, 0] = y_next
                         fst[r, c, 1] = yd_next
             failed = False
-            for c in range(C):
+            if lkind[0] == LAW_MIMO:
+                # one coupled law over all channels: its inputs in channel order, its commands to their inputs
+                mpar, mch, mmat, mst, minp, mwork, mu, mdiag = mimo
+                for c in range(C):
+                    minp[r, I_Y, c] = Y[r, iy[c]]
+                    minp[r, I_YDOT, c] = Y[r, iyd[c]]
+                    minp[r, I_YDDOT, c] = Y[r, iydd[c]]
+                    minp[r, I_D, c] = Dp[r, in_idx[c]]
+                    minp[r, I_YD, c] = R[r, c, 0]
+                    minp[r, I_YDOTD, c] = R[r, c, 1]
+                    minp[r, I_YDDOTD, c] = R[r, c, 2]
+                if mimo_mfsmc_step(mpar[r], mch[r], mmat[r], mst[r], minp[r], mwork[r], mu[r],
+                                   mdiag[r]) != STEP_OK:
+                    failed = True
+                else:
+                    for c in range(C):
+                        U[r, in_idx[c]] = mu[r, c]
+            for c in range(C if lkind[0] != LAW_MIMO else 0):
                 j = in_idx[c]
                 if lkind[c] == LAW_MFSMC:
                     u, st = siso_mfsmc_step(lpar, lst, ldiag, r * C + c, Y[r, iy[c]], Y[r, iyd[c]],
@@ -210,9 +232,13 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     lpa = lp_a * MF[r, c, MF_LPA] + MF[r, c, MF_BU]
                     MF[r, c, MF_TV_LPA] += abs(lpa - MF[r, c, MF_LPA])
                     MF[r, c, MF_LPA] = lpa
-            if lkind[c] == LAW_MFSMC:        # the sliding counts and the boundary layer's extremes
-                ok = ldiag[r * C + c, D_OK] != 0.0
-                inside = ldiag[r * C + c, D_INSIDE] != 0.0
+            if lkind[c] != LAW_PID:        # the sliding counts and the boundary layer's extremes
+                if lkind[c] == LAW_MIMO:
+                    ok = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_OK] != 0.0
+                    inside = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_INSIDE] != 0.0
+                else:
+                    ok = ldiag[r * C + c, D_OK] != 0.0
+                    inside = ldiag[r * C + c, D_INSIDE] != 0.0
                 if ok:
                     MI[r, c, MI_N_OK] += 1
                 if inside:
@@ -220,7 +246,10 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 if ok and inside:
                     MI[r, c, MI_N_OK_IN] += 1
                 if new_ctrl:
-                    phi = ldiag[r * C + c, D_PHI]
+                    if lkind[c] == LAW_MIMO:
+                        phi = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_PHI]
+                    else:
+                        phi = ldiag[r * C + c, D_PHI]
                     MF[r, c, MF_PHIMIN] = _fmin(MF[r, c, MF_PHIMIN], phi)
                     MF[r, c, MF_PHIMAX] = _fmax(MF[r, c, MF_PHIMAX], phi)
             d = Dp[r, j]
@@ -269,10 +298,15 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 for i in range(3):
                     logbuf[slot, p, kk] = R[r, c, i]
                     p += 1
-            for c in range(C):
-                for i in range(ndiag[c]):
-                    logbuf[slot, p, kk] = ldiag[r * C + c, i]
+            if lkind[0] == LAW_MIMO:        # the coupled law's diagnostics, channel after channel, then B_hat
+                for i in range(mimo[7].shape[1]):
+                    logbuf[slot, p, kk] = mimo[7][r, i]
                     p += 1
+            else:
+                for c in range(C):
+                    for i in range(ndiag[c]):
+                        logbuf[slot, p, kk] = ldiag[r * C + c, i]
+                        p += 1
         if history_every > 0 and k % history_every == 0:
             h = k // history_every
             for c in range(C):
@@ -321,14 +355,14 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 # build then ran on one thread; tests/test_kernels.py checks the two builds are distinct).
 def _chunk_serial(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                  in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0,
+                  in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, ref_mode, traj, sig, sig_kc0,
                   fkind, fpar, fst, R,
                   MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in range(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0,
+                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, ref_mode, traj, sig, sig_kc0,
                        fkind, fpar, fst, R,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
@@ -336,14 +370,14 @@ def _chunk_serial(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 
 def _chunk_parallel(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                    in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0,
+                    in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, ref_mode, traj, sig, sig_kc0,
                     fkind, fpar, fst, R,
                     MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in prange(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, ref_mode, traj, sig, sig_kc0,
+                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, ref_mode, traj, sig, sig_kc0,
                        fkind, fpar, fst, R,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
@@ -372,11 +406,17 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         Each channel's input and the output rows of y, ydot, yddot.
     lkind, ndiag : (C,) int64
         Each channel's law (``LAW_MFSMC``: :func:`~.mfsmc.siso_mfsmc_step`, ``LAW_PID``:
-        :func:`~.pid.pid_step`) and the number of its diagnostics logged (the first ``ndiag[c]`` of its
+        :func:`~.pid.pid_step`; ``LAW_MIMO`` on every channel: one :func:`~.mimo.mimo_mfsmc_step`
+        over all of them) and the number of its diagnostics logged (the first ``ndiag[c]`` of its
         row of ``ldiag``).
     lpar, lst, ldiag : (N C, N_PARAMS), (N C, N_STATE), (N C, N_DIAG)
         The laws' constants, states and diagnostics in the layouts of their step functions (a PID row
         uses the first columns), channel ``c`` of run ``r`` in row ``r C + c``.
+    mimo : tuple of arrays
+        The coupled law of each run (read when ``lkind[0] == LAW_MIMO``, else any arrays of these
+        dimensions): ``p`` (N, mimo.N_PARAMS), ``ch`` (N, N_CH, C), ``mat`` (N, N_MAT, C, C), ``st``
+        (N, N_STATE, C), ``inp`` (N, N_INPUT, C), ``work`` (N, N_WORK, C), ``u`` (N, C) and the
+        logged diagnostics (N, MIMO_N_DIAG C + C^2): the law's, then ``B_hat`` row by row.
     ref_mode : (C,) int64
         ``REF_COMMON``: ``traj[c, kc]`` (C, n_ctrl, 3), one trajectory for all runs; ``REF_SIGNAL``:
         ``sig[r, c, kc - sig_kc0]`` = (u, udot, uddot) of the run's command signal, through the filter

@@ -24,6 +24,7 @@ __all__ = ["P_DT", "P_ORDER1", "P_USE_ACT", "P_DOUBLE", "P_VARYING", "P_USE_SIGN
            "C_LAM", "C_ETA", "C_BETA_II", "C_BETA_ETA", "N_CH", "M_AB1", "M_ABS", "M_B", "M_BINV", "N_MAT",
            "S_E_INT", "S_U1", "S_U2", "S_D_PREV", "S_PHI", "S_HAS_D_PREV", "N_STATE",
            "I_Y", "I_YDOT", "I_YDDOT", "I_D", "I_YD", "I_YDOTD", "I_YDDOTD", "N_INPUT", "N_WORK", "N_DIAG",
+           "D_PHI", "D_B_HAT", "D_OK", "D_INSIDE",
            "mimo_parameters", "mimo_mfsmc_step"]
 
 # scalar constants (p)
@@ -44,7 +45,9 @@ N_INPUT = 7
 # scratch rows: e0, e1, e2, s, sdot, m1, m2, eps, phidot, Kbar, v
 _W_E0, _W_E1, _W_E2, _W_S, _W_SDOT, _W_M1, _W_M2, _W_EPS, _W_PHIDOT, _W_KBAR, _W_V = range(11)
 N_WORK = 11
+# diagnostics per channel (diag[N_DIAG i + j]): s, sdot, phi, phidot, K, Kbar, B_hat_ii, sliding_ok, eps_hat, e0, inside
 N_DIAG = 11
+D_PHI, D_B_HAT, D_OK, D_INSIDE = 2, 6, 7, 10
 
 
 def mimo_parameters(dt, order, memory, varying, use_sign):
