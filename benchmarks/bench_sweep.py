@@ -1,8 +1,10 @@
 """Sweep throughput: the single-run loop against the batched linear engine, and JSBSim runs per minute.
 
 Measures, on the thesis 3.3.4 roll case (two SISO MFSMC laws, 1 kHz, every B entry scaled by its
-own log-uniform factor in 0.5..2 per run; row 2c the same case flown by the PID baseline,
-``scenarios/baselines/3_3_4_roll_pid.toml``, single-run loop and batched engine at N = 1000):
+own log-uniform factor in 0.5..2 per run; rows 2c the same case flown by the PID baseline,
+``scenarios/baselines/3_3_4_roll_pid.toml``, and by the coupled MIMO law,
+``scenarios/thesis/3_3_6_roll_true_sign_preserving.toml`` with the actuator lag 0.08 s, each on the
+single-run loop and on the batched engine at N = 1000):
 
 1. the single-run loop (:func:`flightmfsmc.simulation.simulate` on the built scenario, full log,
    plus :func:`flightmfsmc.metrics.summarize`), in simulated run-seconds per wall-second;
@@ -48,18 +50,24 @@ ROOT = Path(__file__).resolve().parent.parent
 ROLL = ROOT / "scenarios" / "thesis" / "3_3_4_roll.toml"
 JSBSIM = ROOT / "scenarios" / "jsbsim" / "global5000_roll_step.toml"
 PID = ROOT / "scenarios" / "baselines" / "3_3_4_roll_pid.toml"
+# the coupled MIMO law on the same plant (true signs, the SISO case's actuator lag)
+MIMO = ROOT / "scenarios" / "thesis" / "3_3_6_roll_true_sign_preserving.toml"
+
+
+def _overrides(scenario, t_final):
+    return [f"run.t_final_s={t_final!r}"] + (["actuator.tau_s=0.08"] if scenario == MIMO else [])
 
 
 def specs_for(n, t_final, seed=0, scenario=ROLL):
     """``n`` run specs of the roll case with B scaled per entry by loguniform(0.5, 2)."""
-    cfg, path = scn.load(scenario, [f"run.t_final_s={t_final!r}"])
+    cfg, path = scn.load(scenario, _overrides(scenario, t_final))
     base = run_spec(cfg, path)
     rng = np.random.default_rng(seed)
     return [base.with_B(base.B * np.exp(rng.uniform(np.log(0.5), np.log(2.0), base.B.shape))) for _ in range(n)]
 
 
 def single_rate(t_final=10.0, repeats=3, scenario=ROLL):
-    cfg, path = scn.load(scenario, [f"run.t_final_s={t_final!r}"])
+    cfg, path = scn.load(scenario, _overrides(scenario, t_final))
     setup = scn.build(cfg, path)
     best = []
     for _ in range(repeats):
@@ -177,10 +185,11 @@ def main(argv=None):
         (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(n, tf), rep)
         print(f"batched engine N = {n:5d}, {tf:4.1f} s runs:     {r:9.0f} run-s per wall-s  ({w:.2f} s wall, "
               f"{ok}/{n} ok; {rc:.0f} run-s per CPU-s; {lo:.0f}..{hi:.0f} over {rep} repeats)")
-    rate_p, wall_p = single_rate(scenario=PID)
-    (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(1000, 10.0, scenario=PID), rep)
-    print(f"PID baseline, same case: single-run loop {rate_p:.0f}, batched engine N = 1000 {r:.0f} run-s per wall-s "
-          f"({w:.2f} s wall, {ok}/1000 ok; {lo:.0f}..{hi:.0f} over {rep} repeats)")
+    for label, scen in (("PID baseline", PID), ("coupled MIMO law", MIMO)):
+        rate_p, wall_p = single_rate(scenario=scen)
+        (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(1000, 10.0, scenario=scen), rep)
+        print(f"{label}, same case: single-run loop {rate_p:.0f}, batched engine N = 1000 {r:.0f} run-s per "
+              f"wall-s ({w:.2f} s wall, {ok}/1000 ok; {lo:.0f}..{hi:.0f} over {rep} repeats)")
     (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(10000, args.horizon_10k, parallel=False), rep)
     print(f"batched engine N = 10000 on one thread:      {r:9.0f} run-s per wall-s  ({w:.2f} s wall, "
           f"{ok}/10000 ok; {lo:.0f}..{hi:.0f} over {rep} repeats)")

@@ -479,24 +479,31 @@ def test_batched_tells_plus_from_minus_zero_parameters():
     assert signs_differ   # the two runs really differ, so one shared law object would have failed above
 
 
-def test_the_shipped_pid_sweep_on_the_batched_engine_equals_its_single_runs(tmp_path):
-    """The shipped PID sweep (the baseline on the nominal b under the B uncertainty), cut to 6 runs of 1 s,
-    on the batched engine and on single runs (the oracle): the same table, metrics to 1e-10 relative (the
-    on-the-fly sums), and no sliding-surface metric for the PID's channels."""
-    src = SCENARIOS / "sweeps" / "thesis_B_uncertainty_pid.toml"
+@pytest.mark.parametrize("name, base, sliding", [
+    ("thesis_B_uncertainty_pid.toml", "../baselines/3_3_4_roll_pid.toml", False),
+    ("thesis_B_uncertainty_mimo.toml", "../thesis/3_3_6_roll_true_sign_preserving.toml", True)])
+def test_the_shipped_baseline_and_mimo_sweeps_on_the_batched_engine_equal_their_single_runs(tmp_path, name, base,
+                                                                                           sliding):
+    """The shipped sweeps of the PID baseline (on its nominal b) and of the coupled MIMO law under the B
+    uncertainty, cut to 6 runs of 1 s, on the batched engine and on single runs (the oracle): the same
+    table, metrics to 1e-10 relative (the on-the-fly sums), the sliding-surface metrics only for the
+    sliding-mode law, and the same plants as the SISO sweep's run for run."""
+    src = SCENARIOS / "sweeps" / name
     text = src.read_text()
-    base = (src.parent / "../baselines/3_3_4_roll_pid.toml").resolve()
-    for old, new in (("runs = 1000", "runs = 6"), ('base = "../baselines/3_3_4_roll_pid.toml"', f'base = "{base}"'),
-                     ('set = ["controller.aileron.b=36.4909"', 'set = ["run.t_final_s=1.0", "controller.aileron.b=36.4909"')):
+    for old, new in (("runs = 1000", "runs = 6"), (f'base = "{base}"', f'base = "{(src.parent / base).resolve()}"'),
+                     ("set = [", 'set = ["run.t_final_s=1.0", ')):
         assert old in text
-        text = text.replace(old, new)
-    a = run_sweep(_write(tmp_path, text, "pid.toml"), tmp_path / "a", progress=False, figures=False)
-    s = run_sweep(_write(tmp_path, text.replace('engine = "auto"', 'engine = "single"'), "pid_single.toml"),
+        text = text.replace(old, new, 1)
+    a = run_sweep(_write(tmp_path, text, "b.toml"), tmp_path / "a", progress=False, figures=False)
+    s = run_sweep(_write(tmp_path, text.replace('engine = "auto"', 'engine = "single"'), "s.toml"),
                   tmp_path / "s", progress=False, figures=False)
     assert set(a["engine"]) == {"batched"} and set(s["engine"]) == {"single"} and len(a) == 6
     pd.testing.assert_frame_equal(a[["run", "seed", "status", "param.plant.B_scale"]],
                                   s[["run", "seed", "status", "param.plant.B_scale"]])
     cols = [c for c in a.columns if c.startswith(("p_radps.", "r_radps."))]
-    assert cols and not any("sliding" in c for c in cols)
+    assert cols and any("sliding" in c for c in cols) == sliding
     np.testing.assert_allclose(a[cols].to_numpy(float), s[cols].to_numpy(float), rtol=1e-10, atol=0)
     assert a["p_radps.max_error_pct"].nunique() == 6       # the runs flew different plants
+    siso = Plan(*load_sweep(SCENARIOS / "sweeps" / "thesis_B_uncertainty.toml"))
+    assert [json.loads(v) for v in a["param.plant.B_scale"]] == [siso.run(i)["params"]["plant.B_scale"]
+                                                                for i in range(6)]
