@@ -1,9 +1,11 @@
-"""Batched linear engine: N runs of a linear plant with SISO MFSMC or PID laws on the compiled closed loop.
+"""Batched linear engine: N runs of a linear plant and its controller on the compiled closed loop.
 
 Owns :func:`simulate_batched` (N runs of a linear state-space plant, first-order actuators with rate and
 position limits and one :class:`~flightmfsmc.controllers.mfsmc.SisoMfsmcLaw` per channel, the thesis
 estimator on or off, online identification off, or one PID baseline law per channel
-(:mod:`flightmfsmc.controllers.pid`, its gains from each run's own effectiveness), advanced together
+(:mod:`flightmfsmc.controllers.pid`, its gains from each run's own effectiveness), or one law over all
+channels -- the coupled-B MIMO MFSMC law, the LQR servo or INDI with a constant B_hat, built per run by
+the single-run builder on the run's own plant (:func:`whole_controller`) --, advanced together
 in resumable chunks by :func:`flightmfsmc.kernels.closed_loop.closed_loop_chunk`, over the cores when
 there are many), the per-run description :class:`RunSpec` read from a resolved scenario configuration
 (:func:`run_spec`),
@@ -27,10 +29,10 @@ import numpy as np
 from . import commands
 from .actuators import Actuator
 from .controllers.mfsmc import SisoMfsmcLaw, check_layer_start, law_kwargs
-from .controllers import mfsmc_mimo, pid as pid_controller
+from .controllers import indi as indi_controller, lqr as lqr_controller, mfsmc_mimo, pid as pid_controller
 from .discretize import zoh
 from .errors import ScenarioError
-from .plants.linear import load_linear_model, output_derivative_rows, scale_input_matrices
+from .plants.linear import LinearPlant, load_linear_model, output_derivative_rows, scale_input_matrices
 from .simulation import column_names, gain_pairs
 from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND, MF_DU2, MF_HI, MF_LO, MF_MAXDU,
                                   MF_MAXDU_LATE, MF_MAXE, MF_MAXU, MF_PHIMAX, MF_PHIMIN, MF_POS_THR, MF_RATE_THR,
@@ -38,18 +40,19 @@ from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND
                                   MI_ANY90, MI_CNT, MI_CNT_E, MI_DU_FIN, MI_K_HI, MI_K_LAST, MI_K_LO, MI_K_OUT,
                                   MI_N_IN, MI_N_OK, MI_N_OK_IN, MI_POS_HIT, MI_POS_HIT_AFTER, MI_RATE_HIT,
                                   MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
-                                  RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, LAW_MFSMC, LAW_MIMO, LAW_PID,
+                                  RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO,
+                                  LAW_PID,
                                   closed_loop_chunk,
                                   closed_loop_chunk_parallel, filter_max_abs, log_width)
 from .kernels.linear import affine_terms, linear_output
 from .kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 from .kernels.pid import N_DIAG as PID_N_DIAG, N_PARAMS as PID_N_PARAMS, pid_parameters
-from .kernels import mimo as mimo_kernel
+from .kernels import indi as indi_kernel, lqr as lqr_kernel, mimo as mimo_kernel
 
 
-__all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "LAW_KINDS", "TOP_KEYS", "NEUTRAL",
-           "METRICS", "INACTIVE", "unsupported", "ChannelSpec", "RunSpec", "run_spec",
-           "BatchResult", "simulate_batched", "simulate_spec", "log_columns"]
+__all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "LAW_KINDS", "WHOLE_CONTROLLERS", "TOP_KEYS",
+           "NEUTRAL", "METRICS", "INACTIVE", "unsupported", "ChannelSpec", "RunSpec", "run_spec", "pid_law",
+           "whole_controller", "BatchResult", "simulate_batched", "simulate_spec", "log_columns"]
 
 
 def _zero_division_reason():
@@ -98,9 +101,15 @@ KNOWN_KEYS = {
     # the coupled-B MIMO law (flightmfsmc.controllers.mfsmc_mimo): its controller table, online
     # identification and zero tuning off (refused above when switched on)
     "mimo": set(mfsmc_mimo.SCHEMA) - {"identification", "zero_tuning"},
+    # the LQR servo and INDI baselines (flightmfsmc.controllers.lqr, .indi): their controller tables, INDI
+    # with a constant B_hat (controller.adaptive = "none")
+    "lqr": set(lqr_controller.SCHEMA),
+    "indi": set(indi_controller.SCHEMA) - {"identification"},
 }
 # controller types the engine flies, and the law of each in the compiled loop
-LAW_KINDS = {"mfsmc_siso": LAW_MFSMC, "pid": LAW_PID, "mfsmc_mimo": LAW_MIMO}
+LAW_KINDS = {"mfsmc_siso": LAW_MFSMC, "pid": LAW_PID, "mfsmc_mimo": LAW_MIMO, "lqr": LAW_LQR, "indi": LAW_INDI}
+# the controller types whose one law spans every channel, and the name their channels' law carries
+WHOLE_CONTROLLERS = {"mfsmc_mimo": "mimo", "lqr": "lqr", "indi": "indi"}
 TOP_KEYS = ("meta", "run", "plant", "actuator", "channels", "controller")
 NEUTRAL = (None, False, 0, 0.0, "", "none", "off", [], {})
 
@@ -151,6 +160,8 @@ def unsupported(cfg):
         return "run.engine = 'python' (the per-step loop asked for)"
     if ctrl.get("identification", {}).get("enabled"):
         return "controller.identification.enabled = true (online identification is not batched)"
+    if ctrl.get("type") == "indi" and ctrl.get("adaptive", "none") != "none":
+        return f"controller.adaptive = {ctrl['adaptive']!r} (online identification is not batched)"
     if ctrl.get("zero_tuning", {}).get("enabled"):
         return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not batched)"
     for top, v in cfg.items():
@@ -171,7 +182,8 @@ def unsupported(cfg):
         for k, v in law.items():
             if k not in KNOWN_KEYS["pid_law" if pid else "law"] and not _neutral(v):
                 return f"key controller.{name}.{k} (not known to the batched engine)"
-    own = KNOWN_KEYS["pid"] if pid else KNOWN_KEYS["mimo"] if ctrl.get("type") == "mfsmc_mimo" else ()
+    whole = WHOLE_CONTROLLERS.get(ctrl.get("type"))
+    own = KNOWN_KEYS["pid"] if pid else KNOWN_KEYS[whole] if whole else ()
     for k, v in ctrl.items():
         if k not in ("type", "identification", "zero_tuning") and k not in own and k not in cfg.get("channels", {}) \
                 and not _neutral(v):
@@ -293,6 +305,11 @@ class RunSpec:
             elif law.get("type") == "mimo":
                 t = law["table"]
                 shape = ("mimo", t["order"], t["memory"], t["boundary_layer"], t["switching"])
+            elif law.get("type") == "lqr":
+                # the fed-back states: the design states and the inputs with a lag (the gains' shapes)
+                shape = ("lqr", tuple(law["table"]["states"]), tuple(a[0] > 0 for a in self.actuators))
+            elif law.get("type") == "indi":
+                shape = ("indi",)
             else:
                 shape = (law["order"], law["memory"], law["boundary_layer"], law["switching"])
             chans.append((ch.name, ch.input, ch.y, ch.ydot, ch.yddot) + shape + (_command_shape(ch.command),))
@@ -374,7 +391,7 @@ def run_spec(cfg, file=None, B_scale=None):
         acts.append((float(a["tau_s"]), float(a["rate_limit_ps"]), float(a["position_limit"])))
     cdt = dt * run["controller_every"]
     chans, used = [], set()
-    mimo = {"type": "mimo", "table": cfg["controller"]}
+    whole = {"type": WHOLE_CONTROLLERS.get(cfg["controller"]["type"]), "table": cfg["controller"]}
     for name, ch in cfg["channels"].items():
         key = f"channels.{name}"
         if ch["input"] not in inputs:
@@ -389,8 +406,8 @@ def run_spec(cfg, file=None, B_scale=None):
         law = cfg["controller"].get(name)
         if cfg["controller"]["type"] == "pid":
             kw = {"type": "pid", "table": law, "model_scale": cfg["controller"]["model_scale"]}
-        elif cfg["controller"]["type"] == "mfsmc_mimo":
-            kw = mimo       # one coupled law, the same table on every channel
+        elif cfg["controller"]["type"] in WHOLE_CONTROLLERS:
+            kw = whole      # one law over all channels, the same table on every channel
         else:
             check_layer_start(law["eta"], law["boundary_layer"], law["switching"], file, f"controller.{name}.eta")
             kw = law_kwargs(law)
@@ -403,9 +420,7 @@ def run_spec(cfg, file=None, B_scale=None):
             if ch.y not in meas:
                 raise ScenarioError(file, "controller", f"channel {ch.name!r}: y = {ch.y!r} is not a measurement; "
                                     f"expected one of {meas}")
-    if cfg["controller"]["type"] == "mfsmc_mimo":
-        mimo_controller(chans, meas, cdt, file)     # the single-run builder's checks and messages
-    for ch in (c for c in chans if c.law.get("type") not in ("pid", "mimo")):
+    for ch in (c for c in chans if c.law.get("type") not in ("pid", "mimo", "lqr", "indi")):
         try:
             law = SisoMfsmcLaw(cdt, **ch.law)
             if law.order == 2 and not ch.yddot:
@@ -417,13 +432,16 @@ def run_spec(cfg, file=None, B_scale=None):
                                      f"expected one of {meas}")
         except ValueError as exc:
             raise ScenarioError(file, "controller", str(exc)) from None
-    return RunSpec(dt_s=float(dt), t_final_s=float(run["t_final_s"]), controller_every=int(run["controller_every"]),
+    spec = RunSpec(dt_s=float(dt), t_final_s=float(run["t_final_s"]), controller_every=int(run["controller_every"]),
                    transient_s=float(run["transient_s"]), max_abs_output=float(run["max_abs_output"]),
                    max_abs_command=float(run["max_abs_command"]), state_names=tuple(model["states"]),
                    input_names=tuple(inputs), output_names=tuple(outputs), A=np.array(A, dtype=float),
                    B=np.array(B, dtype=float), C=np.array(C, dtype=float), D=np.array(D, dtype=float),
                    x0=np.array(x0 if x0 is not None else model["x0"], dtype=float), actuators=tuple(acts),
                    channels=tuple(chans), file=Path(file) if file else None)
+    if cfg["controller"]["type"] in WHOLE_CONTROLLERS:
+        whole_controller(spec, cdt)     # the single-run builder's checks and messages
+    return spec
 
 
 def pid_law(ch, D, output_names, input_names, actuators, cdt, file=None):
@@ -462,11 +480,39 @@ def pid_law(ch, D, output_names, input_names, actuators, cdt, file=None):
                                           f"controller.{ch.name}")
 
 
-def mimo_controller(chans, measurement_names, cdt, file=None):
-    """The coupled-B MIMO controller (:class:`~flightmfsmc.controllers.mfsmc_mimo.MfsmcMimo`) of channels
-    ``chans`` (ChannelSpec, whose ``law`` is the MIMO form), built by the single-run builder
-    (:func:`flightmfsmc.controllers.mfsmc_mimo.from_config`): the same checks and messages."""
-    return mfsmc_mimo.from_config(chans[0].law["table"], chans, measurement_names, cdt, file)
+def whole_controller(spec, cdt):
+    """The controller of a run whose one law spans every channel -- the coupled-B MIMO MFSMC law, the LQR
+    servo or INDI -- built by the single-run builder (the module's ``from_config``, with the same checks
+    and messages) on the run's own plant: a :class:`~flightmfsmc.plants.linear.LinearPlant` of its
+    matrices and its actuators (the LQR design and INDI's B_hat read them).
+
+    Parameters
+    ----------
+    spec : RunSpec
+        A run whose channels' ``law`` is ``{"type": "mimo" | "lqr" | "indi", "table": <controller table>}``.
+    cdt : float
+        Controller step (s).
+    """
+    law = spec.channels[0].law
+    # the last one built is kept in the spec's meta (run_spec validates with it, the engine then reads its
+    # arrays: an LQR design costs tens of ms), keyed by what it reads; RunSpec.with_B copies share the meta
+    # and replace the entry, so it holds one controller, whatever the number of runs
+    key = (id(law["table"]), cdt) + (() if law["type"] == "mimo" else (
+        spec.A.tobytes(), spec.B.tobytes(), spec.C.tobytes(), spec.D.tobytes(), spec.actuators))
+    hit = spec.meta.get("whole_controller")
+    if hit is not None and hit[0] == key and hit[1] is law["table"]:
+        return hit[2]
+    meas = list(spec.output_names) + list(spec.input_names)
+    if law["type"] == "mimo":
+        ctrl = mfsmc_mimo.from_config(law["table"], spec.channels, meas, cdt, spec.file)
+    else:
+        plant = LinearPlant(spec.A, spec.B, spec.C, spec.D, spec.dt_s, spec.state_names, spec.input_names,
+                            spec.output_names, x0=spec.x0)
+        acts = [Actuator(spec.dt_s, *a) for a in spec.actuators]
+        module = lqr_controller if law["type"] == "lqr" else indi_controller
+        ctrl = module.from_config(law["table"], spec.channels, meas, cdt, spec.file, plant, acts)
+    spec.meta["whole_controller"] = (key, law["table"], ctrl)
+    return ctrl
 
 
 def _pid_arrays(law):
@@ -787,12 +833,13 @@ class _Engine:
             return cache[key]
 
         chans = specs[0].channels
-        kinds = {"pid": LAW_PID, "mimo": LAW_MIMO}
+        kinds = {"pid": LAW_PID, "mimo": LAW_MIMO, "lqr": LAW_LQR, "indi": LAW_INDI}
         self.lkind = np.array([kinds.get(ch.law.get("type"), LAW_MFSMC) for ch in chans], dtype=np.int64)
         # logged diagnostics: the MFSMC law's 13, the PID law's 6 and its b; the MIMO law's 11 and a row of B_hat
-        per = {LAW_PID: PID_N_DIAG + 1, LAW_MIMO: mimo_kernel.N_DIAG + C}
+        per = {LAW_PID: PID_N_DIAG + 1, LAW_MIMO: mimo_kernel.N_DIAG + C, LAW_LQR: lqr_kernel.N_DIAG,
+               LAW_INDI: indi_kernel.N_DIAG + C}
         self.ndiag = np.array([per.get(k, N_DIAG) for k in self.lkind], dtype=np.int64)
-        self._mimo_laws(specs, cdt)
+        self._whole_laws(specs, cdt)
         self.lpar = np.zeros((N, C, N_PARAMS))
         self.lst = np.zeros((N, C, N_STATE))
         self.ldiag = np.zeros((N, C, N_DIAG))
@@ -814,35 +861,56 @@ class _Engine:
                     self.lst[r, c] = law_.initial_state()
         self.channel_names = [ch.name for ch in chans]
 
-    def _mimo_laws(self, specs, cdt):
-        """The arrays of the coupled law of every run (:data:`mimo`; placeholders when the channels' laws
-        are their own), built by the single-run builder, with their diagnostics' names."""
+    def _whole_laws(self, specs, cdt):
+        """The arrays of each run's law over all channels (:attr:`mimo`, :attr:`lqr`, :attr:`indi`;
+        placeholders for the kinds not flown), built by the single-run builder
+        (:func:`whole_controller`), with their diagnostics' names."""
         N, C = self.N, self.C
-        k = mimo_kernel
-        if self.lkind[0] != LAW_MIMO:
-            self.mimo = (np.zeros((1, k.N_PARAMS)), np.zeros((1, k.N_CH, 1)), np.zeros((1, k.N_MAT, 1, 1)),
-                         np.zeros((1, k.N_STATE, 1)), np.zeros((1, k.N_INPUT, 1)), np.zeros((1, k.N_WORK, 1)),
-                         np.zeros((1, 1)), np.zeros((1, 1)))
-            self._mimo_names = None
+        M, L, I = mimo_kernel, lqr_kernel, indi_kernel
+        kind = self.lkind[0]
+        self.mimo = (np.zeros((1, M.N_PARAMS)), np.zeros((1, M.N_CH, 1)), np.zeros((1, M.N_MAT, 1, 1)),
+                     np.zeros((1, M.N_STATE, 1)), np.zeros((1, M.N_INPUT, 1)), np.zeros((1, M.N_WORK, 1)),
+                     np.zeros((1, 1)), np.zeros((1, 1)))
+        self.lqr = (np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros((1, 1)), np.zeros(1),
+                    np.zeros(1, dtype=np.int64), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)),
+                    np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
+        self.indi = (np.zeros((1, 2, 1)), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros(1), np.zeros((1, 1)),
+                     np.zeros((1, I.N_INPUT, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
+        self._whole_names = None
+        if kind < LAW_MIMO:
             return
-        mpar, mch = np.zeros((N, k.N_PARAMS)), np.zeros((N, k.N_CH, C))
-        mmat, mst = np.zeros((N, k.N_MAT, C, C)), np.zeros((N, k.N_STATE, C))
-        mdiag = np.zeros((N, k.N_DIAG * C + C * C))
-        meas = list(specs[0].output_names) + list(specs[0].input_names)
-        cache = {}
-        for r, s in enumerate(specs):
-            table = s.channels[0].law["table"]
-            hit = cache.get(id(table))
-            if hit is None or hit[0] is not table:
-                hit = cache[id(table)] = (table, mimo_controller(s.channels, meas, cdt, s.file))
-            ctrl = hit[1]
-            law = ctrl.law
-            mpar[r], mch[r], mmat[r], mst[r] = law.params, law.ch, law.mat, law.state
-            # the logged B_hat (constant: no identification), row by row as MfsmcMimo.diagnostics lists it
-            mdiag[r, k.N_DIAG * C:] = law.mat[k.M_B].ravel()
-        self._mimo_names = list(ctrl.diagnostic_names)
-        self.mimo = (mpar, mch, mmat, mst, np.zeros((N, k.N_INPUT, C)), np.zeros((N, k.N_WORK, C)),
-                     np.zeros((N, C)), mdiag)
+        ctrls = [whole_controller(s, cdt) for s in specs]
+        self._whole_names = list(ctrls[0].diagnostic_names)
+        if kind == LAW_MIMO:
+            mpar, mch = np.zeros((N, M.N_PARAMS)), np.zeros((N, M.N_CH, C))
+            mmat, mst = np.zeros((N, M.N_MAT, C, C)), np.zeros((N, M.N_STATE, C))
+            mdiag = np.zeros((N, M.N_DIAG * C + C * C))
+            for r, ctrl in enumerate(ctrls):
+                law = ctrl.law
+                mpar[r], mch[r], mmat[r], mst[r] = law.params, law.ch, law.mat, law.state
+                # the logged B_hat (constant: no identification), row by row as MfsmcMimo.diagnostics lists it
+                mdiag[r, M.N_DIAG * C:] = law.mat[M.M_B].ravel()
+            self.mimo = (mpar, mch, mmat, mst, np.zeros((N, M.N_INPUT, C)), np.zeros((N, M.N_WORK, C)),
+                         np.zeros((N, C)), mdiag)
+        elif kind == LAW_LQR:
+            iz = np.array(ctrls[0].iz, dtype=np.int64)
+            nz = iz.size
+            if any(list(c.iz) != list(iz) for c in ctrls):
+                raise ValueError("the runs of one batch feed back different states")  # pragma: no cover (signature)
+            F, Kz, Ki = np.zeros((N, C, C)), np.zeros((N, C, nz)), np.zeros((N, C, C))
+            bd, ldt = np.zeros((N, C)), np.zeros(N)
+            for r, ctrl in enumerate(ctrls):
+                F[r], Kz[r], Ki[r], bd[r], ldt[r] = ctrl.F, ctrl.Kz, ctrl.Ki, ctrl.b_design, ctrl.dt
+            self.lqr = (F, Kz, Ki, bd, ldt, iz, np.zeros((N, C)), np.zeros((N, nz)), np.zeros((N, C)),
+                        np.zeros((N, C)), np.zeros((N, C)), np.zeros((N, L.N_DIAG * C)))
+        else:
+            K, Bm, Binv, ldt = np.zeros((N, 2, C)), np.zeros((N, C, C)), np.zeros((N, C, C)), np.zeros(N)
+            dg = np.zeros((N, I.N_DIAG * C + C * C))
+            for r, ctrl in enumerate(ctrls):
+                K[r] = [ctrl.K_p, ctrl.K_i]
+                Bm[r], Binv[r], ldt[r] = ctrl.B_hat, ctrl.B_inv, ctrl.dt
+                dg[r, I.N_DIAG * C:] = Bm[r].ravel()      # the logged B_hat (constant), row by row
+            self.indi = (K, Bm, Binv, ldt, np.zeros((N, C)), np.zeros((N, I.N_INPUT, C)), np.zeros((N, C)), dg)
 
     def _refs(self, specs, cdt):
         self.refs = []
@@ -952,7 +1020,7 @@ class _Engine:
                         self.Dp, self.U, self.alpha, self.max_step, self.pos_lim, self.max_out, self.max_cmd,
                         self.in_idx, self.iy, self.iyd, self.iydd, self.lkind, self.ndiag,
                         self.lpar.reshape(-1, N_PARAMS),
-                        self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo,
+                        self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo, self.lqr, self.indi,
                         self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
                         self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
                         self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
@@ -978,8 +1046,8 @@ class _Engine:
         return self.history_frame(r, self.hist.pop(r), 0)
 
     def history_frame(self, r, blocks, k0):
-        """The log rows of run ``r`` in ``blocks`` (blocks of :attr:`hist`, each (values, rows)), the first at plant step ``k0``,
-        as a DataFrame of the single-run columns (:func:`flightmfsmc.simulation.column_names`)."""
+        """The log rows of run ``r`` in ``blocks`` (blocks of :attr:`hist`, each (values, rows)), the first at
+        plant step ``k0``, as a DataFrame of the single-run columns (:func:`flightmfsmc.simulation.column_names`)."""
         import pandas as pd
 
         data = (blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=1) if blocks
@@ -1005,8 +1073,8 @@ class _Engine:
     def _diagnostic_names(self):
         """The laws' diagnostic columns, channel after channel (:meth:`SisoMfsmcLaw.diagnostic_names`,
         :func:`flightmfsmc.controllers.pid.diagnostic_names`)."""
-        if self._diag_names is None and self._mimo_names is not None:
-            self._diag_names = self._mimo_names
+        if self._diag_names is None and self._whole_names is not None:
+            self._diag_names = self._whole_names
         if self._diag_names is None:
             names = []
             for ch in self.specs[0].channels:
@@ -1035,9 +1103,7 @@ class _Engine:
              "m_pos_hit_after": g(MI_POS_HIT_AFTER)}
         v["max_du"] = np.maximum(MF[:, :, MF_MAXDU], MF[:, :, MF_MAXDU_LATE]).T.tolist()  # before and after
         # the law's effectiveness: the MFSMC law's b_hat, the PID law's b
-        v["b_hat"] = [(self.mimo[7][:, mimo_kernel.N_DIAG * c + mimo_kernel.D_B_HAT] if k == LAW_MIMO else
-                       self.ldiag[:, c, PID_N_DIAG if k == LAW_PID else D_B_HAT]).tolist()
-                      for c, k in enumerate(self.lkind)]
+        v["b_hat"] = [self._b_hat(c, k).tolist() for c, k in enumerate(self.lkind)]
         v["steps"] = {c: {"valid": st["valid"].tolist(), "cnt": MI[:, c, MI_CNT].tolist(),
                           "yf": MF[:, c, MF_YF].tolist(), "any90": MI[:, c, MI_ANY90].tolist(),
                           "k_lo": MI[:, c, MI_K_LO].tolist(), "k_hi": MI[:, c, MI_K_HI].tolist(),
@@ -1045,6 +1111,17 @@ class _Engine:
                           "y_os": MF[:, c, MF_Y_OS].tolist()}
                       for c, st in self.steps.items()}
         return v
+
+    def _b_hat(self, c, kind):
+        """Each run's logged effectiveness of channel ``c`` (its ``b_hat`` column): the MFSMC laws' b_hat,
+        the PID's b, the LQR design's b, INDI's B_hat_ii."""
+        if kind == LAW_MIMO:
+            return self.mimo[7][:, mimo_kernel.N_DIAG * c + mimo_kernel.D_B_HAT]
+        if kind == LAW_LQR:
+            return self.lqr[11][:, lqr_kernel.N_DIAG * c + 3]
+        if kind == LAW_INDI:
+            return self.indi[7][:, indi_kernel.N_DIAG * c + 3]
+        return self.ldiag[:, c, PID_N_DIAG if kind == LAW_PID else D_B_HAT]
 
     def _summary(self, p, status, reason, t_stop, rows, v=None):
         """The summary dict of the run at position ``p`` with ``rows`` logged rows (``v``: :meth:`_summary_values`)."""
@@ -1082,7 +1159,7 @@ class _Engine:
                     _f(_chatter(float(tv_after), float(v["m_tv_lpa"][c][p])))
                     if n_after > 1 and v["m_ufinite_after"][c][p] else None,
             }
-            if self.lkind[c] != LAW_PID:       # a sliding surface: as metrics.ChannelStats, none for PID
+            if self.lkind[c] in (LAW_MFSMC, LAW_MIMO):      # a sliding surface (as metrics.ChannelStats)
                 n_ok, n_in, n_ok_in = int(v["m_n_ok"][c][p]), int(v["m_n_in"][c][p]), int(v["m_n_ok_in"][c][p])
                 out["sliding_condition_pct"] = _f(100.0 * (n_ok / rows))
                 out["sliding_condition_outside_pct"] = _f(100.0 * ((n_ok - n_ok_in) / (rows - n_in))) \
@@ -1242,7 +1319,7 @@ def simulate_batched(specs, keep=(), history_every=0, chunk_steps=None, parallel
 
 
 def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chunk=None):
-    """One run of a linear plant with SISO MFSMC or PID laws (no sensors, faults or turbulence) on the compiled loop.
+    """One run of a linear plant and its controller (no sensors, faults or turbulence) on the compiled loop.
 
     The closed loop of :func:`simulate_batched` with one run, on the calling thread: the log (the
     columns of :func:`flightmfsmc.simulation.simulate`, bit for bit) and ``summary.json``'s metrics.

@@ -7,7 +7,9 @@ boundary layer's branch redone by index for a few runs, the chatter filter resta
 transient becoming equal to the first one, the sliding-condition counts kept in uint8 past 255 rows,
 the settling band left and re-entered.  Every logged column must be identical bit for bit (the sign
 of zero included), the summary metrics equal to 1e-10 relative (the on-the-fly sums run in another
-order than numpy's), and the summaries with and without kept histories identical.
+order than numpy's), and the summaries with and without kept histories identical.  The other laws of
+the compiled loop (PID, LQR, INDI, the coupled MIMO law) are checked the same way against their single
+runs on the per-step loop, in batches whose runs differ in B (and, for the MIMO law, in its gains).
 """
 import math
 
@@ -82,28 +84,27 @@ def _same(x, y):
     return type(x) is type(y) and x == y
 
 
-# ---------------------------------------------------------------- the PID baseline
-PID = SCENARIOS / "baselines" / "3_3_4_roll_pid.toml"
-
-
-def test_pid_runs_of_many_B_equal_single_runs_with_that_B():
-    """The PID baseline in a batch of runs with different B: each run's gains follow its own
-    effectiveness (the table's b = 0 takes the plant's D[ydot, input]), as a single run of the scenario
-    with that ``plant.B_scale`` builds them.  Oracle: that single run on the per-step loop
-    (``run.engine = "python"``); logs bit for bit, metrics to 1e-10 relative (the on-the-fly sums), and
-    the same metric names (no sliding-surface metric for a PID channel)."""
+# ---------------------------------------------------------------- the PID, LQR and INDI baselines
+@pytest.mark.parametrize("scenario", ["3_3_4_roll_pid.toml", "3_3_4_roll_lqr.toml", "3_3_4_roll_indi.toml"])
+def test_baseline_runs_of_many_B_equal_single_runs_with_that_B(scenario):
+    """The PID, LQR and INDI baselines in a batch of runs with different B: each run's law follows its own
+    plant (the PID's b and INDI's B_hat from the plant's input gains, the LQR designed on the plant's
+    model and actuators), as a single run of the scenario with that ``plant.B_scale`` builds it.
+    Oracle: that single run on the per-step loop (``run.engine = "python"``); logs bit for bit, metrics
+    to 1e-10 relative (the on-the-fly sums), and the same metric names (no sliding-surface metric)."""
     import json
 
     from flightmfsmc.runner import run_scenario
 
     ov = ["run.t_final_s=2"]
-    cfg, path = scn.load(PID, ov)
+    base = SCENARIOS / "baselines" / scenario
+    cfg, path = scn.load(base, ov)
     scales = _scales(4, seed=11)
     specs = [run_spec(cfg, path, B_scale=s) for s in scales]
     got = simulate_batched(specs, keep=range(len(specs)))
     gains = set()
     for i, (scale, res) in enumerate(zip(scales, got)):
-        ref = run_scenario(PID, ov + [f"plant.B_scale={json.dumps(scale.tolist())}", 'run.engine="python"'])
+        ref = run_scenario(base, ov + [f"plant.B_scale={json.dumps(scale.tolist())}", 'run.engine="python"'])
         assert ref.engine == "python"
         a, b = ref.log, res.log
         assert list(a.columns) == list(b.columns) and len(a) == len(b)
@@ -121,7 +122,7 @@ def test_pid_runs_of_many_B_equal_single_runs_with_that_B():
                     assert w == pytest.approx(v, rel=1e-10, abs=1e-300), (i, y_name, key)
                 else:
                     assert v == w, (i, y_name, key, v, w)
-    assert len(gains) == len(scales)      # every run flew with its own b
+    assert len(gains) == len(scales)      # every run flew with its own model of the effectiveness
 
 
 # ---------------------------------------------------------------- the coupled-B MIMO law

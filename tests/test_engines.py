@@ -1,7 +1,7 @@
 """The runner's two loops: the compiled closed loop and the per-step loop give the same run.
 
-``run_scenario`` flies a linear plant with SISO MFSMC, PID or coupled MIMO MFSMC laws and nothing else in
-the loop on the compiled closed loop (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
+``run_scenario`` flies a linear plant with SISO MFSMC, coupled MIMO MFSMC, PID, LQR or INDI (constant B_hat)
+and nothing else in the loop on the compiled closed loop (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
 Oracle: the per-step loop itself, called directly on the same built scenario: the log must be equal
 bit for bit (every column, the sign of zero included) and the status, reason and stop time equal,
 for completed runs, runs stopped by an output or a command bound, and a held command (``controller_every`` > 1),
@@ -57,6 +57,20 @@ CASES = [
                                   'controller.memory="command1"']),
     (THESIS / "3_3_6_roll_as_printed.toml", []),
     (THESIS / "3_3_6_roll.toml", ["run.t_final_s=2", "run.max_abs_command=1.0"]),
+    # the LQR servo (its design per run, on the run's plant and actuators): both channels, a held command,
+    # an actuator-state weight without the feedforward, no lagged input (fewer fed-back states), a wrong model
+    (SCENARIOS / "baselines/3_3_4_roll_lqr.toml", ["run.t_final_s=3"]),
+    (SCENARIOS / "baselines/3_3_4_yaw_lqr.toml", ["run.t_final_s=2", "run.controller_every=3"]),
+    (SCENARIOS / "baselines/3_3_4_roll_lqr.toml", ["run.t_final_s=2", "controller.Q_actuators=[1.0]",
+                                                   "controller.feedforward=false"]),
+    (SCENARIOS / "baselines/3_3_4_roll_lqr.toml", ["run.t_final_s=2", "actuator.tau_s=0.0"]),
+    (SCENARIOS / "baselines/3_3_4_roll_lqr.toml", ["run.t_final_s=2", "controller.model_scale=0.5"]),
+    # INDI with a constant B_hat: the plant's own, with no integral gain, a given wrong one, a command bound
+    (SCENARIOS / "baselines/3_3_4_roll_indi.toml", ["run.t_final_s=3"]),
+    (SCENARIOS / "baselines/3_3_4_yaw_indi.toml", ["run.t_final_s=2", "controller.K_i=[0.0]"]),
+    (SCENARIOS / "baselines/3_3_4_roll_indi.toml", ["run.t_final_s=2", "controller.B_hat=[[30.0, -5.0], [0.3, 3.0]]",
+                                                    "controller.model_scale=2.0"]),
+    (SCENARIOS / "baselines/3_3_4_roll_indi.toml", ["run.t_final_s=2", "run.max_abs_command=0.2"]),
 ]
 
 

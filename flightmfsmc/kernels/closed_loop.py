@@ -33,6 +33,9 @@ from .linear import linear_step
 from .mfsmc import D_INSIDE, D_OK, D_PHI, N_DIAG, STEP_OK, siso_mfsmc_step
 from .mimo import (D_INSIDE as MIMO_D_INSIDE, D_OK as MIMO_D_OK, D_PHI as MIMO_D_PHI, I_D, I_Y, I_YD, I_YDDOT,
                    I_YDDOTD, I_YDOT, I_YDOTD, N_DIAG as MIMO_N_DIAG, mimo_mfsmc_step)
+from .indi import (I_D as INDI_I_D, I_Y as INDI_I_Y, I_YD as INDI_I_YD, I_YDOT as INDI_I_YDOT,
+                   I_YDOTD as INDI_I_YDOTD, N_DIAG as INDI_N_DIAG, indi_step)
+from .lqr import lqr_step
 from .pid import pid_step
 
 __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
@@ -42,7 +45,7 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
            "MI_CNT_E", "MI_UFIN", "MI_UFIN_AFTER", "MI_DU_FIN", "MI_N_OK", "MI_N_IN", "MI_N_OK_IN", "MI_RATE_HIT",
            "MI_RATE_HIT_AFTER", "MI_POS_HIT", "MI_POS_HIT_AFTER", "MI_CNT", "MI_K_LAST", "MI_ANY90", "MI_K_LO",
            "MI_K_HI", "MI_K_OUT", "N_MI", "REF_COMMON", "REF_SIGNAL", "FILTER_NONE", "FILTER_FIRST",
-           "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "log_width", "closed_loop_chunk",
+           "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "LAW_LQR", "LAW_INDI", "log_width", "closed_loop_chunk",
            "closed_loop_chunk_parallel", "filter_max_abs"]
 
 # status of a run
@@ -60,8 +63,9 @@ N_MI = 17
 
 REF_COMMON, REF_SIGNAL = 0, 1
 # the law of a channel: the SISO MFSMC step (mfsmc.siso_mfsmc_step), the PID baseline (pid.pid_step), or
-# (on every channel) the coupled-B MIMO law (mimo.mimo_mfsmc_step)
-LAW_MFSMC, LAW_PID, LAW_MIMO = 0, 1, 2
+# (on every channel) one law over all channels: the coupled-B MIMO law (mimo.mimo_mfsmc_step), the LQR servo
+# (lqr.lqr_step) or INDI (indi.indi_step)
+LAW_MFSMC, LAW_PID, LAW_MIMO, LAW_LQR, LAW_INDI = 0, 1, 2, 3, 4
 
 FILTER_NONE, FILTER_FIRST, FILTER_SECOND = 0, 1, 2
 
@@ -103,8 +107,8 @@ def _fmin(a, b):
 @kernel
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-               in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, ref_mode, traj, sig, sig_kc0,
-               fkind, fpar, fst, R,
+               in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, ref_mode, traj, sig,
+               sig_kc0, fkind, fpar, fst, R,
                MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
     C = in_idx.shape[0]
@@ -163,7 +167,29 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 else:
                     for c in range(C):
                         U[r, in_idx[c]] = mu[r, c]
-            for c in range(C if lkind[0] != LAW_MIMO else 0):
+            elif lkind[0] == LAW_LQR:
+                # the LQR servo law: the fed-back states z from the measurements (outputs, then positions)
+                F, Kz, Ki, bd, ldt, iz, xi, z, yv, ydv, lu, ldg = lqr
+                for i in range(iz.shape[0]):
+                    z[r, i] = Y[r, iz[i]] if iz[i] < q else Dp[r, iz[i] - q]
+                for c in range(C):
+                    yv[r, c] = Y[r, iy[c]]
+                    ydv[r, c] = R[r, c, 0]
+                lqr_step(F[r], Kz[r], Ki[r], bd[r], ldt[r], xi[r], z[r], yv[r], ydv[r], lu[r], ldg[r])
+                for c in range(C):
+                    U[r, in_idx[c]] = lu[r, c]
+            elif lkind[0] == LAW_INDI:
+                K, Bm, Binv, ldt, e_int, iinp, lu, ldg = indi
+                for c in range(C):
+                    iinp[r, INDI_I_Y, c] = Y[r, iy[c]]
+                    iinp[r, INDI_I_YD, c] = R[r, c, 0]
+                    iinp[r, INDI_I_YDOTD, c] = R[r, c, 1]
+                    iinp[r, INDI_I_YDOT, c] = Y[r, iyd[c]]
+                    iinp[r, INDI_I_D, c] = Dp[r, in_idx[c]]
+                indi_step(K[r], Bm[r], Binv[r], ldt[r], e_int[r], iinp[r], lu[r], ldg[r, :INDI_N_DIAG * C])
+                for c in range(C):
+                    U[r, in_idx[c]] = lu[r, c]
+            for c in range(C if lkind[0] < LAW_MIMO else 0):
                 j = in_idx[c]
                 if lkind[c] == LAW_MFSMC:
                     u, st = siso_mfsmc_step(lpar, lst, ldiag, r * C + c, Y[r, iy[c]], Y[r, iyd[c]],
@@ -232,7 +258,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     lpa = lp_a * MF[r, c, MF_LPA] + MF[r, c, MF_BU]
                     MF[r, c, MF_TV_LPA] += abs(lpa - MF[r, c, MF_LPA])
                     MF[r, c, MF_LPA] = lpa
-            if lkind[c] != LAW_PID:        # the sliding counts and the boundary layer's extremes
+            if lkind[c] == LAW_MFSMC or lkind[c] == LAW_MIMO:        # the sliding counts, the layer's extremes
                 if lkind[c] == LAW_MIMO:
                     ok = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_OK] != 0.0
                     inside = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_INSIDE] != 0.0
@@ -298,9 +324,10 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 for i in range(3):
                     logbuf[slot, p, kk] = R[r, c, i]
                     p += 1
-            if lkind[0] == LAW_MIMO:        # the coupled law's diagnostics, channel after channel, then B_hat
-                for i in range(mimo[7].shape[1]):
-                    logbuf[slot, p, kk] = mimo[7][r, i]
+            if lkind[0] >= LAW_MIMO:       # a law over all channels: its diagnostics (then B_hat, if logged)
+                dg = mimo[7] if lkind[0] == LAW_MIMO else (lqr[11] if lkind[0] == LAW_LQR else indi[7])
+                for i in range(dg.shape[1]):
+                    logbuf[slot, p, kk] = dg[r, i]
                     p += 1
             else:
                 for c in range(C):
@@ -355,30 +382,30 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 # build then ran on one thread; tests/test_kernels.py checks the two builds are distinct).
 def _chunk_serial(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                  in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, ref_mode, traj, sig, sig_kc0,
-                  fkind, fpar, fst, R,
+                  in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, ref_mode, traj, sig,
+                  sig_kc0, fkind, fpar, fst, R,
                   MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in range(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, ref_mode, traj, sig, sig_kc0,
-                       fkind, fpar, fst, R,
+                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, ref_mode, traj, sig,
+                       sig_kc0, fkind, fpar, fst, R,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
 
 def _chunk_parallel(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                    in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, ref_mode, traj, sig, sig_kc0,
-                    fkind, fpar, fst, R,
+                    in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, ref_mode, traj, sig,
+                    sig_kc0, fkind, fpar, fst, R,
                     MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in prange(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, ref_mode, traj, sig, sig_kc0,
-                       fkind, fpar, fst, R,
+                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, ref_mode, traj, sig,
+                       sig_kc0, fkind, fpar, fst, R,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
@@ -406,9 +433,10 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         Each channel's input and the output rows of y, ydot, yddot.
     lkind, ndiag : (C,) int64
         Each channel's law (``LAW_MFSMC``: :func:`~.mfsmc.siso_mfsmc_step`, ``LAW_PID``:
-        :func:`~.pid.pid_step`; ``LAW_MIMO`` on every channel: one :func:`~.mimo.mimo_mfsmc_step`
-        over all of them) and the number of its diagnostics logged (the first ``ndiag[c]`` of its
-        row of ``ldiag``).
+        :func:`~.pid.pid_step`; ``LAW_MIMO``, ``LAW_LQR`` or ``LAW_INDI`` on every channel: one
+        :func:`~.mimo.mimo_mfsmc_step`, :func:`~.lqr.lqr_step` or :func:`~.indi.indi_step` over
+        all of them) and the number of its diagnostics logged (the first ``ndiag[c]`` of its row of
+        ``ldiag``; the whole-controller laws log their own arrays').
     lpar, lst, ldiag : (N C, N_PARAMS), (N C, N_STATE), (N C, N_DIAG)
         The laws' constants, states and diagnostics in the layouts of their step functions (a PID row
         uses the first columns), channel ``c`` of run ``r`` in row ``r C + c``.
@@ -417,6 +445,17 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         dimensions): ``p`` (N, mimo.N_PARAMS), ``ch`` (N, N_CH, C), ``mat`` (N, N_MAT, C, C), ``st``
         (N, N_STATE, C), ``inp`` (N, N_INPUT, C), ``work`` (N, N_WORK, C), ``u`` (N, C) and the
         logged diagnostics (N, MIMO_N_DIAG C + C^2): the law's, then ``B_hat`` row by row.
+    lqr : tuple of arrays
+        The LQR servo law of each run (read when ``lkind[0] == LAW_LQR``): ``F`` (N, C, C), ``K_z``
+        (N, C, n_z), ``K_i`` (N, C, C), ``b_design`` (N, C), its step ``dt`` (N,), ``iz`` (n_z,)
+        int64 (each fed-back state's measurement: an output ``< q``, else ``q`` + an input), the
+        integrators (N, C), scratch ``z`` (N, n_z), ``y``, ``y_d``, ``u`` (N, C) and the logged
+        diagnostics (N, lqr.N_DIAG C).
+    indi : tuple of arrays
+        INDI of each run (read when ``lkind[0] == LAW_INDI``): ``K`` (N, 2, C), ``B_hat`` and its
+        inverse (N, C, C), ``dt`` (N,), the integrators (N, C), scratch inputs (N, indi.N_INPUT,
+        C), ``u`` (N, C) and the logged diagnostics (N, indi.N_DIAG C + C^2): the law's, then
+        ``B_hat`` row by row.
     ref_mode : (C,) int64
         ``REF_COMMON``: ``traj[c, kc]`` (C, n_ctrl, 3), one trajectory for all runs; ``REF_SIGNAL``:
         ``sig[r, c, kc - sig_kc0]`` = (u, udot, uddot) of the run's command signal, through the filter
