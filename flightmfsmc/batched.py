@@ -4,7 +4,8 @@ Owns :func:`simulate_batched` (N runs of a linear state-space plant, first-order
 position limits and one :class:`~flightmfsmc.controllers.mfsmc.SisoMfsmcLaw` per channel, the thesis
 estimator on or off, online identification off, or one PID baseline law per channel
 (:mod:`flightmfsmc.controllers.pid`, its gains from each run's own effectiveness), or one law over all
-channels -- the coupled-B MIMO MFSMC law, the LQR servo or INDI with a constant B_hat, built per run by
+channels -- the coupled-B MIMO MFSMC law, the LQR servo, INDI with a constant B_hat or the model-based
+SMC (its channels coupled through the model's B), built per run by
 the single-run builder on the run's own plant (:func:`whole_controller`) --, advanced together
 in resumable chunks by :func:`flightmfsmc.kernels.closed_loop.closed_loop_chunk`, over the cores when
 there are many), the per-run description :class:`RunSpec` read from a resolved scenario configuration
@@ -29,7 +30,8 @@ import numpy as np
 from . import commands
 from .actuators import Actuator
 from .controllers.mfsmc import SisoMfsmcLaw, check_layer_start, law_kwargs
-from .controllers import indi as indi_controller, lqr as lqr_controller, mfsmc_mimo, pid as pid_controller
+from .controllers import (indi as indi_controller, lqr as lqr_controller, mfsmc_mimo, pid as pid_controller,
+                          smc as smc_controller)
 from .discretize import zoh
 from .errors import ScenarioError
 from .plants.linear import LinearPlant, load_linear_model, output_derivative_rows, scale_input_matrices
@@ -41,13 +43,13 @@ from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND
                                   MI_N_IN, MI_N_OK, MI_N_OK_IN, MI_POS_HIT, MI_POS_HIT_AFTER, MI_RATE_HIT,
                                   MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
                                   RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO,
-                                  LAW_PID,
+                                  LAW_PID, LAW_SMC, SMC_LOGGED,
                                   closed_loop_chunk,
                                   closed_loop_chunk_parallel, filter_max_abs, log_width)
 from .kernels.linear import affine_terms, linear_output
 from .kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 from .kernels.pid import N_DIAG as PID_N_DIAG, N_PARAMS as PID_N_PARAMS, pid_parameters
-from .kernels import indi as indi_kernel, lqr as lqr_kernel, mimo as mimo_kernel
+from .kernels import indi as indi_kernel, lqr as lqr_kernel, mimo as mimo_kernel, smc as smc_kernel
 
 
 __all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "LAW_KINDS", "WHOLE_CONTROLLERS", "TOP_KEYS",
@@ -105,11 +107,16 @@ KNOWN_KEYS = {
     # with a constant B_hat (controller.adaptive = "none")
     "lqr": set(lqr_controller.SCHEMA),
     "indi": set(indi_controller.SCHEMA) - {"identification"},
+    # the model-based SMC baseline (flightmfsmc.controllers.smc): its controller and channel tables
+    "smc": set(smc_controller.SCHEMA),
+    "smc_law": set(smc_controller.CHANNEL_SCHEMA),
 }
 # controller types the engine flies, and the law of each in the compiled loop
-LAW_KINDS = {"mfsmc_siso": LAW_MFSMC, "pid": LAW_PID, "mfsmc_mimo": LAW_MIMO, "lqr": LAW_LQR, "indi": LAW_INDI}
-# the controller types whose one law spans every channel, and the name their channels' law carries
-WHOLE_CONTROLLERS = {"mfsmc_mimo": "mimo", "lqr": "lqr", "indi": "indi"}
+LAW_KINDS = {"mfsmc_siso": LAW_MFSMC, "pid": LAW_PID, "mfsmc_mimo": LAW_MIMO, "lqr": LAW_LQR, "indi": LAW_INDI,
+             "smc": LAW_SMC}
+# the controller types whose law spans every channel (the SMC's channels are coupled through its model's
+# B), and the name their channels' law carries
+WHOLE_CONTROLLERS = {"mfsmc_mimo": "mimo", "lqr": "lqr", "indi": "indi", "smc": "smc"}
 TOP_KEYS = ("meta", "run", "plant", "actuator", "channels", "controller")
 NEUTRAL = (None, False, 0, 0.0, "", "none", "off", [], {})
 
@@ -180,7 +187,8 @@ def unsupported(cfg):
                 return f"key channels.{name}.command.{k} (not known to the batched engine)"
         law = ctrl.get(name, {})
         for k, v in law.items():
-            if k not in KNOWN_KEYS["pid_law" if pid else "law"] and not _neutral(v):
+            known = KNOWN_KEYS["pid_law" if pid else "smc_law" if ctrl.get("type") == "smc" else "law"]
+            if k not in known and not _neutral(v):
                 return f"key controller.{name}.{k} (not known to the batched engine)"
     whole = WHOLE_CONTROLLERS.get(ctrl.get("type"))
     own = KNOWN_KEYS["pid"] if pid else KNOWN_KEYS[whole] if whole else ()
@@ -308,8 +316,8 @@ class RunSpec:
             elif law.get("type") == "lqr":
                 # the fed-back states: the design states and the inputs with a lag (the gains' shapes)
                 shape = ("lqr", tuple(law["table"]["states"]), tuple(a[0] > 0 for a in self.actuators))
-            elif law.get("type") == "indi":
-                shape = ("indi",)
+            elif law.get("type") in ("indi", "smc"):
+                shape = (law["type"], law["table"].get("coupling"))
             else:
                 shape = (law["order"], law["memory"], law["boundary_layer"], law["switching"])
             chans.append((ch.name, ch.input, ch.y, ch.ydot, ch.yddot) + shape + (_command_shape(ch.command),))
@@ -420,7 +428,7 @@ def run_spec(cfg, file=None, B_scale=None):
             if ch.y not in meas:
                 raise ScenarioError(file, "controller", f"channel {ch.name!r}: y = {ch.y!r} is not a measurement; "
                                     f"expected one of {meas}")
-    for ch in (c for c in chans if c.law.get("type") not in ("pid", "mimo", "lqr", "indi")):
+    for ch in (c for c in chans if "type" not in c.law):       # the SISO MFSMC laws
         try:
             law = SisoMfsmcLaw(cdt, **ch.law)
             if law.order == 2 and not ch.yddot:
@@ -481,15 +489,17 @@ def pid_law(ch, D, output_names, input_names, actuators, cdt, file=None):
 
 
 def whole_controller(spec, cdt):
-    """The controller of a run whose one law spans every channel -- the coupled-B MIMO MFSMC law, the LQR
-    servo or INDI -- built by the single-run builder (the module's ``from_config``, with the same checks
-    and messages) on the run's own plant: a :class:`~flightmfsmc.plants.linear.LinearPlant` of its
-    matrices and its actuators (the LQR design and INDI's B_hat read them).
+    """The controller of a run whose law spans every channel -- the coupled-B MIMO MFSMC law, the LQR servo,
+    INDI or the model-based SMC (its channels coupled by the model's B) -- built by the single-run builder
+    (the module's ``from_config``, with the same checks and messages) on the run's own plant: a
+    :class:`~flightmfsmc.plants.linear.LinearPlant` of its matrices and its actuators (the LQR design,
+    INDI's B_hat and the SMC's model read them).
 
     Parameters
     ----------
     spec : RunSpec
-        A run whose channels' ``law`` is ``{"type": "mimo" | "lqr" | "indi", "table": <controller table>}``.
+        A run whose channels' ``law`` is ``{"type": "mimo" | "lqr" | "indi" | "smc", "table": <controller
+        table>}``.
     cdt : float
         Controller step (s).
     """
@@ -509,10 +519,48 @@ def whole_controller(spec, cdt):
         plant = LinearPlant(spec.A, spec.B, spec.C, spec.D, spec.dt_s, spec.state_names, spec.input_names,
                             spec.output_names, x0=spec.x0)
         acts = [Actuator(spec.dt_s, *a) for a in spec.actuators]
-        module = lqr_controller if law["type"] == "lqr" else indi_controller
+        module = {"lqr": lqr_controller, "indi": indi_controller, "smc": smc_controller}[law["type"]]
         ctrl = module.from_config(law["table"], spec.channels, meas, cdt, spec.file, plant, acts)
     spec.meta["whole_controller"] = (key, law["table"], ctrl)
     return ctrl
+
+
+def _smc_arrays(ctrls, C):
+    """The closed loop's SMC arrays (:func:`flightmfsmc.kernels.closed_loop.closed_loop_chunk`, ``smc``) of
+    the built controllers of N runs (:class:`~flightmfsmc.controllers.smc.SmcController`): per channel its
+    law's constants and model row, the measurements of its states and of the other inputs it counts as a
+    known disturbance (the same in every run of a batch), and the coupling."""
+    N, K = len(ctrls), smc_kernel
+    plan0 = ctrls[0].plan
+    nx = [len(p[2]) for p in plan0]
+    nd = [len(p[3]) for p in plan0]
+    for ctrl in ctrls:
+        if [len(p[2]) for p in ctrl.plan] != nx or [[i for i, _ in p[3]] for p in ctrl.plan] != \
+                [[i for i, _ in p[3]] for p in plan0] or [p[2] for p in ctrl.plan] != [p[2] for p in plan0]:
+            raise ValueError("the runs of one batch feed the model-based SMC different measurements (their "
+                             "models differ in structure); run them in separate sweeps")
+    nf, ndm = max(1, max(nx)), max(1, max(nd))
+    sp, sf = np.zeros((N, C, K.N_PARAMS)), np.zeros((N, C, nf))
+    six, sdi = np.zeros((C, nf), dtype=np.int64), np.zeros((C, ndm), dtype=np.int64)
+    sdb = np.zeros((N, C, ndm))
+    for c, p in enumerate(plan0):
+        six[c, :nx[c]] = p[2]
+        sdi[c, :nd[c]] = [i for i, _ in p[3]]
+    inverse = ctrls[0].coupling == "inverse"
+    sbinv, sbown = np.zeros((N, C, C)), np.zeros((N, C))
+    dg = np.zeros((N, SMC_LOGGED * C))
+    for r, ctrl in enumerate(ctrls):
+        for c, (law, p) in enumerate(zip(ctrl.laws, ctrl.plan)):
+            sp[r, c] = K.smc_parameters(law.dt, law.lam, law.eta, law.F, law.phi, law.beta, law.use_sign)
+            sf[r, c, :len(law.f)] = law.f
+            sdb[r, c, :nd[c]] = [b for _, b in p[3]]
+            dg[r, SMC_LOGGED * c + K.N_DIAG] = ctrl.b_own[c]       # the model's b_ii, logged after the law's
+        sbown[r] = ctrl.b_own
+        if inverse:
+            sbinv[r] = ctrl.B_inv
+    return (sp, sf, np.zeros((N, C, K.N_STATE)), np.zeros((N, C, nf)), six, np.array(nx, dtype=np.int64), sdi, sdb,
+            np.array(nd, dtype=np.int64), np.array([1 if inverse else 0], dtype=np.int64), sbinv, sbown,
+            np.zeros((N, C)), dg)
 
 
 def _pid_arrays(law):
@@ -833,11 +881,11 @@ class _Engine:
             return cache[key]
 
         chans = specs[0].channels
-        kinds = {"pid": LAW_PID, "mimo": LAW_MIMO, "lqr": LAW_LQR, "indi": LAW_INDI}
+        kinds = {"pid": LAW_PID, "mimo": LAW_MIMO, "lqr": LAW_LQR, "indi": LAW_INDI, "smc": LAW_SMC}
         self.lkind = np.array([kinds.get(ch.law.get("type"), LAW_MFSMC) for ch in chans], dtype=np.int64)
         # logged diagnostics: the MFSMC law's 13, the PID law's 6 and its b; the MIMO law's 11 and a row of B_hat
         per = {LAW_PID: PID_N_DIAG + 1, LAW_MIMO: mimo_kernel.N_DIAG + C, LAW_LQR: lqr_kernel.N_DIAG,
-               LAW_INDI: indi_kernel.N_DIAG + C}
+               LAW_INDI: indi_kernel.N_DIAG + C, LAW_SMC: SMC_LOGGED}
         self.ndiag = np.array([per.get(k, N_DIAG) for k in self.lkind], dtype=np.int64)
         self._whole_laws(specs, cdt)
         self.lpar = np.zeros((N, C, N_PARAMS))
@@ -876,6 +924,11 @@ class _Engine:
                     np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
         self.indi = (np.zeros((1, 2, 1)), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros(1), np.zeros((1, 1)),
                      np.zeros((1, I.N_INPUT, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
+        i1 = np.zeros((1, 1), dtype=np.int64)
+        self.smc = (np.zeros((1, 1, smc_kernel.N_PARAMS)), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)),
+                    np.zeros((1, 1, 1)), i1, np.zeros(1, dtype=np.int64), i1, np.zeros((1, 1, 1)),
+                    np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros((1, 1, 1)), np.zeros((1, 1)),
+                    np.zeros((1, 1)), np.zeros((1, 1)))
         self._whole_names = None
         if kind < LAW_MIMO:
             return
@@ -903,6 +956,8 @@ class _Engine:
                 F[r], Kz[r], Ki[r], bd[r], ldt[r] = ctrl.F, ctrl.Kz, ctrl.Ki, ctrl.b_design, ctrl.dt
             self.lqr = (F, Kz, Ki, bd, ldt, iz, np.zeros((N, C)), np.zeros((N, nz)), np.zeros((N, C)),
                         np.zeros((N, C)), np.zeros((N, C)), np.zeros((N, L.N_DIAG * C)))
+        elif kind == LAW_SMC:
+            self.smc = _smc_arrays(ctrls, C)
         else:
             K, Bm, Binv, ldt = np.zeros((N, 2, C)), np.zeros((N, C, C)), np.zeros((N, C, C)), np.zeros(N)
             dg = np.zeros((N, I.N_DIAG * C + C * C))
@@ -1021,6 +1076,7 @@ class _Engine:
                         self.in_idx, self.iy, self.iyd, self.iydd, self.lkind, self.ndiag,
                         self.lpar.reshape(-1, N_PARAMS),
                         self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo, self.lqr, self.indi,
+                        self.smc,
                         self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
                         self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
                         self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
@@ -1121,6 +1177,8 @@ class _Engine:
             return self.lqr[11][:, lqr_kernel.N_DIAG * c + 3]
         if kind == LAW_INDI:
             return self.indi[7][:, indi_kernel.N_DIAG * c + 3]
+        if kind == LAW_SMC:
+            return self.smc[13][:, SMC_LOGGED * c + smc_kernel.N_DIAG]
         return self.ldiag[:, c, PID_N_DIAG if kind == LAW_PID else D_B_HAT]
 
     def _summary(self, p, status, reason, t_stop, rows, v=None):
@@ -1159,7 +1217,7 @@ class _Engine:
                     _f(_chatter(float(tv_after), float(v["m_tv_lpa"][c][p])))
                     if n_after > 1 and v["m_ufinite_after"][c][p] else None,
             }
-            if self.lkind[c] in (LAW_MFSMC, LAW_MIMO):      # a sliding surface (as metrics.ChannelStats)
+            if self.lkind[c] in (LAW_MFSMC, LAW_MIMO, LAW_SMC):      # a sliding surface (as metrics.ChannelStats)
                 n_ok, n_in, n_ok_in = int(v["m_n_ok"][c][p]), int(v["m_n_in"][c][p]), int(v["m_n_ok_in"][c][p])
                 out["sliding_condition_pct"] = _f(100.0 * (n_ok / rows))
                 out["sliding_condition_outside_pct"] = _f(100.0 * ((n_ok - n_ok_in) / (rows - n_in))) \

@@ -8,7 +8,7 @@ transient becoming equal to the first one, the sliding-condition counts kept in 
 the settling band left and re-entered.  Every logged column must be identical bit for bit (the sign
 of zero included), the summary metrics equal to 1e-10 relative (the on-the-fly sums run in another
 order than numpy's), and the summaries with and without kept histories identical.  The other laws of
-the compiled loop (PID, LQR, INDI, the coupled MIMO law) are checked the same way against their single
+the compiled loop (PID, LQR, INDI, SMC, the coupled MIMO law) are checked the same way against their single
 runs on the per-step loop, in batches whose runs differ in B (and, for the MIMO law, in its gains).
 """
 import math
@@ -84,14 +84,16 @@ def _same(x, y):
     return type(x) is type(y) and x == y
 
 
-# ---------------------------------------------------------------- the PID, LQR and INDI baselines
-@pytest.mark.parametrize("scenario", ["3_3_4_roll_pid.toml", "3_3_4_roll_lqr.toml", "3_3_4_roll_indi.toml"])
+# ---------------------------------------------------------------- the PID, LQR, INDI and SMC baselines
+@pytest.mark.parametrize("scenario", ["3_3_4_roll_pid.toml", "3_3_4_roll_lqr.toml", "3_3_4_roll_indi.toml",
+                                      "3_3_4_roll_smc.toml"])
 def test_baseline_runs_of_many_B_equal_single_runs_with_that_B(scenario):
-    """The PID, LQR and INDI baselines in a batch of runs with different B: each run's law follows its own
-    plant (the PID's b and INDI's B_hat from the plant's input gains, the LQR designed on the plant's
-    model and actuators), as a single run of the scenario with that ``plant.B_scale`` builds it.
-    Oracle: that single run on the per-step loop (``run.engine = "python"``); logs bit for bit, metrics
-    to 1e-10 relative (the on-the-fly sums), and the same metric names (no sliding-surface metric)."""
+    """The PID, LQR, INDI and SMC baselines in a batch of runs with different B: each run's law follows its
+    own plant (the PID's b and INDI's B_hat from the plant's input gains, the LQR designed on the plant's
+    model and actuators, the SMC's b and coupling from its model), as a single run of the scenario with
+    that ``plant.B_scale`` builds it.  Oracle: that single run on the per-step loop (``run.engine =
+    "python"``); logs bit for bit, metrics to 1e-10 relative (the on-the-fly sums), and the same metric
+    names (the sliding-surface ones for the SMC only)."""
     import json
 
     from flightmfsmc.runner import run_scenario
@@ -115,7 +117,7 @@ def test_baseline_runs_of_many_B_equal_single_runs_with_that_B(scenario):
         for y_name, m in ref.summary["channels"].items():
             mb = res.summary["channels"][y_name]
             assert set(m) & set(METRICS) == set(mb) & set(METRICS), (i, y_name)
-            assert "sliding_condition_pct" not in mb and "phi_min" not in mb
+            assert ("sliding_condition_pct" in mb) == ("phi_min" in mb) == (scenario == "3_3_4_roll_smc.toml")
             for key in set(m) & set(METRICS):
                 v, w = m[key], mb[key]
                 if isinstance(v, float) and isinstance(w, float):

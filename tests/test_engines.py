@@ -1,7 +1,7 @@
 """The runner's two loops: the compiled closed loop and the per-step loop give the same run.
 
-``run_scenario`` flies a linear plant with SISO MFSMC, coupled MIMO MFSMC, PID, LQR or INDI (constant B_hat)
-and nothing else in the loop on the compiled closed loop (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
+``run_scenario`` flies a linear plant with SISO MFSMC, coupled MIMO MFSMC, PID, LQR, INDI (constant B_hat) or
+the model-based SMC and nothing else in the loop on the compiled closed loop (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
 Oracle: the per-step loop itself, called directly on the same built scenario: the log must be equal
 bit for bit (every column, the sign of zero included) and the status, reason and stop time equal,
 for completed runs, runs stopped by an output or a command bound, and a held command (``controller_every`` > 1),
@@ -71,6 +71,15 @@ CASES = [
     (SCENARIOS / "baselines/3_3_4_roll_indi.toml", ["run.t_final_s=2", "controller.B_hat=[[30.0, -5.0], [0.3, 3.0]]",
                                                     "controller.model_scale=2.0"]),
     (SCENARIOS / "baselines/3_3_4_roll_indi.toml", ["run.t_final_s=2", "run.max_abs_command=0.2"]),
+    # the model-based SMC: the measured coupling on both channels, the inverse and no coupling, sign
+    # switching with a held command, a wrong model
+    (SCENARIOS / "baselines/3_3_4_roll_smc.toml", ["run.t_final_s=3"]),
+    (SCENARIOS / "baselines/3_3_4_yaw_smc.toml", ["run.t_final_s=2"]),
+    (SCENARIOS / "baselines/3_3_4_roll_smc.toml", ["run.t_final_s=2", 'controller.coupling="inverse"']),
+    (SCENARIOS / "baselines/3_3_4_roll_smc.toml", ["run.t_final_s=2", 'controller.coupling="none"']),
+    (SCENARIOS / "baselines/3_3_4_roll_smc.toml", ["run.t_final_s=2", 'controller.aileron.switching="sign"',
+                                                   "run.controller_every=2"]),
+    (SCENARIOS / "baselines/3_3_4_roll_smc.toml", ["run.t_final_s=2", "controller.model_scale=0.5"]),
 ]
 
 

@@ -37,6 +37,7 @@ from .indi import (I_D as INDI_I_D, I_Y as INDI_I_Y, I_YD as INDI_I_YD, I_YDOT a
                    I_YDOTD as INDI_I_YDOTD, N_DIAG as INDI_N_DIAG, indi_step)
 from .lqr import lqr_step
 from .pid import pid_step
+from .smc import N_DIAG as SMC_N_DIAG, smc_step
 
 __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
            "MF_MAXE", "MF_SUM_E2", "MF_MAXU", "MF_BU", "MF_UPREV", "MF_LP", "MF_TV_LP", "MF_MAXDU", "MF_MAXDU_LATE",
@@ -45,8 +46,8 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
            "MI_CNT_E", "MI_UFIN", "MI_UFIN_AFTER", "MI_DU_FIN", "MI_N_OK", "MI_N_IN", "MI_N_OK_IN", "MI_RATE_HIT",
            "MI_RATE_HIT_AFTER", "MI_POS_HIT", "MI_POS_HIT_AFTER", "MI_CNT", "MI_K_LAST", "MI_ANY90", "MI_K_LO",
            "MI_K_HI", "MI_K_OUT", "N_MI", "REF_COMMON", "REF_SIGNAL", "FILTER_NONE", "FILTER_FIRST",
-           "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "LAW_LQR", "LAW_INDI", "log_width", "closed_loop_chunk",
-           "closed_loop_chunk_parallel", "filter_max_abs"]
+           "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "LAW_LQR", "LAW_INDI", "LAW_SMC", "SMC_LOGGED",
+           "log_width", "closed_loop_chunk", "closed_loop_chunk_parallel", "filter_max_abs"]
 
 # status of a run
 RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION = 0, 1, 2, 3
@@ -64,8 +65,11 @@ N_MI = 17
 REF_COMMON, REF_SIGNAL = 0, 1
 # the law of a channel: the SISO MFSMC step (mfsmc.siso_mfsmc_step), the PID baseline (pid.pid_step), or
 # (on every channel) one law over all channels: the coupled-B MIMO law (mimo.mimo_mfsmc_step), the LQR servo
-# (lqr.lqr_step) or INDI (indi.indi_step)
-LAW_MFSMC, LAW_PID, LAW_MIMO, LAW_LQR, LAW_INDI = 0, 1, 2, 3, 4
+# (lqr.lqr_step), INDI (indi.indi_step) or the model-based SMC (smc.smc_step per channel, coupled by B)
+LAW_MFSMC, LAW_PID, LAW_MIMO, LAW_LQR, LAW_INDI, LAW_SMC = 0, 1, 2, 3, 4, 5
+# the model-based SMC's logged values per channel: its 9 diagnostics (smc.N_DIAG), then its model's b_ii;
+# the places of phi and of the sliding and inside-layer flags among them
+SMC_LOGGED, SMC_D_PHI, SMC_D_OK, SMC_D_INSIDE = SMC_N_DIAG + 1, 4, 7, 8
 
 FILTER_NONE, FILTER_FIRST, FILTER_SECOND = 0, 1, 2
 
@@ -107,8 +111,8 @@ def _fmin(a, b):
 @kernel
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-               in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, ref_mode, traj, sig,
-               sig_kc0, fkind, fpar, fst, R,
+               in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
+               sig, sig_kc0, fkind, fpar, fst, R,
                MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
     C = in_idx.shape[0]
@@ -189,6 +193,30 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 indi_step(K[r], Bm[r], Binv[r], ldt[r], e_int[r], iinp[r], lu[r], ldg[r, :INDI_N_DIAG * C])
                 for c in range(C):
                     U[r, in_idx[c]] = lu[r, c]
+            elif lkind[0] == LAW_SMC:
+                # the model-based SMC: per channel w = v - K sat(s/phi) less the known coupling of the other
+                # inputs' measured positions, then u = B_cc^-1 w (inverse coupling) or w / b_ii
+                sp, smf, sst, sx, six, snx, sdi, sdb, snd, sinv, sbinv, sbown, sw, sdg = smc
+                dg2 = sdg[r].reshape((C, SMC_LOGGED))
+                for c in range(C):
+                    known = 0.0
+                    for t in range(snd[c]):
+                        i = sdi[c, t]
+                        known = known + sdb[r, c, t] * (Y[r, i] if i < q else Dp[r, i - q])
+                    for t in range(snx[c]):
+                        i = six[c, t]
+                        sx[r, c, t] = Y[r, i] if i < q else Dp[r, i - q]
+                    wv = smc_step(sp[r], smf[r], sst[r], dg2, c, Y[r, iy[c]], Y[r, iyd[c]], sx[r, c, :snx[c]],
+                                  R[r, c, 0], R[r, c, 1], known)
+                    sw[r, c] = wv - known
+                for c in range(C):
+                    if sinv[0] != 0:
+                        acc = 0.0
+                        for j in range(C):
+                            acc = acc + sbinv[r, c, j] * sw[r, j]
+                        U[r, in_idx[c]] = acc
+                    else:
+                        U[r, in_idx[c]] = sw[r, c] / sbown[r, c]
             for c in range(C if lkind[0] < LAW_MIMO else 0):
                 j = in_idx[c]
                 if lkind[c] == LAW_MFSMC:
@@ -258,10 +286,13 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     lpa = lp_a * MF[r, c, MF_LPA] + MF[r, c, MF_BU]
                     MF[r, c, MF_TV_LPA] += abs(lpa - MF[r, c, MF_LPA])
                     MF[r, c, MF_LPA] = lpa
-            if lkind[c] == LAW_MFSMC or lkind[c] == LAW_MIMO:        # the sliding counts, the layer's extremes
+            if lkind[c] == LAW_MFSMC or lkind[c] == LAW_MIMO or lkind[c] == LAW_SMC:   # sliding counts, layer
                 if lkind[c] == LAW_MIMO:
                     ok = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_OK] != 0.0
                     inside = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_INSIDE] != 0.0
+                elif lkind[c] == LAW_SMC:
+                    ok = smc[13][r, SMC_LOGGED * c + SMC_D_OK] != 0.0
+                    inside = smc[13][r, SMC_LOGGED * c + SMC_D_INSIDE] != 0.0
                 else:
                     ok = ldiag[r * C + c, D_OK] != 0.0
                     inside = ldiag[r * C + c, D_INSIDE] != 0.0
@@ -274,6 +305,8 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 if new_ctrl:
                     if lkind[c] == LAW_MIMO:
                         phi = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_PHI]
+                    elif lkind[c] == LAW_SMC:
+                        phi = smc[13][r, SMC_LOGGED * c + SMC_D_PHI]
                     else:
                         phi = ldiag[r * C + c, D_PHI]
                     MF[r, c, MF_PHIMIN] = _fmin(MF[r, c, MF_PHIMIN], phi)
@@ -325,7 +358,8 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     logbuf[slot, p, kk] = R[r, c, i]
                     p += 1
             if lkind[0] >= LAW_MIMO:       # a law over all channels: its diagnostics (then B_hat, if logged)
-                dg = mimo[7] if lkind[0] == LAW_MIMO else (lqr[11] if lkind[0] == LAW_LQR else indi[7])
+                dg = mimo[7] if lkind[0] == LAW_MIMO else (lqr[11] if lkind[0] == LAW_LQR else
+                                                           (indi[7] if lkind[0] == LAW_INDI else smc[13]))
                 for i in range(dg.shape[1]):
                     logbuf[slot, p, kk] = dg[r, i]
                     p += 1
@@ -382,30 +416,30 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 # build then ran on one thread; tests/test_kernels.py checks the two builds are distinct).
 def _chunk_serial(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                  in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, ref_mode, traj, sig,
-                  sig_kc0, fkind, fpar, fst, R,
+                  in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
+                  sig, sig_kc0, fkind, fpar, fst, R,
                   MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in range(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, ref_mode, traj, sig,
-                       sig_kc0, fkind, fpar, fst, R,
+                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
+                       sig, sig_kc0, fkind, fpar, fst, R,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
 
 def _chunk_parallel(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                    in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, ref_mode, traj, sig,
-                    sig_kc0, fkind, fpar, fst, R,
+                    in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
+                    sig, sig_kc0, fkind, fpar, fst, R,
                     MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in prange(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, ref_mode, traj, sig,
-                       sig_kc0, fkind, fpar, fst, R,
+                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
+                       sig, sig_kc0, fkind, fpar, fst, R,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
@@ -433,10 +467,11 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         Each channel's input and the output rows of y, ydot, yddot.
     lkind, ndiag : (C,) int64
         Each channel's law (``LAW_MFSMC``: :func:`~.mfsmc.siso_mfsmc_step`, ``LAW_PID``:
-        :func:`~.pid.pid_step`; ``LAW_MIMO``, ``LAW_LQR`` or ``LAW_INDI`` on every channel: one
-        :func:`~.mimo.mimo_mfsmc_step`, :func:`~.lqr.lqr_step` or :func:`~.indi.indi_step` over
-        all of them) and the number of its diagnostics logged (the first ``ndiag[c]`` of its row of
-        ``ldiag``; the whole-controller laws log their own arrays').
+        :func:`~.pid.pid_step`; ``LAW_MIMO``, ``LAW_LQR``, ``LAW_INDI`` or ``LAW_SMC`` on every
+        channel: one :func:`~.mimo.mimo_mfsmc_step`, :func:`~.lqr.lqr_step` or
+        :func:`~.indi.indi_step` over all of them, or :func:`~.smc.smc_step` per channel coupled by B)
+        and the number of its diagnostics logged (the first ``ndiag[c]`` of its row of ``ldiag``; the
+        laws over all channels log their own arrays').
     lpar, lst, ldiag : (N C, N_PARAMS), (N C, N_STATE), (N C, N_DIAG)
         The laws' constants, states and diagnostics in the layouts of their step functions (a PID row
         uses the first columns), channel ``c`` of run ``r`` in row ``r C + c``.
@@ -456,6 +491,14 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         inverse (N, C, C), ``dt`` (N,), the integrators (N, C), scratch inputs (N, indi.N_INPUT,
         C), ``u`` (N, C) and the logged diagnostics (N, indi.N_DIAG C + C^2): the law's, then
         ``B_hat`` row by row.
+    smc : tuple of arrays
+        The model-based SMC of each run (read when ``lkind[0] == LAW_SMC``): per channel the law's
+        constants (N, C, smc.N_PARAMS), model rows ``f`` (N, C, n_f), error integrals (N, C, 1),
+        scratch states (N, C, n_f), their measurements ``ix`` (C, n_f) int64 and counts (C,), the
+        other inputs' measurements (C, n_d) int64, their coefficients (N, C, n_d) and counts (C,),
+        ``inverse`` (1,) int64 (1: ``u = B_cc^-1 w``, 0: ``u = w / b_ii``), ``B_cc^-1`` (N, C, C),
+        ``b_ii`` (N, C), scratch ``w`` (N, C) and the logged values (N, SMC_LOGGED C).  A
+        measurement index below ``q`` is an output, else ``q`` + an input.
     ref_mode : (C,) int64
         ``REF_COMMON``: ``traj[c, kc]`` (C, n_ctrl, 3), one trajectory for all runs; ``REF_SIGNAL``:
         ``sig[r, c, kc - sig_kc0]`` = (u, udot, uddot) of the run's command signal, through the filter
