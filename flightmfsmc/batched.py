@@ -97,19 +97,24 @@ KNOWN_KEYS = {
                 "sideslip_gain_ps"},
     "law": {"order", "lambda", "eta", "sigma_u", "g_upp", "g_low", "b_upp0", "b_low0", "memory", "boundary_layer",
             "phi_const", "switching", "estimator"},
-    # the PID baseline (flightmfsmc.controllers.pid): every key of its channel and controller tables
-    "pid_law": set(pid_controller.CHANNEL_SCHEMA),
-    "pid": set(pid_controller.SCHEMA),
+    # the other controllers' keys, listed here rather than read from their schemas: a key added to a
+    # controller must be decided on here (tests/test_engines.py compares these with the schemas), since the
+    # engine reproduces only what the step functions and the arrays it reads from the built controller do
+    # the PID baseline (flightmfsmc.controllers.pid): its channel and controller tables
+    "pid_law": {"b", "crossover_radps", "N_i", "T_d_s", "K_p", "K_i", "K_d", "derivative_filter_s", "feedforward",
+                "anti_windup"},
+    "pid": {"model_scale"},
     # the coupled-B MIMO law (flightmfsmc.controllers.mfsmc_mimo): its controller table, online
     # identification and zero tuning off (refused above when switched on)
-    "mimo": set(mfsmc_mimo.SCHEMA) - {"identification", "zero_tuning"},
-    # the LQR servo and INDI baselines (flightmfsmc.controllers.lqr, .indi): their controller tables, INDI
-    # with a constant B_hat (controller.adaptive = "none")
-    "lqr": set(lqr_controller.SCHEMA),
-    "indi": set(indi_controller.SCHEMA) - {"identification"},
+    "mimo": {"order", "lambda", "eta", "sigma_u", "B_upp", "B_low", "sign_preserving", "beta_mode", "memory",
+             "boundary_layer", "phi_const", "switching", "cond_max"},
+    # the LQR servo and INDI baselines (flightmfsmc.controllers.lqr, .indi), INDI with a constant B_hat
+    # (controller.adaptive = "none")
+    "lqr": {"model", "states", "Q_states", "Q_actuators", "Q_integrators", "R", "feedforward", "model_scale"},
+    "indi": {"B_hat", "K_p", "K_i", "model_scale", "cond_max", "adaptive"},
     # the model-based SMC baseline (flightmfsmc.controllers.smc): its controller and channel tables
-    "smc": set(smc_controller.SCHEMA),
-    "smc_law": set(smc_controller.CHANNEL_SCHEMA),
+    "smc": {"model", "model_scale", "coupling", "cond_max"},
+    "smc_law": {"lambda", "eta", "F", "b_uncertainty", "phi", "switching"},
 }
 # controller types the engine flies, and the law of each in the compiled loop
 LAW_KINDS = {"mfsmc_siso": LAW_MFSMC, "pid": LAW_PID, "mfsmc_mimo": LAW_MIMO, "lqr": LAW_LQR, "indi": LAW_INDI,
@@ -407,8 +412,8 @@ def run_spec(cfg, file=None, B_scale=None):
         if ch["input"] in used:
             raise ScenarioError(file, f"{key}.input", "an input no other channel drives", ch["input"])
         used.add(ch["input"])
-        for sig in ("y", "ydot", "yddot"):
-            if ch[sig] and ch[sig] not in outputs:
+        for sig in ("y", "ydot", "yddot"):      # as scenario.build: y and ydot required; yddot "" means none
+            if (ch[sig] or sig != "yddot") and ch[sig] not in outputs:
                 raise ScenarioError(file, f"{key}.{sig}", "a plant output: " + ", ".join(outputs), ch[sig])
         _reference(ch["command"], cdt, file, f"{key}.command")  # validation of the filter
         law = cfg["controller"].get(name)
@@ -1325,7 +1330,7 @@ def _chatter(tv, tv_lp):
 
 
 def simulate_batched(specs, keep=(), history_every=0, chunk_steps=None, parallel=None, on_chunk=None):
-    """Run many linear-plant MFSMC runs; return one :class:`BatchResult` per run.
+    """Run many linear-plant runs of any controller of :data:`LAW_KINDS`; return one :class:`BatchResult` per run.
 
     Runs are grouped by :meth:`RunSpec.signature` (same step, final time, names, law structure and
     command shape); each group runs on the compiled closed loop
@@ -1404,9 +1409,9 @@ def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chu
 
 def log_columns(engine):
     """The names of the rows of a block of ``engine.hist[r]`` (shape (values, log rows); before the gains
-    and ``t_s``, ``k``):
-    outputs, applied positions, commands, then per channel ``y_ref, ydot_ref, yddot_ref`` (the last one
-    named ``""`` where the channel has no ``yddot``), then per channel the law's 13 diagnostics."""
+    and ``t_s``, ``k``): outputs, applied positions, commands, then per channel ``y_ref, ydot_ref,
+    yddot_ref`` (the last one named ``""`` where the channel has no ``yddot``), then the controller's
+    diagnostics (the columns of its ``diagnostic_names``)."""
     chans = engine.specs[0].channels
     names = list(engine.out_names) + list(engine.in_names) + [f"{c}_cmd" for c in engine.in_names]
     for ch in chans:

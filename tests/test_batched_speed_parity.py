@@ -167,3 +167,94 @@ def test_mimo_runs_of_many_B_and_gains_in_one_batch_equal_their_single_runs():
     # the variants flew different laws: their logged B_hat and boundary layers differ
     assert got[2].log["aileron_b_hat_radps2_per_rad"].iloc[0] != got[0].log["aileron_b_hat_radps2_per_rad"].iloc[0]
     assert got[1].log["aileron_phi_radps"].iloc[0] != got[0].log["aileron_phi_radps"].iloc[0]
+
+
+# ---------------------------------------------------------------- batches, specs and buffers
+def _same_logs(a, b):
+    assert list(a.columns) == list(b.columns) and len(a) == len(b)
+    for c in a.columns:
+        (xa, na), (xb, nb) = _bits(a[c].to_numpy(float)), _bits(b[c].to_numpy(float))
+        assert np.array_equal(na, nb) and np.array_equal(xa, xb), c
+
+
+PID_ROLL = SCENARIOS / "baselines" / "3_3_4_roll_pid.toml"
+
+
+def test_pid_runs_made_by_with_B_fly_their_own_gains():
+    """``RunSpec.with_B`` copies share their channels' law tables: each run must still take its own
+    effectiveness (the PID's b from its own D).  Oracle: the same runs built by ``run_spec`` with the
+    factor (their own tables), and the logged b equal to the factor times the nominal D[pdot, da]."""
+    cfg, path = scn.load(PID_ROLL, ["run.t_final_s=1"])
+    base = run_spec(cfg, path)
+    fs = [0.5, 1.0, 2.0]
+    shared = simulate_batched([base.with_B(base.B * f) for f in fs], keep=range(3))
+    own = simulate_batched([run_spec(cfg, path, B_scale=f) for f in fs], keep=range(3))
+    i, j = base.output_names.index("pdot_radps2"), base.input_names.index("da_rad")
+    for a, b, f in zip(shared, own, fs):
+        _same_logs(a.log, b.log)
+        assert a.log["aileron_b_hat_radps2_per_rad"].iloc[0] == f * base.D[i, j]
+
+
+def test_pid_runs_sharing_tables_take_their_own_position_limit():
+    """Two runs sharing their law tables with different actuator position limits: the PID's clamp follows
+    each run's own limit (oracle: the limited run alone; its integrator is clamped)."""
+    import dataclasses
+
+    cfg, path = scn.load(PID_ROLL, ["run.t_final_s=2", "controller.aileron.N_i=0.5"])
+    base = run_spec(cfg, path)
+    lim = dataclasses.replace(base, actuators=tuple((t, r, 0.05) for t, r, _ in base.actuators))
+    both = simulate_batched([base, lim], keep=[0, 1])
+    alone = simulate_batched([lim], keep=[0])
+    assert both[1].log["aileron_clamped_flag"].max() == 1.0 and both[0].log["aileron_clamped_flag"].max() == 0.0
+    _same_logs(both[1].log, alone[0].log)
+
+
+def test_a_batch_of_runs_of_different_controllers_flies_each_with_its_own():
+    """One call with runs of the SISO MFSMC pair, the PID baseline, the coupled MIMO law and the SMC,
+    interleaved: each run's log is the one it has alone (the engine groups the runs by law, never flies one
+    with another's)."""
+    ov = ["run.t_final_s=1"]
+    files = [THESIS / "3_3_4_roll.toml", PID_ROLL, THESIS / "3_3_6_roll_true_sign_preserving.toml",
+             SCENARIOS / "baselines" / "3_3_4_roll_smc.toml"]
+    specs = [run_spec(*scn.load(f, ov)) for f in files]
+    assert len({s.signature() for s in specs}) == len(specs)
+    order = [0, 1, 2, 3, 1, 0]
+    mixed = simulate_batched([specs[i] for i in order], keep=range(len(order)))
+    for i, res in zip(order, mixed):
+        _same_logs(res.log, simulate_batched([specs[i]], keep=[0])[0].log)
+
+
+@pytest.mark.parametrize("overrides", [["plant.B_scale=[[1,1],[0,1],[1,1],[1,1]]"],         # b_p = 0: no PID rule
+                                       ['channels.aileron.ydot=""', "controller.aileron.b=30.0"]])
+def test_run_spec_refuses_what_scenario_build_refuses(overrides):
+    """A scenario the single-run builder refuses is refused by ``run_spec`` with the same message (a sweep
+    then records that run's error instead of failing its batch in the engine)."""
+    from flightmfsmc.errors import ScenarioError
+
+    cfg, path = scn.load(PID_ROLL, overrides)
+    with pytest.raises(ScenarioError) as want:
+        scn.build(cfg, path)
+    with pytest.raises(ScenarioError) as got:
+        run_spec(cfg, path)
+    assert str(got.value) == str(want.value)
+
+
+@pytest.mark.parametrize("chunk, tail_is_view", [(400, True), (450, False)])     # 1001 rows: tails 201 and 101
+def test_kept_blocks_are_handed_over_as_views_and_a_short_tail_is_copied(chunk, tail_is_view):
+    """The kept log's blocks: the buffer one row of the log wide, each full chunk handed over as a view of
+    its buffer (no copy), a tail shorter than half a chunk copied so that it does not keep a whole buffer
+    alive.  Oracle: the row count and numpy's ownership flags."""
+    from flightmfsmc.batched import log_columns, simulate_spec
+
+    spec = run_spec(*scn.load(PID_ROLL, ["run.t_final_s=1"]))
+    seen, widths = [], []
+
+    def take(engine, k):
+        widths.append((engine.logbuf.shape[1], engine.width, len(log_columns(engine))))
+        seen.append(engine.hist[0][-1])
+        return False
+
+    simulate_spec(spec, keep_log=True, chunk_steps=chunk, on_chunk=take)
+    assert [b.shape[1] for b in seen] == [chunk, chunk, 1001 - 2 * chunk]
+    assert all(w[0] == w[1] == w[2] for w in widths)
+    assert all(not b.flags.owndata for b in seen[:-1]) and (not seen[-1].flags.owndata) == tail_is_view

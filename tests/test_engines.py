@@ -43,6 +43,9 @@ CASES = [
     (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=2", "run.controller_every=4"]),
     (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=3", "actuator.position_limit=0.05",
                                                    "controller.aileron.N_i=0.5"]),
+    (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=2", "controller.model_scale=0.5"]),
+    (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=2", "controller.aileron.b=30.0",
+                                                   "controller.rudder.b=3.5"]),   # the table's b, not the plant's
     (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=2", "run.max_abs_command=0.05"]),  # at t = 0
     (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=2", "run.max_abs_output=40"]),    # at 0.08 s
     # the coupled-B MIMO law (3.205-3.210): the appendix B_hat, the true signs with and without their
@@ -153,3 +156,21 @@ def test_run_engine_python_takes_the_per_step_loop_with_the_same_log():
     assert (auto.engine, python.engine) == ("compiled", "python")
     for c in auto.log.columns:
         np.testing.assert_array_equal(auto.log[c].to_numpy(), python.log[c].to_numpy(), err_msg=c)
+
+
+def test_the_engine_knows_each_controllers_keys_by_name():
+    """The batched engine lists the keys it reproduces of every controller it flies; they must be exactly the
+    keys of the controller's schema (less online identification and zero tuning, which it refuses), so
+    that a key added to a controller fails here until someone decides whether the compiled loop does what
+    the key does.  Oracle: the schemas themselves."""
+    from flightmfsmc.batched import KNOWN_KEYS
+    from flightmfsmc.controllers import indi, lqr, mfsmc, mfsmc_mimo, pid, smc
+
+    online = {"identification", "zero_tuning"}
+    assert KNOWN_KEYS["pid_law"] == set(pid.CHANNEL_SCHEMA) and KNOWN_KEYS["pid"] == set(pid.SCHEMA)
+    assert KNOWN_KEYS["mimo"] == set(mfsmc_mimo.SCHEMA) - online
+    assert KNOWN_KEYS["lqr"] == set(lqr.SCHEMA)
+    assert KNOWN_KEYS["indi"] == set(indi.SCHEMA) - online
+    assert KNOWN_KEYS["smc"] == set(smc.SCHEMA) and KNOWN_KEYS["smc_law"] == set(smc.CHANNEL_SCHEMA)
+    assert KNOWN_KEYS["law"] == set(mfsmc.CHANNEL_SCHEMA) and set(mfsmc.SCHEMA) == online
+

@@ -266,7 +266,9 @@ def test_same_seed_same_table_and_batched_equals_single(tmp_path):
     b = run_sweep(p, tmp_path / "b", progress=False, figures=False)
     pd.testing.assert_frame_equal(a, b, check_exact=True)
     assert set(a["engine"]) == {"batched"}
-    q = _write(tmp_path, _sweep_text(runs=4, extra='engine = "single"'), "single.toml")
+    # the oracle: single runs on the per-step loop (a single run of this scenario would take the compiled loop)
+    single = _sweep_text(runs=4, extra='engine = "single"').replace('set = [', """set = ['run.engine="python"', """)
+    q = _write(tmp_path, single, "single.toml")
     s = run_sweep(q, tmp_path / "s", progress=False, figures=False)
     assert set(s["engine"]) == {"single"}
     pd.testing.assert_frame_equal(a[["run", "seed", "status", "param.plant.B_scale"]],
@@ -495,8 +497,9 @@ def test_the_shipped_baseline_and_mimo_sweeps_on_the_batched_engine_equal_their_
         assert old in text
         text = text.replace(old, new, 1)
     a = run_sweep(_write(tmp_path, text, "b.toml"), tmp_path / "a", progress=False, figures=False)
-    s = run_sweep(_write(tmp_path, text.replace('engine = "auto"', 'engine = "single"'), "s.toml"),
-                  tmp_path / "s", progress=False, figures=False)
+    # the oracle: single runs on the per-step loop (a single run of these would take the compiled loop)
+    single = text.replace('engine = "auto"', 'engine = "single"').replace("set = [", """set = ['run.engine="python"', """)
+    s = run_sweep(_write(tmp_path, single, "s.toml"), tmp_path / "s", progress=False, figures=False)
     assert set(a["engine"]) == {"batched"} and set(s["engine"]) == {"single"} and len(a) == 6
     pd.testing.assert_frame_equal(a[["run", "seed", "status", "param.plant.B_scale"]],
                                   s[["run", "seed", "status", "param.plant.B_scale"]])

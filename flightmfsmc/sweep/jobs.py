@@ -34,7 +34,7 @@ def choose_engine(plan):
             if top not in KNOWN_TABLES:
                 why = f"varied key {p['key']!r} (not modelled by the batched engine)"
                 break
-            if p["key"].endswith("identification.enabled"):
+            if p["key"].endswith(("identification.enabled", "zero_tuning.enabled")) or p["key"] == "controller.adaptive":
                 why = f"varied key {p['key']!r} (online identification is not batched)"
                 break
     if why is None:
@@ -44,7 +44,8 @@ def choose_engine(plan):
     if want == "single":
         return "single", "engine = 'single' in the sweep file"
     if why is None:
-        return "batched", "linear plant and mfsmc_siso, every varied key and metric supported"
+        return "batched", (f"linear plant and {plan.base_cfg['controller']['type']}, every varied key and metric "
+                           "supported")
     if want == "batched":
         raise ScenarioError(plan.path, "sweep.engine", "a base scenario and parameters the batched engine can "
                             f"run ({why})", "batched")
