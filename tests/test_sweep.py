@@ -510,3 +510,26 @@ def test_the_shipped_baseline_and_mimo_sweeps_on_the_batched_engine_equal_their_
     siso = Plan(*load_sweep(SCENARIOS / "sweeps" / "thesis_B_uncertainty.toml"))
     assert [json.loads(v) for v in a["param.plant.B_scale"]] == [siso.run(i)["params"]["plant.B_scale"]
                                                                 for i in range(6)]
+
+
+def test_a_varied_online_identification_takes_single_runs(tmp_path):
+    """Varying a key that switches online identification on (INDI's controller.adaptive, a law's
+    zero_tuning.enabled) makes the sweep single runs, with the key named: the batched engine has no online
+    identification (oracle: the engine choice and its reason, before anything runs); varying its gains
+    instead keeps the batched engine."""
+    base = (SCENARIOS / "baselines" / "3_3_4_roll_indi.toml").resolve()
+    text = f'''
+[sweep]
+base = "{base.as_posix()}"
+runs = 1
+[[sweep.params]]
+key = "controller.adaptive"
+values = ["none", "rls"]
+'''
+    plan = Plan(*load_sweep(_write(tmp_path, text, "adaptive.toml")))
+    engine, why = choose_engine(plan)
+    assert engine == "single" and "controller.adaptive" in why and "identification" in why
+    gains = text.replace('key = "controller.adaptive"', 'key = "controller.K_p"').replace(
+        'values = ["none", "rls"]', 'values = [[8.8], [12.0]]')
+    fixed = Plan(*load_sweep(_write(tmp_path, gains, "gains.toml")))
+    assert choose_engine(fixed) == ("batched", "linear plant and indi, every varied key and metric supported")
