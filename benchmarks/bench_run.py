@@ -8,7 +8,10 @@ per-step loop), interleaved over the repeats so that machine-speed drift hits bo
    is simulated seconds per wall second (target of the issue: 5,000x);
 2. from the command line with log and figures: ``flightmfsmc run ... --set run.t_final_s=110`` minus
    ``... =10`` (the cost of 100 extra simulated seconds, start-up cancelled), as simulated seconds
-   per wall second of the difference (target: 100x).
+   per wall second of the difference (target: 100x);
+3. row 1 for every controller the compiled loop flies (the 3.3.4 and 3.3.6 roll steps and the
+   baselines of ``scenarios/baselines/3_3_4_roll_*.toml``; the baselines' design -- an LQR's
+   Riccati equation, for one -- is inside, as in every run).
 
 The first in-process call (numba's kernels loaded from the on-disk cache, or compiled) is timed
 apart. Usage: ``python benchmarks/bench_run.py [--repeats 5]``.
@@ -26,13 +29,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "thesis" / "3_3_4_roll.toml"
 ENGINES = ("auto", "python")
+# every controller the compiled closed loop flies, on the thesis lateral model (10 s roll steps)
+CONTROLLERS = {"SISO MFSMC": SCENARIO, "coupled MIMO MFSMC": ROOT / "scenarios" / "thesis" / "3_3_6_roll.toml",
+               **{name: ROOT / "scenarios" / "baselines" / f"3_3_4_roll_{key}.toml"
+                  for name, key in (("PID", "pid"), ("LQR", "lqr"), ("INDI", "indi"), ("SMC", "smc"))}}
 
 
-def in_process(engine, t_final_s=10.0):
+def in_process(engine, t_final_s=10.0, scenario=SCENARIO):
     from flightmfsmc.runner import run_scenario
 
     t0 = time.perf_counter()
-    out = run_scenario(SCENARIO, [f"run.t_final_s={t_final_s}", f'run.engine="{engine}"'])
+    out = run_scenario(scenario, [f"run.t_final_s={t_final_s}", f'run.engine="{engine}"'])
     return time.perf_counter() - t0, out.engine
 
 
@@ -72,6 +79,17 @@ def main():
         print(f"  engine {e:6s}: {m * 1e3:8.1f} ms  {10.0 / m:8.0f}x real time (target 5,000x)")
     r = statistics.median(inproc["python"]) / statistics.median(inproc["auto"])
     print(f"  compiled / per-step speed-up: {r:.1f}x")
+    print(f"every controller of the compiled loop, in-process run_scenario, 10 s simulated, median of {args.repeats}:")
+    for name, scen in CONTROLLERS.items():
+        for e in ENGINES:
+            in_process(e, 0.1, scen)                 # its kernels loaded, its first call paid
+        t = {e: [] for e in ENGINES}
+        for _ in range(args.repeats):
+            for e in ENGINES:
+                t[e].append(in_process(e, 10.0, scen)[0])
+        a, p = statistics.median(t["auto"]), statistics.median(t["python"])
+        print(f"  {name:20s} compiled {a * 1e3:7.1f} ms ({10.0 / a:6.0f}x real time), per-step {p * 1e3:7.1f} ms "
+              f"({10.0 / p:5.0f}x): {p / a:5.1f}x faster")
     print(f"command line with log and figures, 110 s minus 10 s, median of {len(diff['auto'])}:")
     for e in ENGINES:
         m = statistics.median(diff[e])
