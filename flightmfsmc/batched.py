@@ -340,10 +340,10 @@ def _command_shape(cmd):
         (tuple(sigs),)
 
 
-def run_spec(cfg, file=None, B_scale=None):
+def run_spec(cfg, file=None, B_scale=None, controller=None):
     """The :class:`RunSpec` of a resolved scenario configuration.
 
-    Validates what :func:`flightmfsmc.scenario.build` validates for a linear plant and the SISO law,
+    Validates what :func:`flightmfsmc.scenario.build` validates for a linear plant and its controller,
     in the same order and with the same messages.
 
     Parameters
@@ -355,6 +355,10 @@ def run_spec(cfg, file=None, B_scale=None):
     B_scale : float or array_like, optional
         Input-matrix factor (:func:`scale_input_matrices`); default ``cfg['plant']['B_scale']`` when the
         plant table has that key.
+    controller : object, optional
+        The controller :func:`flightmfsmc.scenario.build` made of this configuration (``B_scale`` not
+        given), for a law over all channels: used, unstepped, instead of building it again (a single
+        run's LQR is then designed once).
 
     Returns
     -------
@@ -453,6 +457,8 @@ def run_spec(cfg, file=None, B_scale=None):
                    x0=np.array(x0 if x0 is not None else model["x0"], dtype=float), actuators=tuple(acts),
                    channels=tuple(chans), file=Path(file) if file else None)
     if cfg["controller"]["type"] in WHOLE_CONTROLLERS:
+        if controller is not None and B_scale is None:
+            spec.meta["whole_controller"] = (_whole_key(spec, cdt), spec.channels[0].law["table"], controller)
         whole_controller(spec, cdt)     # the single-run builder's checks and messages
     return spec
 
@@ -512,8 +518,7 @@ def whole_controller(spec, cdt):
     # the last one built is kept in the spec's meta (run_spec validates with it, the engine then reads its
     # arrays: an LQR design costs tens of ms), keyed by what it reads; RunSpec.with_B copies share the meta
     # and replace the entry, so it holds one controller, whatever the number of runs
-    key = (id(law["table"]), cdt) + (() if law["type"] == "mimo" else (
-        spec.A.tobytes(), spec.B.tobytes(), spec.C.tobytes(), spec.D.tobytes(), spec.actuators))
+    key = _whole_key(spec, cdt)
     hit = spec.meta.get("whole_controller")
     if hit is not None and hit[0] == key and hit[1] is law["table"]:
         return hit[2]
@@ -528,6 +533,14 @@ def whole_controller(spec, cdt):
         ctrl = module.from_config(law["table"], spec.channels, meas, cdt, spec.file, plant, acts)
     spec.meta["whole_controller"] = (key, law["table"], ctrl)
     return ctrl
+
+
+def _whole_key(spec, cdt):
+    """What :func:`whole_controller` reads of a run: its table, the controller step and (but for the MIMO
+    law, which reads no plant) the plant's matrices and actuators."""
+    law = spec.channels[0].law
+    return (id(law["table"]), cdt) + (() if law["type"] == "mimo" else (
+        spec.A.tobytes(), spec.B.tobytes(), spec.C.tobytes(), spec.D.tobytes(), spec.actuators))
 
 
 def _smc_arrays(ctrls, C):

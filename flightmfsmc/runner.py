@@ -195,7 +195,7 @@ def _simulate(cfg, path, setup, sink):
         result = RunResult(None, *stop_reason(KeyboardInterrupt(), 0.0))
         engine = "compiled"
     elif compiled:
-        spec = batched.run_spec(cfg, path)
+        spec = batched.run_spec(cfg, path, controller=setup.controller)
         state = {"k0": 0}
 
         def on_chunk(engine, k_end):
