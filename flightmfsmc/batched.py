@@ -5,12 +5,11 @@ position limits and one :class:`~flightmfsmc.controllers.mfsmc.SisoMfsmcLaw` per
 estimator on or off, online identification off, or one PID baseline law per channel
 (:mod:`flightmfsmc.controllers.pid`, its gains from each run's own effectiveness), or one law over all
 channels -- the coupled-B MIMO MFSMC law, the LQR servo, INDI with a constant B_hat or the model-based
-SMC (its channels coupled through the model's B), built per run by
-the single-run builder on the run's own plant (:func:`whole_controller`) --, advanced together
-in resumable chunks by :func:`flightmfsmc.kernels.closed_loop.closed_loop_chunk`, over the cores when
-there are many), the per-run description :class:`RunSpec` read from a resolved scenario configuration
-(:func:`run_spec`),
-the rule that scales a plant's input matrix per run (:func:`scale_input_matrices`), the summaries of
+SMC (its channels coupled through the model's B), built per run by the single-run builder on the run's
+own plant (:func:`whole_controller`) --, advanced together in resumable chunks by
+:func:`flightmfsmc.kernels.closed_loop.closed_loop_chunk`, over the cores when there are many), the
+per-run description :class:`RunSpec` read from a resolved scenario configuration (:func:`run_spec`), the
+rule that scales a plant's input matrix per run (:func:`scale_input_matrices`), the summaries of
 ``summary.json`` from the loop's on-the-fly metrics and the test :func:`unsupported` that says which
 scenarios it cannot reproduce.  It reproduces :func:`flightmfsmc.simulation.simulate` operation by
 operation (the same step kernels, discretization, step order, timing, stop rules and messages),
@@ -43,9 +42,8 @@ from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND
                                   MI_N_IN, MI_N_OK, MI_N_OK_IN, MI_POS_HIT, MI_POS_HIT_AFTER, MI_RATE_HIT,
                                   MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
                                   RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO,
-                                  LAW_PID, LAW_SMC, SMC_LOGGED,
-                                  closed_loop_chunk,
-                                  closed_loop_chunk_parallel, filter_max_abs, log_width)
+                                  LAW_PID, LAW_SMC, SMC_LOGGED, closed_loop_chunk, closed_loop_chunk_parallel,
+                                  filter_max_abs, log_width)
 from .kernels.linear import affine_terms, linear_output
 from .kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 from .kernels.pid import N_DIAG as PID_N_DIAG, N_PARAMS as PID_N_PARAMS, pid_parameters
@@ -234,8 +232,10 @@ class ChannelSpec:
     """One controlled channel of a run: signal names, command table and law.
 
     ``law`` is the SISO MFSMC law's keyword arguments (:func:`~flightmfsmc.controllers.mfsmc.law_kwargs`),
-    or for the PID baseline ``{"type": "pid", "table": <its channel table>, "model_scale": <factor>}``
-    (its gains follow from each run's own effectiveness, :func:`pid_law`).
+    for the PID baseline ``{"type": "pid", "table": <its channel table>, "model_scale": <factor>}`` (its
+    gains follow from each run's own effectiveness, :func:`pid_law`), and for a law over all channels
+    ``{"type": "mimo" | "lqr" | "indi" | "smc", "table": <the controller table>}``, one dict shared by
+    the run's channels (built on each run's own plant, :func:`whole_controller`).
     """
 
     name: str
@@ -901,7 +901,8 @@ class _Engine:
         chans = specs[0].channels
         kinds = {"pid": LAW_PID, "mimo": LAW_MIMO, "lqr": LAW_LQR, "indi": LAW_INDI, "smc": LAW_SMC}
         self.lkind = np.array([kinds.get(ch.law.get("type"), LAW_MFSMC) for ch in chans], dtype=np.int64)
-        # logged diagnostics: the MFSMC law's 13, the PID law's 6 and its b; the MIMO law's 11 and a row of B_hat
+        # logged diagnostics per channel: the SISO MFSMC law's 13; the PID's 6 and its b; the MIMO law's 11 and a
+        # row of B_hat; the LQR's 4; INDI's 4 and a row of B_hat; the SMC's 9 and its model's b
         per = {LAW_PID: PID_N_DIAG + 1, LAW_MIMO: mimo_kernel.N_DIAG + C, LAW_LQR: lqr_kernel.N_DIAG,
                LAW_INDI: indi_kernel.N_DIAG + C, LAW_SMC: SMC_LOGGED}
         self.ndiag = np.array([per.get(k, N_DIAG) for k in self.lkind], dtype=np.int64)
@@ -917,8 +918,8 @@ class _Engine:
                     key = (id(s.channels[c].law), s.D.tobytes(), s.actuators)
                     hit = pid_cache.get(key)
                     if hit is None or hit[0] is not s.channels[c].law:
-                        law = pid_law(s.channels[c], s.D, s.output_names, s.input_names, s.actuators, cdt, s.file)
-                        hit = pid_cache[key] = (s.channels[c].law, _pid_arrays(law))
+                        pid = pid_law(s.channels[c], s.D, s.output_names, s.input_names, s.actuators, cdt, s.file)
+                        hit = pid_cache[key] = (s.channels[c].law, _pid_arrays(pid))
                     self.lpar[r, c], self.ldiag[r, c] = hit[1]
             elif self.lkind[c] == LAW_MFSMC:
                 for r, s in enumerate(specs):
@@ -928,9 +929,9 @@ class _Engine:
         self.channel_names = [ch.name for ch in chans]
 
     def _whole_laws(self, specs, cdt):
-        """The arrays of each run's law over all channels (:attr:`mimo`, :attr:`lqr`, :attr:`indi`;
-        placeholders for the kinds not flown), built by the single-run builder
-        (:func:`whole_controller`), with their diagnostics' names."""
+        """The arrays of each run's law over all channels (:attr:`mimo`, :attr:`lqr`, :attr:`indi`,
+        :attr:`smc`; placeholders for the kinds not flown), read from the controllers the single-run
+        builder makes (:func:`whole_controller`), with their diagnostics' names."""
         N, C = self.N, self.C
         M, L, I = mimo_kernel, lqr_kernel, indi_kernel
         kind = self.lkind[0]
@@ -1145,8 +1146,9 @@ class _Engine:
         return pd.DataFrame(dict(zip(names, values)), copy=False)
 
     def _diagnostic_names(self):
-        """The laws' diagnostic columns, channel after channel (:meth:`SisoMfsmcLaw.diagnostic_names`,
-        :func:`flightmfsmc.controllers.pid.diagnostic_names`)."""
+        """The controller's diagnostic columns: channel after channel (:meth:`SisoMfsmcLaw.diagnostic_names`,
+        :func:`flightmfsmc.controllers.pid.diagnostic_names`), or a law over all channels' own
+        ``diagnostic_names``."""
         if self._diag_names is None and self._whole_names is not None:
             self._diag_names = self._whole_names
         if self._diag_names is None:
@@ -1176,7 +1178,7 @@ class _Engine:
              "m_rate_hit": g(MI_RATE_HIT), "m_rate_hit_after": g(MI_RATE_HIT_AFTER), "m_pos_hit": g(MI_POS_HIT),
              "m_pos_hit_after": g(MI_POS_HIT_AFTER)}
         v["max_du"] = np.maximum(MF[:, :, MF_MAXDU], MF[:, :, MF_MAXDU_LATE]).T.tolist()  # before and after
-        # the law's effectiveness: the MFSMC law's b_hat, the PID law's b
+        # each channel's logged effectiveness (_b_hat)
         v["b_hat"] = [self._b_hat(c, k).tolist() for c, k in enumerate(self.lkind)]
         v["steps"] = {c: {"valid": st["valid"].tolist(), "cnt": MI[:, c, MI_CNT].tolist(),
                           "yf": MF[:, c, MF_YF].tolist(), "any90": MI[:, c, MI_ANY90].tolist(),
@@ -1188,7 +1190,7 @@ class _Engine:
 
     def _b_hat(self, c, kind):
         """Each run's logged effectiveness of channel ``c`` (its ``b_hat`` column): the MFSMC laws' b_hat,
-        the PID's b, the LQR design's b, INDI's B_hat_ii."""
+        the PID's b, the LQR design's b, INDI's B_hat_ii, the SMC model's b_ii."""
         if kind == LAW_MIMO:
             return self.mimo[7][:, mimo_kernel.N_DIAG * c + mimo_kernel.D_B_HAT]
         if kind == LAW_LQR:

@@ -172,9 +172,10 @@ ENGINES = ("compiled", "python")
 
 def _simulate(cfg, path, setup, sink):
     """Run the built scenario on the compiled closed loop when it can (a linear plant, a controller of
-    :data:`flightmfsmc.batched.LAW_KINDS`, nothing else in the loop), else on :func:`flightmfsmc.simulation.simulate`; ``(RunResult, RunStats,
-    engine name)``.  Both give the same log, bit for bit; the metrics are those of :class:`RunStats` either
-    way, gathered from the log's chunks as they come (a ``sink`` sees every chunk after them)."""
+    :data:`flightmfsmc.batched.LAW_KINDS`, nothing else in the loop), else on
+    :func:`flightmfsmc.simulation.simulate`; ``(RunResult, RunStats, engine name)``.  Both give the same
+    log, bit for bit; the metrics are those of :class:`RunStats` either way, gathered from the log's
+    chunks as they come (a ``sink`` sees every chunk after them)."""
     from . import batched
 
     run = cfg["run"]

@@ -56,8 +56,8 @@ RUN_SCHEMA = {
                              doc="the run stops when a command leaves +-this"),
     "log_format": Field("str", "csv", choices=("csv", "parquet"), doc="log file format"),
     "engine": Field("str", "auto", choices=("auto", "python"), doc="which loop runs it: 'auto' takes the compiled "
-                    "closed loop where it applies (a linear plant flown by SISO MFSMC, the coupled MIMO MFSMC law, PID, "
-                    "LQR, INDI or the model-based SMC without online identification, "
+                    "closed loop where it applies (a linear plant flown by SISO MFSMC, the coupled MIMO MFSMC law, "
+                    "PID, LQR, INDI or the model-based SMC without online identification, "
                     "nothing else in the loop), 'python' "
                     "the per-step loop always (the same log, bit for bit; for checking and debugging)"),
     "target_max_error_pct": Field("float", 0.0, low=0.0, doc="largest acceptable max_error_pct of every channel "

@@ -1,7 +1,8 @@
 """The runner's two loops: the compiled closed loop and the per-step loop give the same run.
 
 ``run_scenario`` flies a linear plant with SISO MFSMC, coupled MIMO MFSMC, PID, LQR, INDI (constant B_hat) or
-the model-based SMC and nothing else in the loop on the compiled closed loop (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
+the model-based SMC and nothing else in the loop on the compiled closed loop (``engine == "compiled"``),
+everything else on :func:`flightmfsmc.simulation.simulate`.
 Oracle: the per-step loop itself, called directly on the same built scenario: the log must be equal
 bit for bit (every column, the sign of zero included) and the status, reason and stop time equal,
 for completed runs, runs stopped by an output or a command bound, and a held command (``controller_every`` > 1),

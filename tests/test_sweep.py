@@ -498,7 +498,8 @@ def test_the_shipped_baseline_and_mimo_sweeps_on_the_batched_engine_equal_their_
         text = text.replace(old, new, 1)
     a = run_sweep(_write(tmp_path, text, "b.toml"), tmp_path / "a", progress=False, figures=False)
     # the oracle: single runs on the per-step loop (a single run of these would take the compiled loop)
-    single = text.replace('engine = "auto"', 'engine = "single"').replace("set = [", """set = ['run.engine="python"', """)
+    single = text.replace('engine = "auto"', 'engine = "single"').replace(
+        "set = [", """set = ['run.engine="python"', """)
     s = run_sweep(_write(tmp_path, single, "s.toml"), tmp_path / "s", progress=False, figures=False)
     assert set(a["engine"]) == {"batched"} and set(s["engine"]) == {"single"} and len(a) == 6
     pd.testing.assert_frame_equal(a[["run", "seed", "status", "param.plant.B_scale"]],

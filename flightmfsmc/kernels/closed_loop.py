@@ -1,4 +1,4 @@
-"""The closed loop of N linear-plant runs with SISO MFSMC, PID or coupled MIMO MFSMC laws, compiled, resumable.
+"""The closed loop of N linear-plant runs and their controllers, compiled, in resumable chunks.
 
 One function, :func:`closed_loop_chunk`, advances every run still going from plant step ``k0``
 to ``k1`` (exclusive): per run (an outer ``prange`` loop, parallel over the cores in the
@@ -7,13 +7,15 @@ step functions of this package in the order of ``flightmfsmc.simulation.simulate
 
 1. every ``every`` plant steps: the references (a common sampled trajectory, or the run's own
    command signal through :func:`~.filters.first_order_step` / :func:`~.filters.second_order_step`),
-   then each channel's law: :func:`~.mfsmc.siso_mfsmc_step` (a zero boundary layer or ``b_hat``
-   stops the run: no row ``k``) or the PID baseline's :func:`~.pid.pid_step`, or one coupled
-   :func:`~.mimo.mimo_mfsmc_step` over all channels (a zero boundary layer stops the run);
+   then the controller: each channel's :func:`~.mfsmc.siso_mfsmc_step` (a zero boundary layer or
+   ``b_hat`` stops the run: no row ``k``) or the PID baseline's :func:`~.pid.pid_step`, or one law
+   over all channels -- the coupled :func:`~.mimo.mimo_mfsmc_step` (a zero boundary layer stops
+   the run), the LQR servo's :func:`~.lqr.lqr_step`, INDI's :func:`~.indi.indi_step`, or the
+   model-based SMC's :func:`~.smc.smc_step` per channel coupled through its model's B;
 2. the row's metrics, accumulated on the fly (the definitions of ``flightmfsmc.metrics``, row by
    row: largest and squared errors, command increments, the chatter low-pass filters, the sliding
-   condition counts and the boundary layer's extremes of an MFSMC channel, the limit activity and the
-   step-response samples); the row of a kept run into the log buffer, the decimated history;
+   condition counts and the boundary layer's extremes of a sliding-mode channel, the limit activity and
+   the step-response samples); the row of a kept run into the log buffer, the decimated history;
 3. the stop rule: a command or an output not finite or outside its bound stops the run (row
    ``k`` kept), the first offender recorded (commands first, then outputs);
 4. the actuators (:func:`~.actuator.actuator_step`) and the plant (:func:`~.linear.linear_step`).

@@ -45,7 +45,8 @@ N_INPUT = 7
 # scratch rows: e0, e1, e2, s, sdot, m1, m2, eps, phidot, Kbar, v
 _W_E0, _W_E1, _W_E2, _W_S, _W_SDOT, _W_M1, _W_M2, _W_EPS, _W_PHIDOT, _W_KBAR, _W_V = range(11)
 N_WORK = 11
-# diagnostics per channel (diag[N_DIAG i + j]): s, sdot, phi, phidot, K, Kbar, B_hat_ii, sliding_ok, eps_hat, e0, inside
+# diagnostics per channel (diag[N_DIAG i + j]): s, sdot, phi, phidot, K, Kbar, B_hat_ii, sliding_ok, eps_hat,
+# e0, inside
 N_DIAG = 11
 D_PHI, D_B_HAT, D_OK, D_INSIDE = 2, 6, 7, 10
 

@@ -34,7 +34,8 @@ def choose_engine(plan):
             if top not in KNOWN_TABLES:
                 why = f"varied key {p['key']!r} (not modelled by the batched engine)"
                 break
-            if p["key"].endswith(("identification.enabled", "zero_tuning.enabled")) or p["key"] == "controller.adaptive":
+            if p["key"].endswith(("identification.enabled", "zero_tuning.enabled")) or \
+                    p["key"] == "controller.adaptive":
                 why = f"varied key {p['key']!r} (online identification is not batched)"
                 break
     if why is None:
