@@ -258,3 +258,42 @@ def test_kept_blocks_are_handed_over_as_views_and_a_short_tail_is_copied(chunk, 
     assert [b.shape[1] for b in seen] == [chunk, chunk, 1001 - 2 * chunk]
     assert all(w[0] == w[1] == w[2] for w in widths)
     assert all(not b.flags.owndata for b in seen[:-1]) and (not seen[-1].flags.owndata) == tail_is_view
+
+
+def test_run_spec_ignores_a_given_controller_when_B_scale_is_given():
+    """``run_spec(controller=...)`` takes the controller scenario.build made of the same configuration; with
+    an explicit ``B_scale`` that controller belongs to another plant and must not be used (oracle: the same
+    spec built without it; INDI's B_hat comes from the plant)."""
+    sc = SCENARIOS / "baselines" / "3_3_4_roll_indi.toml"
+    cfg, path = scn.load(sc, ["run.t_final_s=1"])
+    nominal = scn.build(cfg, path).controller
+    a = simulate_batched([run_spec(cfg, path, B_scale=2.0, controller=nominal)], keep=[0])[0].log
+    b = simulate_batched([run_spec(cfg, path, B_scale=2.0)], keep=[0])[0].log
+    _same_logs(a, b)
+
+
+@pytest.mark.parametrize("scenario, variants", [
+    ("3_3_4_roll_smc.toml", (['controller.coupling="none"'], ['controller.coupling="inverse"'])),
+    ("3_3_4_roll_lqr.toml", ([], ["actuator.tau_s=0.0"]))])      # the LQR then feeds back other states
+def test_runs_whose_laws_differ_in_structure_fly_each_its_own_in_one_call(scenario, variants):
+    """Runs of one controller whose laws differ in structure (the SMC's coupling, one flag per batch in the
+    kernel; the LQR's fed-back states) in one call: each run's log is the one it has alone (the engine must
+    split them into batches)."""
+    sc = SCENARIOS / "baselines" / scenario
+    specs = [run_spec(*scn.load(sc, ["run.t_final_s=1"] + v)) for v in variants]
+    both = simulate_batched(specs, keep=[0, 1])
+    for s, res in zip(specs, both):
+        _same_logs(res.log, simulate_batched([s], keep=[0])[0].log)
+
+
+def test_an_lqr_with_B_copy_keeping_D_is_designed_on_its_own_B():
+    """A ``RunSpec.with_B`` copy that keeps D (only B changes) shares the spec's meta, where the last built
+    controller is kept: its LQR must be designed on its own B (oracle: the same copy with an empty meta, no
+    kept controller, flown alone)."""
+    import dataclasses
+
+    base = run_spec(*scn.load(SCENARIOS / "baselines" / "3_3_4_roll_lqr.toml", ["run.t_final_s=1"]))
+    other = base.with_B(base.B * 1.7, D=base.D)
+    got = simulate_batched([base, other], keep=[0, 1])[1].log
+    want = simulate_batched([dataclasses.replace(other, meta={})], keep=[0])[0].log
+    _same_logs(got, want)

@@ -175,3 +175,110 @@ def test_the_engine_knows_each_controllers_keys_by_name():
     assert KNOWN_KEYS["smc"] == set(smc.SCHEMA) and KNOWN_KEYS["smc_law"] == set(smc.CHANNEL_SCHEMA)
     assert KNOWN_KEYS["law"] == set(mfsmc.CHANNEL_SCHEMA) and set(mfsmc.SCHEMA) == online
 
+
+# a linear lateral model with a heading state (psidot = r), so that both channels of a second-order law have
+# y, ydot and yddot among the outputs: aileron (phi, p, pdot), rudder (psi, r, rdot)
+PSI_MODEL = """
+[model]
+name = "thesis_lateral_with_heading"
+description = "The thesis lateral model with a heading state psi (psidot = r), for tests"
+source = "Hutson, MS thesis, section 3.3.4 and appendix 6.4 (Alat, Blat, Clat, Dlat)"
+states = ["beta_rad", "p_radps", "r_radps", "phi_rad", "psi_rad"]
+inputs = ["da_rad", "dr_rad"]
+outputs = ["beta_rad", "p_radps", "r_radps", "phi_rad", "pdot_radps2", "rdot_radps2", "psi_rad"]
+A = [
+  [ -0.2316,  0.0633, -0.9956, 0.0510, 0.0],
+  [-29.4924, -3.0169,  0.0201, 0.0, 0.0   ],
+  [  6.2346, -0.0274, -0.4169, 0.0, 0.0   ],
+  [  0.0,     1.0,     0.0631, 0.0, 0.0   ],
+  [  0.0,     0.0,     1.0,    0.0, 0.0   ],
+]
+B = [
+  [-0.0052, -0.0310],
+  [36.4909, -8.1090],
+  [ 0.4916,  2.8274],
+  [ 0.0,     0.0   ],
+  [ 0.0,     0.0   ],
+]
+C = [
+  [  1.0,      0.0,     0.0,    0.0, 0.0],
+  [  0.0,      1.0,     0.0,    0.0, 0.0],
+  [  0.0,      0.0,     1.0,    0.0, 0.0],
+  [  0.0,      0.0,     0.0,    1.0, 0.0],
+  [-29.4924, -3.0169,  0.0201, 0.0, 0.0],
+  [  6.2346, -0.0274, -0.4169, 0.0, 0.0],
+  [  0.0,      0.0,     0.0,    0.0, 1.0],
+]
+D = [
+  [ 0.0,     0.0   ],
+  [ 0.0,     0.0   ],
+  [ 0.0,     0.0   ],
+  [ 0.0,     0.0   ],
+  [36.4909, -8.1090],
+  [ 0.4916,  2.8274],
+  [ 0.0,     0.0   ],
+]
+"""
+# an SMC design model whose roll row reads a state named like the plant input dr_rad (its applied position)
+SMC_MODEL = """
+[model]
+name = "lateral_with_dr_state"
+states = ["beta_rad", "p_radps", "r_radps", "phi_rad", "dr_rad"]
+inputs = ["da_rad", "dr_rad"]
+outputs = ["beta_rad", "p_radps", "r_radps", "phi_rad"]
+A = [
+  [ -0.2316,  0.0633, -0.9956, 0.0510, 0.0],
+  [-29.4924, -3.0169,  0.0201, 0.0,    2.0],
+  [  6.2346, -0.0274, -0.4169, 0.0,    0.0],
+  [  0.0,     1.0,     0.0631, 0.0,    0.0],
+  [  0.0,     0.0,     0.0,    0.0,  -20.0],
+]
+B = [
+  [-0.0052, -0.0310],
+  [36.4909, -8.1090],
+  [ 0.4916,  2.8274],
+  [ 0.0,     0.0   ],
+  [ 0.0,    20.0   ],
+]
+C = [
+  [1.0, 0.0, 0.0, 0.0, 0.0],
+  [0.0, 1.0, 0.0, 0.0, 0.0],
+  [0.0, 0.0, 1.0, 0.0, 0.0],
+  [0.0, 0.0, 0.0, 1.0, 0.0],
+]
+"""
+
+
+def test_a_second_order_mimo_law_on_a_linear_plant_compiled_equals_per_step(tmp_path):
+    """The coupled MIMO law of order 2 (it reads ydot, yddot and the reference's yddot; every shipped MIMO
+    case on a linear plant is of order 1) on the lateral model with a heading state: the compiled log is the
+    per-step log bit for bit (oracle: the per-step loop)."""
+    model = tmp_path / "lateral_psi.toml"
+    model.write_text(PSI_MODEL)
+    ov = ["run.t_final_s=1.5", f'plant.aircraft="{model.as_posix()}"', "controller.order=2",
+          'channels.aileron.y="phi_rad"', 'channels.aileron.ydot="p_radps"', 'channels.aileron.yddot="pdot_radps2"',
+          'channels.rudder.y="psi_rad"', 'channels.rudder.ydot="r_radps"', 'channels.rudder.yddot="rdot_radps2"',
+          "controller.lambda=[4.0]"]
+    _assert_same_run(THESIS / "3_3_6_roll.toml", ov)
+
+
+def test_an_smc_model_state_measured_as_an_applied_position_compiled_equals_per_step(tmp_path):
+    """The model-based SMC on a design model (controller.model) whose roll row reads a state named like a
+    plant input (dr_rad, measured as its applied position: an index past the outputs in the kernel): the
+    compiled log is the per-step log bit for bit."""
+    model = tmp_path / "smc_model.toml"
+    model.write_text(SMC_MODEL)
+    _assert_same_run(SCENARIOS / "baselines/3_3_4_roll_smc.toml",
+                     ["run.t_final_s=1", f'controller.model="{model.as_posix()}"'])
+
+
+def _assert_same_run(scenario, overrides):
+    out = run_scenario(scenario, overrides)
+    assert out.engine == "compiled"
+    ref = _per_step(scenario, overrides)
+    assert ref.status == out.summary["status"] == "ok" and len(ref.log) > 1000    # it flew
+    assert list(out.log.columns) == list(ref.log.columns) and len(out.log) == len(ref.log)
+    for c in ref.log.columns:
+        a, b = out.log[c].to_numpy(), ref.log[c].to_numpy()
+        np.testing.assert_array_equal(a, b, err_msg=c)
+        assert np.array_equal(np.signbit(a), np.signbit(b)), c
