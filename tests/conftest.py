@@ -67,6 +67,26 @@ def assert_summaries_close(a, b, path=""):
         assert a == b, path
 
 
+def assert_metrics_close(want, got, where=(), same_names=False):
+    """Every channel metric of :data:`flightmfsmc.batched.METRICS` in summary ``want`` equal in ``got``,
+    floats within 1e-10 relative (the batched engine's on-the-fly sums run in another order than numpy's),
+    the rest exactly; ``same_names``: both summaries name the same metrics of that list."""
+    import pytest
+
+    from flightmfsmc.batched import METRICS
+
+    for y_name, m in want["channels"].items():
+        mb = got["channels"][y_name]
+        if same_names:
+            assert set(m) & set(METRICS) == set(mb) & set(METRICS), (*where, y_name)
+        for key in set(m) & set(METRICS):
+            v, w = m[key], mb[key]
+            if isinstance(v, float) and isinstance(w, float):
+                assert w == pytest.approx(v, rel=1e-10, abs=1e-300), (*where, y_name, key)
+            else:
+                assert v == w, (*where, y_name, key, v, w)
+
+
 def float_bits(v):
     """The exact bits of a sequence of floats, every ``nan`` alike (its payload is no part of any contract
     here): ``(int64 views with nan as 0, nan mask)``, for bit-for-bit comparisons."""

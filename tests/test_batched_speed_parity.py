@@ -16,9 +16,9 @@ import math
 import numpy as np
 import pytest
 
-from conftest import SCENARIOS, THESIS, single_run_scaled
+from conftest import SCENARIOS, THESIS, assert_metrics_close, single_run_scaled
 from flightmfsmc import scenario as scn
-from flightmfsmc.batched import METRICS, run_spec, simulate_batched
+from flightmfsmc.batched import run_spec, simulate_batched
 
 ROLL = THESIS / "3_3_4_roll.toml"
 T_FINAL = 3.0
@@ -39,6 +39,14 @@ def _bits(a):
     return np.where(np.isnan(a), 0, a.view(np.int64)), np.isnan(a)
 
 
+def _same_logs(a, b, *where):
+    """The same columns and rows, every value bit for bit (the sign of zero included, nan alike)."""
+    assert list(a.columns) == list(b.columns) and len(a) == len(b), where
+    for c in a.columns:
+        (xa, na), (xb, nb) = _bits(a[c].to_numpy(float)), _bits(b[c].to_numpy(float))
+        assert np.array_equal(na, nb) and np.array_equal(xa, xb), (*where, c)
+
+
 @pytest.fixture(scope="module")
 def batch():
     cfg, path = scn.load(ROLL, [f"run.t_final_s={T_FINAL}"])
@@ -54,19 +62,8 @@ def test_logs_bit_identical_to_single_runs(batch):
     for i, (scale, res) in enumerate(zip(scales, kept)):
         single, summary = _single(scale)
         assert res.summary["status"] == summary["status"] == "ok", i
-        a, b = single.log, res.log
-        assert list(a.columns) == list(b.columns) and len(a) == len(b)
-        for c in a.columns:
-            (xa, na), (xb, nb) = _bits(a[c].to_numpy(float)), _bits(b[c].to_numpy(float))
-            assert np.array_equal(na, nb) and np.array_equal(xa, xb), (i, c)
-        for y_name, m in summary["channels"].items():
-            mb = res.summary["channels"][y_name]
-            for key in set(m) & set(METRICS):
-                v, w = m[key], mb[key]
-                if isinstance(v, float) and isinstance(w, float):
-                    assert w == pytest.approx(v, rel=1e-10, abs=1e-300), (i, y_name, key)
-                else:
-                    assert v == w, (i, y_name, key, v, w)
+        _same_logs(single.log, res.log, i)
+        assert_metrics_close(summary, res.summary, (i,))
 
 
 def test_summaries_do_not_depend_on_kept_histories(batch):
@@ -108,22 +105,11 @@ def test_baseline_runs_of_many_B_equal_single_runs_with_that_B(scenario):
     for i, (scale, res) in enumerate(zip(scales, got)):
         ref = run_scenario(base, ov + [f"plant.B_scale={json.dumps(scale.tolist())}", 'run.engine="python"'])
         assert ref.engine == "python"
-        a, b = ref.log, res.log
-        assert list(a.columns) == list(b.columns) and len(a) == len(b)
-        for c in a.columns:
-            (xa, na), (xb, nb) = _bits(a[c].to_numpy(float)), _bits(b[c].to_numpy(float))
-            assert np.array_equal(na, nb) and np.array_equal(xa, xb), (i, c)
-        gains.add(float(b["aileron_b_hat_radps2_per_rad"].iloc[0]))
-        for y_name, m in ref.summary["channels"].items():
-            mb = res.summary["channels"][y_name]
-            assert set(m) & set(METRICS) == set(mb) & set(METRICS), (i, y_name)
+        _same_logs(ref.log, res.log, i)
+        gains.add(float(res.log["aileron_b_hat_radps2_per_rad"].iloc[0]))
+        assert_metrics_close(ref.summary, res.summary, (i,), same_names=True)
+        for mb in res.summary["channels"].values():
             assert ("sliding_condition_pct" in mb) == ("phi_min" in mb) == (scenario == "3_3_4_roll_smc.toml")
-            for key in set(m) & set(METRICS):
-                v, w = m[key], mb[key]
-                if isinstance(v, float) and isinstance(w, float):
-                    assert w == pytest.approx(v, rel=1e-10, abs=1e-300), (i, y_name, key)
-                else:
-                    assert v == w, (i, y_name, key, v, w)
     assert len(gains) == len(scales)      # every run flew with its own model of the effectiveness
 
 
@@ -149,34 +135,15 @@ def test_mimo_runs_of_many_B_and_gains_in_one_batch_equal_their_single_runs():
     for i, (ov, res) in enumerate(zip(ovs, got)):
         ref = run_scenario(MIMO, ov + ['run.engine="python"'])
         assert ref.engine == "python" and ref.summary["status"] == res.summary["status"] == "ok"
-        a, b = ref.log, res.log
-        assert list(a.columns) == list(b.columns) and len(a) == len(b)
-        for c in a.columns:
-            (xa, na), (xb, nb) = _bits(a[c].to_numpy(float)), _bits(b[c].to_numpy(float))
-            assert np.array_equal(na, nb) and np.array_equal(xa, xb), (i, c)
-        for y_name, m in ref.summary["channels"].items():
-            mb = res.summary["channels"][y_name]
-            assert set(m) & set(METRICS) == set(mb) & set(METRICS), (i, y_name)
-            assert "sliding_condition_pct" in mb
-            for key in set(m) & set(METRICS):
-                v, w = m[key], mb[key]
-                if isinstance(v, float) and isinstance(w, float):
-                    assert w == pytest.approx(v, rel=1e-10, abs=1e-300), (i, y_name, key)
-                else:
-                    assert v == w, (i, y_name, key, v, w)
+        _same_logs(ref.log, res.log, i)
+        assert_metrics_close(ref.summary, res.summary, (i,), same_names=True)
+        assert all("sliding_condition_pct" in mb for mb in res.summary["channels"].values())
     # the variants flew different laws: their logged B_hat and boundary layers differ
     assert got[2].log["aileron_b_hat_radps2_per_rad"].iloc[0] != got[0].log["aileron_b_hat_radps2_per_rad"].iloc[0]
     assert got[1].log["aileron_phi_radps"].iloc[0] != got[0].log["aileron_phi_radps"].iloc[0]
 
 
 # ---------------------------------------------------------------- batches, specs and buffers
-def _same_logs(a, b):
-    assert list(a.columns) == list(b.columns) and len(a) == len(b)
-    for c in a.columns:
-        (xa, na), (xb, nb) = _bits(a[c].to_numpy(float)), _bits(b[c].to_numpy(float))
-        assert np.array_equal(na, nb) and np.array_equal(xa, xb), c
-
-
 PID_ROLL = SCENARIOS / "baselines" / "3_3_4_roll_pid.toml"
 
 

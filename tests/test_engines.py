@@ -105,8 +105,13 @@ def test_the_compiled_loop_logs_what_the_per_step_loop_logs(monkeypatch, scenari
         out = run_scenario(scenario, overrides)
     except Exception as exc:            # an override the scenario refuses is a broken test case, not a pass
         pytest.fail(f"{scenario.name} {overrides}: {exc}")
+    _assert_same_as_per_step(out, _per_step(scenario, overrides))
+
+
+def _assert_same_as_per_step(out, ref):
+    """A compiled run ``out`` (RunOutput) against the per-step run ``ref`` (RunResult): every log column bit
+    for bit (dtype and the sign of zero included), the same status, reason and stop time."""
     assert out.engine == "compiled"
-    ref = _per_step(scenario, overrides)
     assert list(out.log.columns) == list(ref.log.columns)
     assert len(out.log) == len(ref.log)
     for c in ref.log.columns:
@@ -273,12 +278,6 @@ def test_an_smc_model_state_measured_as_an_applied_position_compiled_equals_per_
 
 
 def _assert_same_run(scenario, overrides):
-    out = run_scenario(scenario, overrides)
-    assert out.engine == "compiled"
-    ref = _per_step(scenario, overrides)
-    assert ref.status == out.summary["status"] == "ok" and len(ref.log) > 1000    # it flew
-    assert list(out.log.columns) == list(ref.log.columns) and len(out.log) == len(ref.log)
-    for c in ref.log.columns:
-        a, b = out.log[c].to_numpy(), ref.log[c].to_numpy()
-        np.testing.assert_array_equal(a, b, err_msg=c)
-        assert np.array_equal(np.signbit(a), np.signbit(b)), c
+    out, ref = run_scenario(scenario, overrides), _per_step(scenario, overrides)
+    assert ref.status == "ok" and len(ref.log) > 1000    # it flew
+    _assert_same_as_per_step(out, ref)

@@ -22,9 +22,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import SCENARIOS, THESIS, single_run_scaled
+from conftest import SCENARIOS, THESIS, assert_metrics_close, single_run_scaled
 from flightmfsmc import scenario as scn
-from flightmfsmc.batched import METRICS, run_spec, simulate_batched, unsupported
+from flightmfsmc.batched import run_spec, simulate_batched, unsupported
 from flightmfsmc.plants.linear import scale_input_matrices
 from flightmfsmc.errors import ScenarioError
 from flightmfsmc.simulation import simulate
@@ -103,14 +103,7 @@ def test_batched_equals_single_run_per_run():
             both_nan = np.isnan(x) & np.isnan(y)
             err = np.where(both_nan, 0.0, np.abs(x - y))
             assert np.all(err <= 1e-12 * np.maximum(1.0, np.abs(x))), (i, c, float(np.nanmax(err)))
-        for y_name, m in summary["channels"].items():
-            mb = got["channels"][y_name]
-            for key in set(m) & set(METRICS):
-                v, w = m[key], mb[key]
-                if isinstance(v, float) and isinstance(w, float):
-                    assert w == pytest.approx(v, rel=1e-10, abs=1e-300), (i, y_name, key)
-                else:
-                    assert v == w, (i, y_name, key, v, w)
+        assert_metrics_close(summary, got, (i,))
         # decimated history: every 10th row of the log
         d = res.decimated
         k = np.arange(len(a))[::10]
