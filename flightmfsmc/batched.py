@@ -120,6 +120,8 @@ LAW_KINDS = {"mfsmc_siso": LAW_MFSMC, "pid": LAW_PID, "mfsmc_mimo": LAW_MIMO, "l
 # the controller types whose law spans every channel (the SMC's channels are coupled through its model's
 # B), and the name their channels' law carries
 WHOLE_CONTROLLERS = {"mfsmc_mimo": "mimo", "lqr": "lqr", "indi": "indi", "smc": "smc"}
+# the kernel's law of a ChannelSpec.law "type" (a SISO MFSMC law has none)
+_LAW_OF_TYPE = {WHOLE_CONTROLLERS.get(t, t): k for t, k in LAW_KINDS.items() if t != "mfsmc_siso"}
 TOP_KEYS = ("meta", "run", "plant", "actuator", "channels", "controller")
 NEUTRAL = (None, False, 0, 0.0, "", "none", "off", [], {})
 
@@ -899,8 +901,7 @@ class _Engine:
             return cache[key]
 
         chans = specs[0].channels
-        kinds = {"pid": LAW_PID, "mimo": LAW_MIMO, "lqr": LAW_LQR, "indi": LAW_INDI, "smc": LAW_SMC}
-        self.lkind = np.array([kinds.get(ch.law.get("type"), LAW_MFSMC) for ch in chans], dtype=np.int64)
+        self.lkind = np.array([_LAW_OF_TYPE.get(ch.law.get("type"), LAW_MFSMC) for ch in chans], dtype=np.int64)
         # logged diagnostics per channel: the SISO MFSMC law's 13; the PID's 6 and its b; the MIMO law's 11 and a
         # row of B_hat; the LQR's 4; INDI's 4 and a row of B_hat; the SMC's 9 and its model's b
         per = {LAW_PID: PID_N_DIAG + 1, LAW_MIMO: mimo_kernel.N_DIAG + C, LAW_LQR: lqr_kernel.N_DIAG,
