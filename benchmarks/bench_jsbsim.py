@@ -15,15 +15,21 @@ Runs, side by side and interleaved (so machine-speed drift hits all alike):
 4. a hand-written minimal closed loop: the same laws, actuators and plant
    with only the per-step log appends (no bound checks, no DataFrame): the
    floor of a Python loop around these laws;
-5. the testbed: ``scenarios/jsbsim/global5000_roll_step.toml`` through the one
-   simulation loop (two SISO MFSMC laws, command filters, actuators, safety
-   checks, full logging), timed from ``simulate`` (the trim of the fresh
-   instance made by ``reset`` is inside, as in every run, and in 1 to 4; so
-   is the teardown of one instance: ``reset`` frees the previous run's, 1 and
-   2 free their own before the clock stops);
+5. the testbed: ``scenarios/jsbsim/global5000_roll_step.toml`` on the compiled
+   closed loop, as ``run_scenario`` flies it (two SISO MFSMC laws, command
+   filters, turn coordination, actuators, stop rule, the log DataFrame and the
+   summary metrics gathered on the fly, in compiled code; JSBSim stepped through
+   a C call back at each step), timed from
+   :func:`flightmfsmc.batched.simulate_spec` (the trim of the fresh instance
+   made by ``reset`` is inside, as in every run, and in 1 to 4; so is the
+   teardown of one instance: ``reset`` frees the previous run's, 1 and 2 free
+   their own before the clock stops);
+6. the same run on the per-step Python loop (``simulate``, the loop a scenario
+   with sensors, faults, online identification or zero tuning flies), for
+   comparison;
 
-and prints the CPU time of each (``time.process_time``), the ratios of 5 to 1
-and to 2 (and of 4 to 2), the split of the extra time into the plant layer
+and prints the CPU time of each (``time.process_time``, with one BLAS thread), the ratios of 5 to 1
+and to 2 (and of 4 and 6 to 2), the split of the extra time into the plant layer
 (3 - 2) and the rest (5 - 3), and the real-time factors.  Target:
 the testbed costs at most 1.2x bare JSBSim (1.5x before the issue of the compiled laws); the
 like-for-like ratio is 5 / 2 (the testbed's own cost), 5 / 1 is printed beside it, and the plant
@@ -33,12 +39,20 @@ Usage: ``python benchmarks/bench_jsbsim.py [--repeats N]``
 """
 from __future__ import annotations
 
+import os
+
+# one BLAS thread: the trim's linear algebra wakes OpenBLAS's threads, which then spin for a while;
+# their CPU time would be charged to whichever of the timed runs follows (measured: twice the wall time)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
+from flightmfsmc import batched
 from flightmfsmc.plants import jsbsim_plant
 from flightmfsmc.scenario import build, load
 from flightmfsmc.simulation import simulate
@@ -136,6 +150,13 @@ def main(argv=None):
 
     def testbed():
         t0 = time.process_time()
+        res = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+        if res.summary["status"] != "ok":
+            raise SystemExit(f"the benchmark run stopped: {res.summary['reason']}")
+        return time.process_time() - t0
+
+    def per_step():
+        t0 = time.process_time()
         res = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, t_final,
                        controller_every=cfg["run"]["controller_every"],
                        max_abs_output=cfg["run"]["max_abs_output"], max_abs_command=cfg["run"]["max_abs_command"])
@@ -145,6 +166,7 @@ def main(argv=None):
 
     bare(ac, dt, 100, tmp)
     testbed()
+    per_step()
     log = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, t_final,
                    max_abs_output=cfg["run"]["max_abs_output"], max_abs_command=cfg["run"]["max_abs_command"]).log
     names = list(ac["inputs"])
@@ -152,7 +174,7 @@ def main(argv=None):
     commands = list(zip(log[names[0]].to_numpy()[1:].tolist(), log[names[1]].to_numpy()[1:].tolist()))
     if cfg["run"]["controller_every"] != 1:
         raise SystemExit("hand_loop assumes the controller runs at every plant step")
-    t_bare, t_trim, t_bed, t_rep, t_plant, t_hand = [], [], [], [], [], []
+    t_bare, t_trim, t_bed, t_rep, t_plant, t_hand, t_py = [], [], [], [], [], [], []
     for _ in range(args.repeats):
         tr, st = bare(ac, dt, n, tmp)
         t_trim.append(tr)
@@ -161,8 +183,10 @@ def main(argv=None):
         t_plant.append(plant_only(setup.plant, commands))
         t_hand.append(hand_loop(setup, n, dt))
         t_bed.append(testbed())
+        t_py.append(per_step())
     mb, mt, mtr = statistics.median(t_bare), statistics.median(t_bed), statistics.median(t_trim)
     mr, mp, mh = statistics.median(t_rep), statistics.median(t_plant), statistics.median(t_hand)
+    mpy = statistics.median(t_py)
     print(f"scenario: {SCENARIO.relative_to(ROOT)} ({t_final:g} s at {1 / dt:g} Hz, {n} steps), "
           f"{args.repeats} interleaved repeats, CPU time")
     print(f"  bare JSBSim (trim + run()):  median {1e3 * mb:7.1f} ms  ({1e6 * (mb - mtr) / n:5.1f} us/step after a "
@@ -174,12 +198,16 @@ def main(argv=None):
     print(f"  hand-written minimal loop:   median {1e3 * mh:7.1f} ms  ({1e6 * (mh - mtr) / n:5.1f} us/step)"
           f"            -> {t_final / mh:6.1f}x real time  (laws, actuators, plant, log appends; "
           f"ratio {mh / mr:.2f} to bare same manoeuvre)")
-    print(f"  testbed closed loop:         median {1e3 * mt:7.1f} ms  ({1e6 * (mt - mtr) / n:5.1f} us/step)"
+    print(f"  testbed, compiled loop:      median {1e3 * mt:7.1f} ms  ({1e6 * (mt - mtr) / n:5.1f} us/step)"
           f"            -> {t_final / mt:6.1f}x real time")
+    print(f"  testbed, per-step loop:      median {1e3 * mpy:7.1f} ms  ({1e6 * (mpy - mtr) / n:5.1f} us/step)"
+          f"            -> {t_final / mpy:6.1f}x real time  (ratio {mpy / mr:.2f} to bare same manoeuvre)")
     print(f"  where the testbed's extra time goes: plant layer {1e3 * (mp - mr):.1f} ms, controller + filters + "
           f"actuators + checks + log {1e3 * (mt - mp):.1f} ms (of {1e3 * (mt - mr):.1f} ms over bare)")
     ratio = mt / mr
-    print(f"  ratio testbed / bare same manoeuvre: {ratio:.2f} (best {min(t_bed) / min(t_rep):.2f})")
+    paired = statistics.median(b / r for b, r in zip(t_bed, t_rep))
+    print(f"  ratio testbed / bare same manoeuvre: {ratio:.2f} (best {min(t_bed) / min(t_rep):.2f}, median of the "
+          f"{len(t_bed)} paired ratios {paired:.2f})")
     print(f"  ratio testbed / bare hands off:      {mt / mb:.2f} (best {min(t_bed) / min(t_bare):.2f})")
     print(f"  ratio plant layer alone / bare same manoeuvre: {mp / mr:.2f} (the floor of any controller around it)")
     print(f"  target <= 1.2 (same manoeuvre): {'met' if ratio <= 1.2 else 'MISSED'}; "

@@ -34,16 +34,19 @@ from .controllers import (indi as indi_controller, lqr as lqr_controller, mfsmc_
 from .discretize import zoh
 from .errors import ScenarioError
 from .plants.linear import LinearPlant, load_linear_model, output_derivative_rows, scale_input_matrices
-from .simulation import column_names, gain_pairs
+from .simulation import column_names, gain_pairs, stop_reason
 from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND, MF_DU2, MF_HI, MF_LO, MF_MAXDU,
                                   MF_MAXDU_LATE, MF_MAXE, MF_MAXU, MF_PHIMAX, MF_PHIMIN, MF_POS_THR, MF_RATE_THR,
                                   MF_SGN, MF_SUM_E2, MF_TV, MF_TV_AFTER, MF_TV_LP, MF_TV_LPA, MF_Y_OS, MF_YF,
                                   MI_ANY90, MI_CNT, MI_CNT_E, MI_DU_FIN, MI_K_HI, MI_K_LAST, MI_K_LO, MI_K_OUT,
                                   MI_N_IN, MI_N_OK, MI_N_OK_IN, MI_POS_HIT, MI_POS_HIT_AFTER, MI_RATE_HIT,
                                   MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
-                                  RUNNING, STOPPED_BOUND, STOPPED_ZERO_DIVISION, LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO,
-                                  LAW_PID, LAW_SMC, SMC_LOGGED, closed_loop_chunk, closed_loop_chunk_parallel,
-                                  filter_max_abs, log_width)
+                                  RUNNING, STOPPED_BOUND, STOPPED_PLANT, STOPPED_ZERO_DIVISION, LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO,
+                                  LAW_PID, LAW_SMC, SMC_LOGGED, COORD_LINEAR, COORD_NONLINEAR, CI_BETA,
+                                  CI_BETADOT, CI_P, CI_PHI, CI_Q, CI_R, CI_THETA, CI_VT, closed_loop_chunk,
+                                  closed_loop_chunk_external, closed_loop_chunk_parallel, filter_max_abs,
+                                  log_width, no_coordination)
+from .kernels.external import NO_PLANT_STEP, plant_step_pointer
 from .kernels.linear import affine_terms, linear_output
 from .kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 from .kernels.pid import N_DIAG as PID_N_DIAG, N_PARAMS as PID_N_PARAMS, pid_parameters
@@ -51,7 +54,8 @@ from .kernels import indi as indi_kernel, lqr as lqr_kernel, mimo as mimo_kernel
 
 
 __all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "LAW_KINDS", "WHOLE_CONTROLLERS", "TOP_KEYS",
-           "NEUTRAL", "METRICS", "INACTIVE", "unsupported", "ChannelSpec", "RunSpec", "run_spec", "pid_law",
+           "NEUTRAL", "METRICS", "INACTIVE", "unsupported", "unsupported_external", "ChannelSpec", "RunSpec", "run_spec",
+           "external_spec", "coordination_arrays", "pid_law",
            "whole_controller", "BatchResult", "simulate_batched", "simulate_spec", "log_columns"]
 
 
@@ -167,7 +171,6 @@ def unsupported(cfg):
         return f"plant type {plant.get('type')!r} (the batched engine runs linear plants)"
     if ctrl.get("type") not in LAW_KINDS:
         return f"controller type {ctrl.get('type')!r} (the batched engine runs {' and '.join(LAW_KINDS)})"
-    pid = ctrl.get("type") == "pid"
     if cfg.get("run", {}).get("engine", "auto") == "python":
         return "run.engine = 'python' (the per-step loop asked for)"
     if ctrl.get("identification", {}).get("enabled"):
@@ -176,19 +179,68 @@ def unsupported(cfg):
         return f"controller.adaptive = {ctrl['adaptive']!r} (online identification is not batched)"
     if ctrl.get("zero_tuning", {}).get("enabled"):
         return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not batched)"
+    return _unknown_key(cfg, ("run", "plant", "actuator"), TOP_KEYS)
+
+
+def unsupported_external(cfg, plant):
+    """Why the compiled loop cannot fly a resolved scenario on its built plant ``plant`` stepped through
+    Python (:func:`external_spec`: a plant that is not linear, such as a JSBSim aircraft), or ``None``.
+
+    It flies the SISO MFSMC laws (estimator on or off, no online identification, no zero tuning, no
+    dither), turn coordination included, on a plant whose input gains do not vary in time and that has
+    no sensors or faults between it and the laws (turbulence a plant models inside its own step, as
+    JSBSim does, is the plant's).
+
+    Parameters
+    ----------
+    cfg : dict
+        Resolved scenario (:func:`flightmfsmc.scenario.resolve`).
+    plant : flightmfsmc.protocols.Plant
+        The plant :func:`flightmfsmc.scenario.build` made of it.
+
+    Returns
+    -------
+    str or None
+    """
+    ctrl = cfg.get("controller", {})
+    if cfg.get("run", {}).get("engine", "auto") == "python":
+        return "run.engine = 'python' (the per-step loop asked for)"
+    if ctrl.get("type") != "mfsmc_siso":
+        return (f"controller type {ctrl.get('type')!r} on a {cfg.get('plant', {}).get('type')!r} plant (the compiled "
+                "loop flies the SISO MFSMC laws on plants that are not linear)")
+    if ctrl.get("identification", {}).get("enabled"):
+        return "controller.identification.enabled = true (online identification is not compiled)"
+    if ctrl.get("zero_tuning", {}).get("enabled"):
+        return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not compiled)"
+    inst = getattr(plant, "instrumentation", None)
+    if inst is not None and (inst.sensors is not None or inst.faults is not None):
+        return "sensors or faults between the plant and the laws (not compiled)"
+    if getattr(plant, "gains_time_varying", True):
+        return "a plant whose input gains vary in time (their log column is read at every step)"
+    return _unknown_key(cfg, ("run",), TOP_KEYS + ("turbulence",), external=True)
+
+
+def _unknown_key(cfg, tables, top_keys, external=False):
+    """The first table or key of ``cfg`` the compiled loop does not reproduce, as a reason, or ``None``.
+
+    ``tables``: the tables whose every key is checked (the plant's and actuators' are read from the built
+    objects for a plant stepped through Python, ``external``, which also takes turn coordination)."""
     for top, v in cfg.items():
-        if top not in TOP_KEYS and not _inactive(top, v):
+        if top not in top_keys and not _inactive(top, v):
             return f"scenario table [{top}] with {_short(v)} (the batched engine models no {top})"
-    for top in ("run", "plant", "actuator"):
+    for top in tables:
         for k, v in cfg.get(top, {}).items():
             if k not in KNOWN_KEYS[top] and not _neutral(v):
                 return f"key {top}.{k} (not known to the batched engine)"
+    ctrl = cfg.get("controller", {})
+    pid = ctrl.get("type") == "pid"
+    command_keys = KNOWN_KEYS["command"] | ({"coordination"} if external else set())
     for name, ch in cfg.get("channels", {}).items():
         for k, v in ch.items():
             if k not in KNOWN_KEYS["channels"] and not _neutral(v):
                 return f"key channels.{name}.{k} (not known to the batched engine)"
         for k, v in ch.get("command", {}).items():
-            if k not in KNOWN_KEYS["command"] and not _neutral(v):
+            if k not in command_keys and not _neutral(v):
                 return f"key channels.{name}.command.{k} (not known to the batched engine)"
         law = ctrl.get(name, {})
         for k, v in law.items():
@@ -247,6 +299,7 @@ class ChannelSpec:
     yddot: str | None
     command: dict
     law: dict
+    coordination: object = None     # flightmfsmc.coordination.Coordination of the channel's reference, or None
 
 
 @dataclass
@@ -273,6 +326,12 @@ class RunSpec:
     channels : tuple of ChannelSpec
     file : Path or None
         Scenario file, for messages.
+    plant : object or None
+        A plant the compiled loop steps through Python (:func:`external_spec`: a JSBSim aircraft, any
+        plant that is not linear); the matrices are then empty (no state) and unused, its effectiveness
+        is its ``input_gain``.
+    seed : int or None
+        Passed to that plant's ``reset``.
     """
 
     dt_s: float
@@ -293,6 +352,8 @@ class RunSpec:
     channels: tuple
     file: Path | None = None
     meta: dict = field(default_factory=dict)
+    plant: object = None
+    seed: int | None = None
 
     def with_B(self, B, D=None):
         """A copy with another continuous input matrix ``B`` (and ``D``; by default :func:`scale_input_matrices`'s
@@ -327,9 +388,10 @@ class RunSpec:
                 shape = (law["type"], law["table"].get("coupling"))
             else:
                 shape = (law["order"], law["memory"], law["boundary_layer"], law["switching"])
-            chans.append((ch.name, ch.input, ch.y, ch.ydot, ch.yddot) + shape + (_command_shape(ch.command),))
+            coord = None if ch.coordination is None else id(ch.coordination)
+            chans.append((ch.name, ch.input, ch.y, ch.ydot, ch.yddot) + shape + (_command_shape(ch.command), coord))
         return (self.dt_s, self.t_final_s, self.controller_every, self.transient_s, self.state_names,
-                self.input_names, self.output_names, tuple(chans))
+                self.input_names, self.output_names, tuple(chans), self.plant is not None)
 
 
 def _command_shape(cmd):
@@ -463,6 +525,51 @@ def run_spec(cfg, file=None, B_scale=None, controller=None):
             spec.meta["whole_controller"] = (_whole_key(spec, cdt), spec.channels[0].law["table"], controller)
         whole_controller(spec, cdt)     # the single-run builder's checks and messages
     return spec
+
+
+def external_spec(cfg, setup, file=None):
+    """The :class:`RunSpec` of a built scenario whose plant the compiled loop steps through Python.
+
+    For a scenario :func:`unsupported_external` accepts: the plant, actuators, channels (their command
+    tables and turn coordination) and the SISO laws' parameters are those :func:`flightmfsmc.scenario.build`
+    made (``setup``), so their validation and messages are the single run's.
+
+    Parameters
+    ----------
+    cfg : dict
+        Resolved scenario.
+    setup : flightmfsmc.scenario.Setup
+        What :func:`flightmfsmc.scenario.build` made of it.
+    file : str or Path, optional
+        The scenario file, for messages.
+
+    Returns
+    -------
+    RunSpec
+        With ``plant`` set, no state and empty matrices.
+
+    Raises
+    ------
+    ScenarioError
+        A scenario the compiled loop cannot fly on this plant (:func:`unsupported_external`).
+    """
+    plant = setup.plant
+    why = unsupported_external(cfg, plant)
+    if why:
+        raise ScenarioError(file, None, "a scenario the compiled loop can fly", why)
+    run = cfg["run"]
+    outputs, inputs = tuple(plant.output_names), tuple(plant.input_names)
+    q, m = len(outputs), len(inputs)
+    chans = tuple(ChannelSpec(ch.name, ch.input, ch.y, ch.ydot, ch.yddot, cfg["channels"][ch.name]["command"],
+                              dict(params), ch.coordination)
+                  for ch, params in zip(setup.channels, setup.controller.params))
+    acts = tuple((a.tau_s, a.rate_limit_ps, a.position_limit) for a in setup.actuators)
+    return RunSpec(dt_s=float(plant.dt), t_final_s=float(run["t_final_s"]),
+                   controller_every=int(run["controller_every"]), transient_s=float(run["transient_s"]),
+                   max_abs_output=float(run["max_abs_output"]), max_abs_command=float(run["max_abs_command"]),
+                   state_names=(), input_names=inputs, output_names=outputs, A=np.zeros((0, 0)),
+                   B=np.zeros((0, m)), C=np.zeros((q, 0)), D=np.zeros((q, m)), x0=np.zeros(0), actuators=acts,
+                   channels=chans, file=Path(file) if file else None, plant=plant, seed=run["seed"])
 
 
 def pid_law(ch, D, output_names, input_names, actuators, cdt, file=None):
@@ -787,6 +894,35 @@ def _use_parallel(N, parallel):
     return N > 1 and threading.current_thread() is threading.main_thread()
 
 
+_COORD_INDEX = {"phi": CI_PHI, "p": CI_P, "vt": CI_VT, "theta": CI_THETA, "q": CI_Q, "r": CI_R, "beta": CI_BETA,
+                "betadot": CI_BETADOT}
+
+
+def coordination_arrays(chans, q):
+    """The closed loop's ``coord`` arrays of the channels' :class:`~flightmfsmc.coordination.Coordination`
+    (measurement indices as the controller's: outputs, then inputs, so ``< q`` is an output)."""
+    coords = [ch.coordination for ch in chans]
+    if all(c is None for c in coords):
+        return no_coordination(len(chans))
+    width = max([1] + [max(len(c.phidot_row), len(c.betadot_row)) for c in coords if c is not None])
+    kind, ix, cp = np.zeros(len(chans), dtype=np.int64), np.full((len(chans), len(_COORD_INDEX)), -1, np.int64), \
+        np.zeros((len(chans), 2))
+    ri, rw = np.zeros((len(chans), 2, width), dtype=np.int64), np.zeros((len(chans), 2, width))
+    rn = np.zeros((len(chans), 2), dtype=np.int64)
+    for c, co in enumerate(coords):
+        if co is None:
+            continue
+        kind[c] = COORD_LINEAR if co.g_over_v is not None else COORD_NONLINEAR
+        for name, i in co.index.items():
+            ix[c, _COORD_INDEX[name]] = i
+        cp[c] = (co.g_over_v if co.g_over_v is not None else 0.0, co.k_beta)
+        for t, row in enumerate((co.phidot_row, co.betadot_row)):
+            rn[c, t] = len(row)
+            for j, (i, w) in enumerate(row):
+                ri[c, t, j], rw[c, t, j] = i, w
+    return kind, ix, cp, ri, rw, rn
+
+
 class _Engine:
     """One lock-step batch (runs of equal :meth:`RunSpec.signature`) on the compiled closed loop."""
 
@@ -808,17 +944,21 @@ class _Engine:
         chans = s0.channels
         self.C = C = len(chans)
         self.ids = np.arange(N)
-        # plant: exact ZOH per distinct (A, B)
-        keys = [(s.A.tobytes(), s.B.tobytes()) for s in specs]
-        first = {}
-        for r, key in enumerate(keys):
-            first.setdefault(key, r)
-        cache = dict(zip(first, _zoh_many([specs[r].A for r in first.values()],
-                                          [specs[r].B for r in first.values()], dt)))
+        # a plant stepped through Python (external_spec), one per run, or the linear plants' matrices
+        self.plants = [s.plant for s in specs] if s0.plant is not None else None
+        self.plant_errors = {}
         self.Ad = np.empty((N, n, n))
         self.Bd = np.empty((N, n, m))
-        for r, key in enumerate(keys):
-            self.Ad[r], self.Bd[r] = cache[key]
+        if self.plants is None:
+            # exact ZOH per distinct (A, B)
+            keys = [(s.A.tobytes(), s.B.tobytes()) for s in specs]
+            first = {}
+            for r, key in enumerate(keys):
+                first.setdefault(key, r)
+            cache = dict(zip(first, _zoh_many([specs[r].A for r in first.values()],
+                                              [specs[r].B for r in first.values()], dt)))
+            for r, key in enumerate(keys):
+                self.Ad[r], self.Bd[r] = cache[key]
         self.Cm = np.ascontiguousarray(np.stack([s.C for s in specs]), dtype=float)
         self.Dm = np.ascontiguousarray(np.stack([s.D for s in specs]), dtype=float)
         self.step_terms = affine_terms(self.Ad, self.Bd)
@@ -830,7 +970,10 @@ class _Engine:
         self.Y = np.empty((N, q))
         zero = np.zeros((N, m))
         for r in range(N):                      # reset(): outputs with zero input
-            linear_output(*self.out_terms, self.X, zero, self.Y, r)
+            if self.plants is None:
+                linear_output(*self.out_terms, self.X, zero, self.Y, r)
+            else:
+                self.Y[r] = self.plants[r].reset(specs[r].seed)
         # actuators
         act = [[Actuator(dt, *s.actuators[j]) for j in range(m)] for s in specs]
         self.alpha = np.array([[a.alpha for a in row] for row in act]).reshape(N, m)
@@ -846,8 +989,9 @@ class _Engine:
                               for c, ch in enumerate(chans)], dtype=np.int64)
         # b_true: D[ydot or yddot, input] (linear plants: constant)
         deriv = [ch.yddot or ch.ydot for ch in chans]
-        self.b_true = np.array([[s.D[s0.output_names.index(o), s0.input_names.index(ch.input)] for s in specs]
+        self.b_true = np.array([[self._gain(r, o, ch.input) for r in range(N)]
                                 for o, ch in zip(deriv, chans)]).reshape(C, N)
+        self.coord = coordination_arrays(chans, q)
         self._laws(specs, cdt)
         self._refs(specs, cdt)
         self._metrics_init(specs)
@@ -877,7 +1021,30 @@ class _Engine:
         self.chunk_steps = max(every, (int(chunk_steps) // every) * every)
         self.logbuf = self._new_logbuf()
         self._diag_names = None
-        self.kernel = closed_loop_chunk_parallel if _use_parallel(N, parallel) else closed_loop_chunk
+        if self.plants is not None:
+            self.kernel = closed_loop_chunk_external
+            self._step_pointer = plant_step_pointer(self._plant_step)    # alive as long as the engine
+        else:
+            self.kernel = closed_loop_chunk_parallel if _use_parallel(N, parallel) else closed_loop_chunk
+
+    def _gain(self, r, output, input):
+        """Run ``r``'s effectiveness d ``output`` / d ``input`` (its log column ``b_true``): D of a linear
+        plant, the ``input_gain`` at t = 0 of a plant stepped through Python (constant: see
+        :func:`unsupported_external`)."""
+        s = self.specs[r]
+        if self.plants is not None:
+            return float(self.plants[r].input_gain(output, input, 0.0))
+        return float(s.D[s.output_names.index(output), s.input_names.index(input)])
+
+    def _plant_step(self, r):
+        """Advance run ``r``'s plant stepped through Python from ``Dp[r]`` into ``Y[r]``: 0, or 1 with what it
+        raised kept in :attr:`plant_errors` (called by the compiled loop)."""
+        try:
+            self.Y[r] = self.plants[r].step(self.Dp[r].tolist())
+        except BaseException as exc:    # carried past the compiled code, judged by run()
+            self.plant_errors[r] = exc
+            return 1
+        return 0
 
     # ------------------------------------------------------------ set-up
     def _new_logbuf(self):
@@ -1090,16 +1257,21 @@ class _Engine:
                         sig[:, c] = r.samples(kc0, n_kc)
             else:
                 sig = self.sig
-            self.kernel(k0, k1, n_steps, every, self.dt, every * self.dt, self.k_after, self.k_from_lim,
-                        self.lp_a, self.lp_b, *self.step_terms, *self.out_terms, self.X, self.Xn, self.Y,
-                        self.Dp, self.U, self.alpha, self.max_step, self.pos_lim, self.max_out, self.max_cmd,
-                        self.in_idx, self.iy, self.iyd, self.iydd, self.lkind, self.ndiag,
-                        self.lpar.reshape(-1, N_PARAMS),
-                        self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo, self.lqr, self.indi,
-                        self.smc,
-                        self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
-                        self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
-                        self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
+            args = (k0, k1, n_steps, every, self.dt, every * self.dt, self.k_after, self.k_from_lim,
+                    self.lp_a, self.lp_b, *self.step_terms, *self.out_terms, self.X, self.Xn, self.Y,
+                    self.Dp, self.U, self.alpha, self.max_step, self.pos_lim, self.max_out, self.max_cmd,
+                    self.in_idx, self.iy, self.iyd, self.iydd, self.lkind, self.ndiag,
+                    self.lpar.reshape(-1, N_PARAMS),
+                    self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo, self.lqr, self.indi,
+                    self.smc,
+                    self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R, self.coord,
+                    self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
+                    self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
+            if self.plants is None:
+                self.kernel(NO_PLANT_STEP, *args)
+            else:
+                self.kernel(self._step_pointer, *args)
+                self._raise_plant_errors()
             if self.keep:
                 for r in self.keep:
                     n_new = int(self.rows[r]) - k0
@@ -1114,6 +1286,13 @@ class _Engine:
                 interrupted = k1
                 break
         return self._results(interrupted)
+
+    def _raise_plant_errors(self):
+        """Re-raise what a plant stepped through Python raised, unless it is what the per-step loop turns into a
+        stop (:func:`flightmfsmc.simulation.simulate`: an ``ArithmeticError``, ``ValueError`` or an interrupt)."""
+        for r, exc in self.plant_errors.items():
+            if not isinstance(exc, (ArithmeticError, ValueError, KeyboardInterrupt)):
+                raise exc
 
     # ------------------------------------------------------------ histories
     def _finish_history(self, r):
@@ -1135,9 +1314,7 @@ class _Engine:
         base = self.q + 2 * self.m
         for c, ch in enumerate(chans):
             values += [data[base + 3 * c + i] for i in range(3 if ch.yddot else 2)]
-        spec = self.specs[r]
-        values += [np.full(n, float(spec.D[spec.output_names.index(o), spec.input_names.index(i)]))
-                   for o, i in gain_pairs(chans)]
+        values += [np.full(n, self._gain(r, o, i)) for o, i in gain_pairs(chans)]
         base += 3 * self.C
         values += [data[base + i] for i in range(int(self.ndiag.sum()))]
         names = column_names(self.out_names, self.in_names, chans, self._diagnostic_names())
@@ -1318,6 +1495,9 @@ class _Engine:
                 summary = self._summary(r, "stopped", self._reason(r), k * dt, rows, v)
             elif st == STOPPED_ZERO_DIVISION:
                 summary = self._summary(r, "stopped", f"{ZERO_DIVISION} at t = {k * dt:.4f} s", k * dt, rows, v)
+            elif st == STOPPED_PLANT:      # as the per-step loop words what the plant raised
+                status, reason, t = stop_reason(self.plant_errors[r], k * dt)
+                summary = self._summary(r, status, reason, t, rows, v)
             else:       # stopped between chunks (on_chunk asked for it): as an interrupted single run
                 t = interrupted * dt
                 summary = self._summary(r, "interrupted", f"interrupted by the user (SIGINT or SIGTERM) at t = "

@@ -172,7 +172,8 @@ ENGINES = ("compiled", "python")
 
 def _simulate(cfg, path, setup, sink):
     """Run the built scenario on the compiled closed loop when it can (a linear plant, a controller of
-    :data:`flightmfsmc.batched.LAW_KINDS`, nothing else in the loop), else on
+    :data:`flightmfsmc.batched.LAW_KINDS`, nothing else in the loop; or another plant, stepped through
+    Python, and the SISO MFSMC laws: :func:`flightmfsmc.batched.unsupported_external`), else on
     :func:`flightmfsmc.simulation.simulate`; ``(RunResult, RunStats, engine name)``.  Both give the same
     log, bit for bit; the metrics are those of :class:`RunStats` either way, gathered from the log's
     chunks as they come (a ``sink`` sees every chunk after them)."""
@@ -186,7 +187,10 @@ def _simulate(cfg, path, setup, sink):
         stats.feed(chunk)
         (sink or chunks.append)(chunk)
 
-    compiled = batched.unsupported(cfg) is None          # run.engine = "python" included
+    linear = batched.unsupported(cfg) is None            # run.engine = "python" included
+    external = not linear and cfg["plant"]["type"] != "linear" and \
+        batched.unsupported_external(cfg, setup.plant) is None
+    compiled = linear or external
     if compiled and take_interrupt():
         # a Ctrl-C that arrived while building: taken at step 0, as the per-step loop takes it (no row)
         cols = log_columns(setup.plant, setup.controller, setup.channels)
@@ -196,7 +200,8 @@ def _simulate(cfg, path, setup, sink):
         result = RunResult(None, *stop_reason(KeyboardInterrupt(), 0.0))
         engine = "compiled"
     elif compiled:
-        spec = batched.run_spec(cfg, path, controller=setup.controller)
+        spec = batched.run_spec(cfg, path, controller=setup.controller) if linear else \
+            batched.external_spec(cfg, setup, path)
         state = {"k0": 0}
 
         def on_chunk(engine, k_end):

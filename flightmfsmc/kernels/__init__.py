@@ -13,7 +13,8 @@ Modules: :mod:`.mfsmc` (the SISO MFSMC law step, thesis 3.148-3.153, 3.228-3.237
 :mod:`.indi` (the baselines' steps: PID, model-based SMC, LQR servo, INDI), :mod:`.actuator`
 (first-order lag with rate and position limits), :mod:`.linear` (ZOH linear plant step),
 :mod:`.filters` (first- and second-order command filters, thesis 3.3.3/3.3.4), :mod:`.closed_loop`
-(N runs of plant, actuators, filters and SISO MFSMC laws with on-the-fly metrics).
+(N runs of plant, actuators, filters, turn coordination and every law with on-the-fly metrics) and
+:mod:`.external` (the C call back through which the closed loop steps a plant written in Python).
 """
 from __future__ import annotations
 

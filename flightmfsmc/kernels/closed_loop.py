@@ -20,6 +20,11 @@ step functions of this package in the order of ``flightmfsmc.simulation.simulate
    ``k`` kept), the first offender recorded (commands first, then outputs);
 4. the actuators (:func:`~.actuator.actuator_step`) and the plant (:func:`~.linear.linear_step`).
 
+A yaw-rate channel may add a turn-coordination term to its references from the row's measurements
+(:func:`coordination_term`).  A plant that is not a compiled linear one (a JSBSim aircraft, any plant
+written in Python) is stepped by :func:`closed_loop_chunk_external`: the same loop, the plant advanced
+at each step by a Python call back (:mod:`.external`) in place of the linear plant step.
+
 Everything a run carries from one step to the next lives in the arrays passed in, so a call
 resumes exactly where the previous one stopped (a caller streams the log and polls interrupts
 between chunks).  Units: the model's (SI, radians), seconds.  Imports nothing of the package.
@@ -41,7 +46,7 @@ from .lqr import lqr_step
 from .pid import pid_step
 from .smc import N_DIAG as SMC_N_DIAG, smc_step
 
-__all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
+__all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION", "STOPPED_PLANT",
            "MF_MAXE", "MF_SUM_E2", "MF_MAXU", "MF_BU", "MF_UPREV", "MF_LP", "MF_TV_LP", "MF_MAXDU", "MF_MAXDU_LATE",
            "MF_TV", "MF_TV_AFTER", "MF_DU2", "MF_LPA", "MF_TV_LPA", "MF_PHIMIN", "MF_PHIMAX", "MF_DPREV",
            "MF_RATE_THR", "MF_POS_THR", "MF_Y_OS", "MF_YF", "MF_SGN", "MF_LO", "MF_HI", "N_MF",
@@ -49,10 +54,12 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION",
            "MI_RATE_HIT_AFTER", "MI_POS_HIT", "MI_POS_HIT_AFTER", "MI_CNT", "MI_K_LAST", "MI_ANY90", "MI_K_LO",
            "MI_K_HI", "MI_K_OUT", "N_MI", "REF_COMMON", "REF_SIGNAL", "FILTER_NONE", "FILTER_FIRST",
            "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "LAW_LQR", "LAW_INDI", "LAW_SMC", "SMC_LOGGED",
-           "log_width", "closed_loop_chunk", "closed_loop_chunk_parallel", "filter_max_abs"]
+           "COORD_NONE", "COORD_LINEAR", "COORD_NONLINEAR", "CI_PHI", "CI_P", "CI_VT", "CI_THETA", "CI_Q", "CI_R", "CI_BETA",
+           "CI_BETADOT", "N_CI", "G_MPS2", "no_coordination", "coordination_term", "log_width", "closed_loop_chunk",
+           "closed_loop_chunk_parallel", "closed_loop_chunk_external", "filter_max_abs"]
 
 # status of a run
-RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION = 0, 1, 2, 3
+RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION, STOPPED_PLANT = 0, 1, 2, 3, 4
 
 # float metrics per (run, channel)
 (MF_MAXE, MF_SUM_E2, MF_MAXU, MF_BU, MF_UPREV, MF_LP, MF_TV_LP, MF_MAXDU, MF_MAXDU_LATE, MF_TV, MF_TV_AFTER,
@@ -74,6 +81,26 @@ LAW_MFSMC, LAW_PID, LAW_MIMO, LAW_LQR, LAW_INDI, LAW_SMC = 0, 1, 2, 3, 4, 5
 SMC_LOGGED, SMC_D_PHI, SMC_D_OK, SMC_D_INSIDE = SMC_N_DIAG + 1, 4, 7, 8
 
 FILTER_NONE, FILTER_FIRST, FILTER_SECOND = 0, 1, 2
+
+# turn coordination of a channel's references (flightmfsmc.coordination.Coordination.term): none, the
+# linearized form c phi, or the nonlinear (g/V) sin(phi) cos(theta); the measurements it reads (-1: not
+# measured; an index below q is an output, else q + an input)
+COORD_NONE, COORD_LINEAR, COORD_NONLINEAR = 0, 1, 2
+CI_PHI, CI_P, CI_VT, CI_THETA, CI_Q, CI_R, CI_BETA, CI_BETADOT = range(8)
+N_CI = 8
+#: standard gravity (m/s^2), as flightmfsmc.coordination.G_MPS2
+G_MPS2 = 9.80665
+
+
+def no_coordination(n_channels):
+    """The ``coord`` argument of the closed loop for channels without coordination: ``(kind (C,) int64,
+    index (C, N_CI) int64, (g_over_v, k_beta) (C, 2), row measurements (C, 2, 1) int64, row weights
+    (C, 2, 1), row lengths (C, 2) int64)``; row 0 is the phidot row, row 1 the betadot row."""
+    import numpy as np
+
+    C = int(n_channels)
+    return (np.zeros(C, dtype=np.int64), np.full((C, N_CI), -1, dtype=np.int64), np.zeros((C, 2)),
+            np.zeros((C, 2, 1), dtype=np.int64), np.zeros((C, 2, 1)), np.zeros((C, 2), dtype=np.int64))
 
 
 def log_width(q, m, n_channels, n_diag=None):
@@ -110,11 +137,64 @@ def _fmin(a, b):
     return a if a <= b else b
 
 
+@inline_kernel
+def _meas(Y, Dp, r, i, q):
+    """Measurement ``i`` of run ``r``: output ``i`` below ``q``, else the applied position ``i - q``."""
+    return Y[r, i] if i < q else Dp[r, i - q]
+
+
+@inline_kernel
+def coordination_term(kind, ix, cp, ri, rw, rn, Y, Dp, r, q):
+    """``(term, d term/dt)`` of a coordinated yaw-rate reference from run ``r``'s measurements (rad/s, rad/s^2).
+
+    The float operations of :meth:`flightmfsmc.coordination.Coordination.term`, in its order:
+    ``COORD_LINEAR``: ``c phi`` and ``c sum(a_i y_i)`` over the phidot row (``c = cp[0]``);
+    ``COORD_NONLINEAR``: ``(g/V) sin(phi) cos(theta)`` (``g/V = 0`` at ``V <= 1`` m/s) and
+    ``(g/V) cos(phi) cos(theta) phidot``, ``phidot = p + tan(theta) (q sin(phi) + r cos(phi))`` where
+    theta is measured; then, with ``k_beta = cp[1]`` non-zero, ``+ k_beta beta`` and its derivative
+    from the betadot row, else a measured betadot.  ``ix`` (N_CI,): the measurements (``CI_*``);
+    ``ri, rw, rn``: the rows' measurements, weights and lengths.
+    """
+    phi = _meas(Y, Dp, r, ix[CI_PHI], q)
+    if kind == COORD_LINEAR:
+        c = cp[0]
+        a = c * phi
+        acc = 0.0
+        for t in range(rn[0]):
+            acc = acc + rw[0, t] * _meas(Y, Dp, r, ri[0, t], q)
+        b = c * acc
+    else:
+        vt = _meas(Y, Dp, r, ix[CI_VT], q)
+        theta = _meas(Y, Dp, r, ix[CI_THETA], q) if ix[CI_THETA] >= 0 else 0.0
+        c = G_MPS2 / vt if vt > 1.0 else 0.0
+        cth = math.cos(theta)
+        sphi = math.sin(phi)
+        cphi = math.cos(phi)
+        a = c * sphi * cth
+        phidot = _meas(Y, Dp, r, ix[CI_P], q)
+        if ix[CI_THETA] >= 0:
+            qv = _meas(Y, Dp, r, ix[CI_Q], q) if ix[CI_Q] >= 0 else 0.0
+            rv = _meas(Y, Dp, r, ix[CI_R], q) if ix[CI_R] >= 0 else 0.0
+            phidot += math.tan(theta) * (qv * sphi + rv * cphi)
+        b = c * cphi * cth * phidot
+    kb = cp[1]
+    if kb != 0.0:
+        a += kb * _meas(Y, Dp, r, ix[CI_BETA], q)
+        if rn[1] > 0:
+            acc = 0.0
+            for t in range(rn[1]):
+                acc = acc + rw[1, t] * _meas(Y, Dp, r, ri[1, t], q)
+            b += kb * acc
+        elif ix[CI_BETADOT] >= 0:
+            b += kb * _meas(Y, Dp, r, ix[CI_BETADOT], q)
+    return a, b
+
+
 @kernel
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-               sig, sig_kc0, fkind, fpar, fst, R,
+               sig, sig_kc0, fkind, fpar, fst, R, coord, external, plant_step,
                MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
     C = in_idx.shape[0]
@@ -155,6 +235,13 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                         R[r, c, 2] = r2
                         fst[r, c, 0] = y_next
                         fst[r, c, 1] = yd_next
+            ckind = coord[0]
+            for c in range(C):
+                if ckind[c] != COORD_NONE:      # added to the sampled references, and logged with them
+                    ta, tb = coordination_term(ckind[c], coord[1][c], coord[2][c], coord[3][c], coord[4][c],
+                                               coord[5][c], Y, Dp, r, q)
+                    R[r, c, 0] = R[r, c, 0] + ta
+                    R[r, c, 1] = R[r, c, 1] + tb
             failed = False
             if lkind[0] == LAW_MIMO:
                 # one coupled law over all channels: its inputs in channel order, its commands to their inputs
@@ -402,9 +489,20 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
         # ---- actuators d[k+1] from d[k] and u[k], then the plant over [t_k, t_k+1]
         for i in range(m):
             Dp[r, i] = actuator_step(Dp[r, i], U[r, i], alpha[r, i], max_step[r, i], pos_lim[r, i])
-        linear_step(sc, ss, sf, oc, os_, of, X, Dp, Xn, Y, r)
-        for i in range(X.shape[1]):
-            X[r, i] = Xn[r, i]
+        if external == 0:
+            linear_step(sc, ss, sf, oc, os_, of, X, Dp, Xn, Y, r)
+            for i in range(X.shape[1]):
+                X[r, i] = Xn[r, i]
+        else:
+            # a plant that is not compiled: the call back reads the positions d[k+1] just written to Dp[r]
+            # and writes the outputs at t_k+1 to Y[r]
+            code = plant_step(r)
+            if code != 0:
+                status[r] = STOPPED_PLANT
+                stop_k[r] = k
+                rows[r] = k + 1     # row k is logged: the plant failed while advancing from it
+                bad_which[r] = code
+                return
         phase += 1
         if phase == every:
             phase = 0
@@ -416,32 +514,47 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 # (qualified name and line), not after its options, so ``kernel(f)`` and ``parallel_kernel(f)`` of
 # one ``f`` share one cache entry and whichever was compiled first is loaded for both (the parallel
 # build then ran on one thread; tests/test_kernels.py checks the two builds are distinct).
-def _chunk_serial(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
+def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                   in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                  sig, sig_kc0, fkind, fpar, fst, R,
+                  sig, sig_kc0, fkind, fpar, fst, R, coord,
                   MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in range(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, 0, plant_step,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
 
-def _chunk_parallel(k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
+def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                     in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                    sig, sig_kc0, fkind, fpar, fst, R,
+                    sig, sig_kc0, fkind, fpar, fst, R, coord,
                     MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in prange(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, 0, plant_step,
+                       MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
+                       bad_value)
+
+
+def _chunk_external(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
+                    sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+                    in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
+                    sig, sig_kc0, fkind, fpar, fst, R, coord,
+                    MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+    for r in range(status.shape[0]):
+        if status[r] == RUNNING:
+            _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
+                       sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
+                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, 1, plant_step,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
@@ -450,6 +563,8 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
 
     Parameters (N runs, n states, m inputs, q outputs, C channels; every array C-contiguous)
     ----------
+    plant_step : ctypes function pointer
+        :data:`~.external.NO_PLANT_STEP` (not called: the linear plants step in the loop).
     k0, k1, n_steps : int
         The chunk and the last step of the runs (``round(t_final/dt)``).
     every : int
@@ -507,6 +622,11 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         ``fkind[c]`` with constants ``fpar[c]`` (C, 9) and state ``fst[r, c]`` (N, C, 2).
     R : (N, C, 3)
         The references of the last controller step.
+    coord : tuple of arrays
+        Each channel's turn coordination (:func:`no_coordination` for none): its kind (``COORD_*``), the
+        measurements it reads (C, N_CI), ``(g_over_v, k_beta)`` (C, 2) and its phidot and betadot rows
+        (measurements (C, 2, n_row), weights (C, 2, n_row), lengths (C, 2)); the term of
+        :func:`coordination_term` is added to ``y_ref`` and ``ydot_ref`` at each controller step.
     MF, MI : (N, C, N_MF) float, (N, C, N_MI) int64
         Metric accumulators (``MF_*``, ``MI_*``); ``step_t0`` (C,): start of a step command (``inf``: none).
     keep_slot : (N,) int64
@@ -524,6 +644,16 @@ closed_loop_chunk = kernel(_chunk_serial)
 closed_loop_chunk.__doc__ = _DOC
 closed_loop_chunk_parallel = parallel_kernel(_chunk_parallel)
 closed_loop_chunk_parallel.__doc__ = _DOC
+closed_loop_chunk_external = kernel(_chunk_external)
+closed_loop_chunk_external.__doc__ = """As :func:`closed_loop_chunk` for runs whose plant is not compiled: the first argument,
+    ``plant_step`` (:func:`flightmfsmc.kernels.external.plant_step_pointer`), reads run ``r``'s applied
+    positions ``Dp[r]`` and writes its outputs ``Y[r]``; the linear plant's arrays (``sc .. of``,
+    ``X``, ``Xn``) are not read.  Each plant step of each run is the loop's body for that step
+    (references, laws, metrics, log row, stop rule, actuators), then, in place of the linear plant
+    step, the call back; a non-zero code stops the run
+    as ``STOPPED_PLANT`` with row ``k`` logged (``stop_k = k``, ``bad_which`` = the code).  The runs
+    advance one after another, on the calling thread.
+    """
 
 
 @kernel

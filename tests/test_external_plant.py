@@ -1,0 +1,178 @@
+"""The compiled closed loop with a plant it steps through Python: JSBSim aircraft and the thesis's example plants.
+
+``run_scenario`` flies a plant that is not linear on the compiled closed loop when the laws are the SISO
+MFSMC pair and nothing else sits in the loop (:func:`flightmfsmc.batched.unsupported_external`); the loop
+calls the plant's own ``step`` back at every plant step.  Oracle: the per-step loop
+(:func:`flightmfsmc.simulation.simulate`) on the same built scenario: every log column bit for bit (the
+sign of zero included), the same status, reason and stop time; for completed runs, turn coordination in
+both of its forms, JSBSim's own seeded turbulence, a held command, the thesis estimator, a stop at a
+command bound and a stop the plant raises (the bank limit).  The coordination term itself is checked
+against :meth:`flightmfsmc.coordination.Coordination.term` bit for bit.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS, THESIS
+from test_engines import _assert_same_as_per_step, _per_step
+from flightmfsmc import batched, scenario as scn
+from flightmfsmc.coordination import Coordination
+from flightmfsmc.runner import run_scenario
+
+G5 = SCENARIOS / "jsbsim/global5000_roll_step.toml"
+BANK_LIMIT = ['channels.aileron.command.signals=[{type="pulse", amplitude=0.6, t_start_s=0.0, width_s=8.0}]']
+CASES = [
+    (G5, []),                                       # coordination "turn" (nonlinear form) on the rudder
+    (SCENARIOS / "jsbsim/global5000_yaw_step.toml", []),
+    (SCENARIOS / "jsbsim/b737_roll_step.toml", ["run.t_final_s=3"]),
+    (SCENARIOS / "jsbsim/t38_roll_step.toml", ["run.t_final_s=3"]),
+    (SCENARIOS / "robustness/global5000_roll_turbulence_moderate.toml", ["run.t_final_s=3"]),   # JSBSim's, seeded
+    (G5, ["run.t_final_s=3", 'channels.rudder.command.coordination="sideslip"',
+          "channels.rudder.command.sideslip_gain_ps=2.0"]),                      # + k_beta beta
+    (G5, ["run.t_final_s=3", "run.controller_every=2"]),                         # a held command
+    (G5, ["run.t_final_s=3", "controller.aileron.estimator.enabled=true"]),     # the thesis estimator
+    (G5, ["run.t_final_s=3", "run.max_abs_command=0.05"]),                       # stops at a command bound
+    (G5, BANK_LIMIT),                                                            # the plant stops it
+    (THESIS / "3_3_1_b1.toml", ["run.t_final_s=5"]),                             # an example plant (Python)
+    (THESIS / "3_3_1_b1_as_printed.toml", []),                                   # diverges: an output bound
+]
+
+
+@pytest.mark.parametrize("scenario, overrides", CASES, ids=lambda v: getattr(v, "stem", None) or ",".join(v)[:40])
+def test_the_compiled_loop_flies_a_python_plant_as_the_per_step_loop(monkeypatch, scenario, overrides):
+    from flightmfsmc import simulation
+
+    monkeypatch.setattr(simulation, "CHUNK_STEPS", 700)     # several chunks: the plant carried across them
+    out = run_scenario(scenario, overrides)
+    _assert_same_as_per_step(out, _per_step(scenario, overrides))
+
+
+def test_the_cases_reach_each_way_a_run_ends():
+    """The cases above are not all completed runs: one stops at a command bound, one is stopped by the plant
+    (the bank limit, a PlantLimit the compiled loop words as the per-step loop does), one diverges."""
+    reasons = {}
+    for s, o in CASES:
+        r = run_scenario(s, o).summary["reason"] or "completed"
+        reasons[r.split(" ")[0]] = r
+    assert "completed" in reasons and "da_nd_cmd" in reasons and "u_nd_cmd" in reasons
+    assert reasons["PlantLimit:"].startswith("PlantLimit: jsbsim:global5000: bank angle |phi|")
+
+
+def _built(scenario, overrides=()):
+    cfg, path = scn.load(scenario, overrides)
+    return cfg, path, scn.build(cfg, path)
+
+
+def test_a_plant_error_that_is_not_a_stop_reaches_the_caller():
+    """What the per-step loop lets through (a TypeError: a broken plant, not a diverged run) the compiled loop
+    re-raises after the step, rather than losing it in the C call back; a ValueError is a stop, worded and
+    timed as the per-step loop words it (oracle: that loop on the same plant, failing at the same step)."""
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
+    plant = setup.plant
+    step = plant.step
+
+    def arm(kind):
+        calls = [0]
+
+        def failing(d):
+            calls[0] += 1
+            if calls[0] > 100:
+                raise kind("the plant broke")
+            return step(d)
+
+        plant.step = failing
+
+    arm(TypeError)
+    with pytest.raises(TypeError, match="the plant broke"):
+        batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    arm(TypeError)
+    with pytest.raises(TypeError, match="the plant broke"):
+        _per_step_built(cfg, setup)
+    arm(ValueError)
+    got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    arm(ValueError)
+    ref = _per_step_built(cfg, setup)
+    assert ref.status == "stopped" and ref.reason == "ValueError: the plant broke at t = 0.1000 s"
+    assert (got.summary["status"], got.summary["reason"], got.summary["t_stop_s"]) == \
+        (ref.status, ref.reason, ref.t_stop_s)
+    assert len(got.log) == len(ref.log) == 101
+
+
+def _per_step_built(cfg, setup):
+    from flightmfsmc.simulation import simulate
+
+    run = cfg["run"]
+    return simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
+                    controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
+                    max_abs_command=run["max_abs_command"], seed=run["seed"])
+
+
+@pytest.mark.parametrize("scenario, overrides, why", [
+    (SCENARIOS / "any/roll_step.toml", [], "zero_tuning"),        # the shipped zero-tuning case, on JSBSim
+    (G5, ['sensors.p_radps.bias=0.001'], "sensors"),
+    (G5, ['run.engine="python"'], "run.engine"),
+])
+def test_what_the_compiled_loop_does_not_fly_on_a_python_plant_goes_to_the_per_step_loop(scenario, overrides, why):
+    """Zero tuning, sensors and an explicit ``run.engine = "python"`` keep the per-step loop, with the reason
+    :func:`flightmfsmc.batched.unsupported_external` gives naming the key."""
+    try:
+        cfg, path, setup = _built(scenario, overrides)
+    except Exception as exc:          # an override the scenario refuses is a broken case, not a pass
+        pytest.fail(f"{overrides}: {exc}")
+    reason = batched.unsupported_external(cfg, setup.plant)
+    assert reason is not None and why in reason
+    with pytest.raises(Exception, match="compiled loop can fly"):
+        batched.external_spec(cfg, setup, path)
+
+
+def test_a_plant_whose_gains_vary_in_time_keeps_the_per_step_loop():
+    """Its ``b_true`` column is read at every step, which the compiled loop does not (oracle: the shipped
+    3.3.1 case with a time-varying b, whose plant says so)."""
+    cfg, path, setup = _built(THESIS / "3_3_1_bvar.toml")
+    assert setup.plant.gains_time_varying
+    assert "vary in time" in batched.unsupported_external(cfg, setup.plant)
+    assert run_scenario(THESIS / "3_3_1_bvar.toml", ["run.t_final_s=0.5"]).engine == "python"
+
+
+# measurement layout of the term tests: outputs (below q) then applied positions
+_NAMES = ["phi", "p", "vt", "theta", "q", "r", "beta", "betadot", "d0"]
+
+
+@pytest.mark.parametrize("form", ["nonlinear", "nonlinear_no_theta", "linear", "linear_sideslip",
+                                  "nonlinear_sideslip_betadot", "nonlinear_sideslip_none"])
+def test_the_compiled_coordination_term_is_the_python_one_bit_for_bit(form):
+    """:func:`flightmfsmc.kernels.closed_loop.coordination_term` against
+    :meth:`flightmfsmc.coordination.Coordination.term` on 300 random measurement vectors of each form
+    (bank up to +-80 deg, airspeeds from 0.5 m/s, i.e. through the g/V = 0 guard); equality of the bits
+    is the tolerance, since the loop's references must log what the per-step loop's do."""
+    from flightmfsmc.kernels.closed_loop import coordination_term
+
+    ix = {n: i for i, n in enumerate(_NAMES)}
+    if form.startswith("nonlinear"):
+        index = {k: ix[k] for k in ("phi", "p", "vt", "theta", "q", "r")}
+        if form == "nonlinear_no_theta":
+            index = {k: ix[k] for k in ("phi", "p", "vt")}
+        kb = 0.0
+        if "sideslip" in form:
+            index["beta"], kb = ix["beta"], 1.7
+            if form.endswith("betadot"):
+                index["betadot"] = ix["betadot"]
+        co = Coordination(index, None, k_beta=kb)
+    else:
+        phidot_row = ((ix["p"], 1.0), (ix["r"], 0.0631), (ix["d0"], -0.25))
+        betadot_row = ((ix["beta"], -0.2316), (ix["p"], 0.0633), (ix["r"], -0.9956), (ix["phi"], 0.0510))
+        co = Coordination({"phi": ix["phi"], "beta": ix["beta"]}, 0.05104, phidot_row,
+                          betadot_row if form == "linear_sideslip" else (),
+                          k_beta=1.3 if form == "linear_sideslip" else 0.0)
+    C_ = batched.coordination_arrays([batched.ChannelSpec("r", "dr", "r", "rdot", None, {}, {}, co)], q=8)
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        y = rng.normal(size=9) * [0.8, 1.0, 1.0, 0.4, 0.5, 0.5, 0.1, 0.2, 0.3]
+        y[0] = rng.uniform(-1.4, 1.4)
+        y[2] = rng.choice([rng.uniform(0.5, 1.5), rng.uniform(50, 300)])
+        Y, Dp = y[None, :8].copy(), y[None, 8:].copy()
+        got = coordination_term(C_[0][0], C_[1][0], C_[2][0], C_[3][0], C_[4][0], C_[5][0], Y, Dp, 0, 8)
+        want = co.term(list(y))
+        assert [float(v).hex() for v in got] == [float(v).hex() for v in want], (form, y)
+        assert math.isfinite(got[0])
