@@ -10,6 +10,7 @@ command bound and a stop the plant raises (the bank limit).  The coordination te
 against :meth:`flightmfsmc.coordination.Coordination.term` bit for bit.
 """
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -176,3 +177,32 @@ def test_the_compiled_coordination_term_is_the_python_one_bit_for_bit(form):
         want = co.term(list(y))
         assert [float(v).hex() for v in got] == [float(v).hex() for v in want], (form, y)
         assert math.isfinite(got[0])
+
+
+def test_a_plant_from_outside_the_package_flies_on_the_compiled_loop(tmp_path, monkeypatch):
+    """The example plug-in plant (``tests/extplugins/first_order_plant.py``, named ``module:Class``) under the
+    SISO MFSMC law: a plant written by a user, with no compiled code, gets the compiled loop (it says its
+    gains do not vary in time); oracle: the per-step loop, bit for bit."""
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent / "extplugins"))
+    f = tmp_path / "plugin_mfsmc.toml"
+    f.write_text("""
+[run]
+dt_s = 0.01
+t_final_s = 2.0
+[plant]
+type = "first_order_plant:FirstOrderPlant"
+[channels.roll]
+input = "da"
+y = "p_radps"
+ydot = "pdot_radps2"
+[channels.roll.command]
+signals = [{ type = "step", amplitude = 0.2, t_start_s = 0.0 }]
+[controller]
+type = "mfsmc_siso"
+[controller.roll]
+b_upp0 = 12.0
+b_low0 = 8.0
+""")
+    out = run_scenario(f)
+    _assert_same_as_per_step(out, _per_step(f, []))
+    assert out.summary["status"] == "ok"
