@@ -11,10 +11,14 @@ own plant (:func:`whole_controller`) --, advanced together in resumable chunks b
 per-run description :class:`RunSpec` read from a resolved scenario configuration (:func:`run_spec`), the
 rule that scales a plant's input matrix per run (:func:`scale_input_matrices`), the summaries of
 ``summary.json`` from the loop's on-the-fly metrics and the test :func:`unsupported` that says which
-scenarios it cannot reproduce.  It reproduces :func:`flightmfsmc.simulation.simulate` operation by
+scenarios it cannot reproduce.  It also flies single runs of any other built plant, stepped through
+Python at every step (a JSBSim aircraft, an example or plug-in plant, a linear plant under online
+identification), with the SISO MFSMC laws -- their online identification and zero tuning included,
+whose engagement is the built controller's own -- from :func:`external_spec` (the test:
+:func:`unsupported_external`).  It reproduces :func:`flightmfsmc.simulation.simulate` operation by
 operation (the same step kernels, discretization, step order, timing, stop rules and messages),
-keeps no time histories unless asked, and must not change the single-run loop, the plants, the
-controllers or the scenario files it reads.
+keeps no time histories unless asked, and must not change the single-run loop or the scenario files
+it reads; the plant and controller objects of an external run it advances only as that loop would.
 """
 from __future__ import annotations
 
@@ -33,6 +37,7 @@ from .controllers import (indi as indi_controller, lqr as lqr_controller, mfsmc_
                           smc as smc_controller)
 from .discretize import zoh
 from .errors import ScenarioError
+from .identification import NOT_FINITE
 from .plants.linear import LinearPlant, load_linear_model, output_derivative_rows, scale_input_matrices
 from .simulation import column_names, gain_pairs, stop_reason
 from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND, MF_DU2, MF_HI, MF_LO, MF_MAXDU,
@@ -41,7 +46,8 @@ from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND
                                   MI_ANY90, MI_CNT, MI_CNT_E, MI_DU_FIN, MI_K_HI, MI_K_LAST, MI_K_LO, MI_K_OUT,
                                   MI_N_IN, MI_N_OK, MI_N_OK_IN, MI_POS_HIT, MI_POS_HIT_AFTER, MI_RATE_HIT,
                                   MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
-                                  RUNNING, STOPPED_BOUND, STOPPED_PLANT, STOPPED_ZERO_DIVISION, LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO,
+                                  RUNNING, PAUSED, STOPPED_BOUND, STOPPED_ID_NOT_FINITE, STOPPED_RAISED,
+                                  STOPPED_ZERO_DIVISION, ID_ONLINE, ID_ZERO_TUNING, no_identification, LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO,
                                   LAW_PID, LAW_SMC, SMC_LOGGED, COORD_LINEAR, COORD_NONLINEAR, CI_BETA,
                                   CI_BETADOT, CI_P, CI_PHI, CI_Q, CI_R, CI_THETA, CI_VT, closed_loop_chunk,
                                   closed_loop_chunk_external, closed_loop_chunk_parallel, filter_max_abs,
@@ -89,8 +95,9 @@ def _exact_key(v):
 # keys of a resolved scenario whose meaning the batched engine reproduces (anything else: single runs)
 KNOWN_KEYS = {
     "meta": None,  # any
+    # target_max_error_pct: the verdict's, judged from the summary after the run
     "run": {"dt_s", "t_final_s", "controller_every", "seed", "transient_s", "max_abs_output", "max_abs_command",
-            "log_format", "engine"},
+            "log_format", "engine", "target_max_error_pct"},
     "plant": {"type", "aircraft", "x0", "positive_B", "B_scale"},
     "actuator": {"tau_s", "rate_limit_ps", "position_limit", "per_input"},
     "channels": {"input", "y", "ydot", "yddot", "command"},
@@ -182,14 +189,15 @@ def unsupported(cfg):
     return _unknown_key(cfg, ("run", "plant", "actuator"), TOP_KEYS)
 
 
-def unsupported_external(cfg, plant):
+def unsupported_external(cfg, plant, controller=None):
     """Why the compiled loop cannot fly a resolved scenario on its built plant ``plant`` stepped through
     Python (:func:`external_spec`: a plant that is not linear, such as a JSBSim aircraft), or ``None``.
 
-    It flies the SISO MFSMC laws (estimator on or off, no online identification, no zero tuning, no
-    dither), turn coordination included, on a plant whose input gains do not vary in time and that has
-    no sensors or faults between it and the laws (turbulence a plant models inside its own step, as
-    JSBSim does, is the plant's).
+    It flies the SISO MFSMC laws (estimator on or off, or online identification of their b_hat, or
+    zero tuning; no dither), turn coordination included, on a plant whose input gains do not vary in
+    time and that has no sensors or faults between it and the laws (turbulence a plant models inside
+    its own step, as JSBSim does, is the plant's).  Any plant object qualifies, a linear one too
+    (what the linear loop of :func:`unsupported` refuses, zero tuning for one, it flies this way).
 
     Parameters
     ----------
@@ -197,6 +205,9 @@ def unsupported_external(cfg, plant):
         Resolved scenario (:func:`flightmfsmc.scenario.resolve`).
     plant : flightmfsmc.protocols.Plant
         The plant :func:`flightmfsmc.scenario.build` made of it.
+    controller : object, optional
+        The controller it built: with online identification or zero tuning, what the compiled step
+        reproduces is read from it (1 or 2 channels, fewer than 8 regressors).
 
     Returns
     -------
@@ -208,10 +219,18 @@ def unsupported_external(cfg, plant):
     if ctrl.get("type") != "mfsmc_siso":
         return (f"controller type {ctrl.get('type')!r} on a {cfg.get('plant', {}).get('type')!r} plant (the compiled "
                 "loop flies the SISO MFSMC laws on plants that are not linear)")
-    if ctrl.get("identification", {}).get("enabled"):
-        return "controller.identification.enabled = true (online identification is not compiled)"
-    if ctrl.get("zero_tuning", {}).get("enabled"):
-        return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not compiled)"
+    online = ctrl.get("identification", {}).get("enabled") or ctrl.get("zero_tuning", {}).get("enabled")
+    if online:
+        idt = getattr(controller, "identifier", None)
+        if idt is None:
+            return "online identification or zero tuning without the built controller (its state is read from it)"
+        if getattr(controller, "dither", None) is not None:
+            return "controller.identification.dither_amplitude > 0 (the dither is not compiled)"
+        if idt.square and idt.m > 2:
+            return f"online identification of {idt.m} channels (the compiled loop's condition check has 1 or 2)"
+        if idt.n_par >= 8:
+            return (f"online identification with {idt.n_par} regressors (its logged tr P is summed pairwise by "
+                    "numpy from 8 on, in another order than the compiled loop's)")
     inst = getattr(plant, "instrumentation", None)
     if inst is not None and (inst.sensors is not None or inst.faults is not None):
         return "sensors or faults between the plant and the laws (not compiled)"
@@ -332,6 +351,10 @@ class RunSpec:
         is its ``input_gain``.
     seed : int or None
         Passed to that plant's ``reset``.
+    controller : flightmfsmc.controllers.mfsmc.MfsmcSiso or None
+        The built SISO MFSMC controller of a run with online identification or zero tuning
+        (:func:`external_spec`): the loop starts from its reset state and calls its ``engage`` when
+        the excitation ends.
     """
 
     dt_s: float
@@ -354,6 +377,7 @@ class RunSpec:
     meta: dict = field(default_factory=dict)
     plant: object = None
     seed: int | None = None
+    controller: object = None
 
     def with_B(self, B, D=None):
         """A copy with another continuous input matrix ``B`` (and ``D``; by default :func:`scale_input_matrices`'s
@@ -554,7 +578,7 @@ def external_spec(cfg, setup, file=None):
         A scenario the compiled loop cannot fly on this plant (:func:`unsupported_external`).
     """
     plant = setup.plant
-    why = unsupported_external(cfg, plant)
+    why = unsupported_external(cfg, plant, setup.controller)
     if why:
         raise ScenarioError(file, None, "a scenario the compiled loop can fly", why)
     run = cfg["run"]
@@ -569,7 +593,9 @@ def external_spec(cfg, setup, file=None):
                    max_abs_output=float(run["max_abs_output"]), max_abs_command=float(run["max_abs_command"]),
                    state_names=(), input_names=inputs, output_names=outputs, A=np.zeros((0, 0)),
                    B=np.zeros((0, m)), C=np.zeros((q, 0)), D=np.zeros((q, m)), x0=np.zeros(0), actuators=acts,
-                   channels=chans, file=Path(file) if file else None, plant=plant, seed=run["seed"])
+                   channels=chans, file=Path(file) if file else None, plant=plant, seed=run["seed"],
+                   controller=setup.controller if getattr(setup.controller, "identifier", None) is not None
+                   else None)
 
 
 def pid_law(ch, D, output_names, input_names, actuators, cdt, file=None):
@@ -946,7 +972,7 @@ class _Engine:
         self.ids = np.arange(N)
         # a plant stepped through Python (external_spec), one per run, or the linear plants' matrices
         self.plants = [s.plant for s in specs] if s0.plant is not None else None
-        self.plant_errors = {}
+        self.errors = {}
         self.Ad = np.empty((N, n, n))
         self.Bd = np.empty((N, n, m))
         if self.plants is None:
@@ -993,6 +1019,7 @@ class _Engine:
                                 for o, ch in zip(deriv, chans)]).reshape(C, N)
         self.coord = coordination_arrays(chans, q)
         self._laws(specs, cdt)
+        self._identification(specs)
         self._refs(specs, cdt)
         self._metrics_init(specs)
         self.keep = sorted({int(r) for r in keep if 0 <= int(r) < N})
@@ -1013,7 +1040,10 @@ class _Engine:
         self.bad_which = np.full(N, -1, dtype=np.int64)
         self.bad_value = np.zeros(N)
         self.results = [None] * N
-        self.width = width = log_width(q, m, C, int(self.ndiag.sum()))
+        self.kfrom = np.zeros(N, dtype=np.int64)      # where each run takes up a chunk (after a pause: mid-chunk)
+        self.resume = np.zeros(N, dtype=np.int64)     # 1: the controller of that step already ran
+        self.n_logged_diag = int(self.ndiag.sum()) + self.n_id_diag
+        self.width = width = log_width(q, m, C, self.n_logged_diag)
         if chunk_steps is None:
             # bounded buffers: at most ~32 MiB of kept rows and of command samples per chunk
             per_step = 8 * (len(self.keep) * width + (N * C * 3 / every if self.vector_refs else 0)) + 1
@@ -1038,11 +1068,11 @@ class _Engine:
 
     def _plant_step(self, r):
         """Advance run ``r``'s plant stepped through Python from ``Dp[r]`` into ``Y[r]``: 0, or 1 with what it
-        raised kept in :attr:`plant_errors` (called by the compiled loop)."""
+        raised kept in :attr:`errors` (called by the compiled loop)."""
         try:
             self.Y[r] = self.plants[r].step(self.Dp[r].tolist())
         except BaseException as exc:    # carried past the compiled code, judged by run()
-            self.plant_errors[r] = exc
+            self.errors[r] = exc
             return 1
         return 0
 
@@ -1095,6 +1125,67 @@ class _Engine:
                     self.lpar[r, c] = law_.params
                     self.lst[r, c] = law_.initial_state()
         self.channel_names = [ch.name for ch in chans]
+
+    def _identification(self, specs):
+        """The arrays of each run's online identification and zero tuning (:attr:`ident`), from its
+        controller reset (:attr:`RunSpec.controller`; placeholders without one), and the laws' states
+        after that reset (the identification's initial ``b_hat`` is in them)."""
+        N, C = self.N, self.C
+        ctrls = [s.controller for s in specs]
+        self.n_id_diag = 0
+        self._id_names = None
+        if ctrls[0] is None:
+            self.ident = no_identification(C)
+            return
+        for ctrl, s in zip(ctrls, specs):
+            ctrl.reset(s.seed)
+        idt0, zt0 = ctrls[0].identifier, ctrls[0].zt
+        m, m_in, n = idt0.m, idt0.m_in, idt0.n_par
+        n_exc = zt0.n_exc if zt0 is not None else 0
+        iflags = np.array([ID_ZERO_TUNING if zt0 is not None else ID_ONLINE, int(idt0.square),
+                           int(bool(zt0.cfg["adapt"])) if zt0 is not None else 0, n_exc], dtype=np.int64)
+        iidx = np.array(list(ctrls[0].iyd) + list(ctrls[0].iu) + list(ctrls[0].ix), dtype=np.int64)
+        arrays = [np.stack([np.array(a, dtype=float) for a in arr])
+                  for arr in zip(*[c.identifier.state_arrays() for c in ctrls])]
+        ipar = np.array([[c.identifier.dt, c.identifier.lam_min, c.identifier.trace_max,
+                          c.identifier.min_excitation, c.identifier.cond_max, c.identifier.min_abs] for c in ctrls])
+        imax = np.stack([c.identifier.max_abs for c in ctrls]).astype(float)
+        isg = np.stack([c.identifier.signs for c in ctrls]).astype(float)
+        BL = np.stack([c.identifier.B_law for c in ctrls]).astype(float)
+        amp = np.array([c.zt.amplitudes if c.zt is not None else [0.0] * C for c in ctrls], dtype=float)
+        self.ident = (iflags, iidx, ipar, *arrays, imax, isg, BL, amp, np.zeros(N, dtype=np.int64),
+                      np.zeros((N, max(1, n_exc), m + n)), np.zeros(N, dtype=np.int64), np.zeros(N))
+        for r, ctrl in enumerate(ctrls):
+            for c, law in enumerate(ctrl.laws):
+                self.lst[r, c] = law.state
+        self.n_id_diag = m * m_in + 2 + m + 1 + (1 if zt0 is not None else 0)
+        self._id_names = list(ctrls[0].diagnostic_names)
+
+    def _engage(self, r):
+        """Zero tuning's engagement of run ``r``, paused by the compiled loop at the end of the excitation:
+        the controller's own :meth:`~flightmfsmc.controllers.mfsmc.MfsmcSiso.engage` on the loop's
+        identification state, whose laws and ``B_hat`` the loop then takes; ``False`` (the error kept in
+        :attr:`errors`) when the engagement raises what the per-step loop turns into a stop."""
+        ctrl = self.specs[r].controller
+        idt, zt = ctrl.identifier, ctrl.zt
+        ident = self.ident
+        for dst, src in zip(idt.state_arrays(), ident[3:12]):
+            dst[...] = src[r]
+        m = idt.m
+        zt.k = int(ident[16][r])
+        zt.samples = [(row[:m].copy(), row[m:].copy()) for row in ident[17][r, :int(ident[18][r])]]
+        try:
+            ctrl.engage()
+        except (ArithmeticError, ValueError) as exc:
+            self.errors[r] = exc
+            return False
+        for c, law in enumerate(ctrl.laws):
+            self.lpar[r, c] = law.params
+            self.lst[r, c] = law.state
+            self.ldiag[r, c] = 0.0           # a new law's diagnostics (MfsmcSiso.diagnostics of this row)
+        ident[14][r] = idt.B_law
+        ident[2][r, 3] = idt.min_excitation
+        return True
 
     def _whole_laws(self, specs, cdt):
         """The arrays of each run's law over all channels (:attr:`mimo`, :attr:`lqr`, :attr:`indi`,
@@ -1257,21 +1348,17 @@ class _Engine:
                         sig[:, c] = r.samples(kc0, n_kc)
             else:
                 sig = self.sig
-            args = (k0, k1, n_steps, every, self.dt, every * self.dt, self.k_after, self.k_from_lim,
-                    self.lp_a, self.lp_b, *self.step_terms, *self.out_terms, self.X, self.Xn, self.Y,
-                    self.Dp, self.U, self.alpha, self.max_step, self.pos_lim, self.max_out, self.max_cmd,
-                    self.in_idx, self.iy, self.iyd, self.iydd, self.lkind, self.ndiag,
-                    self.lpar.reshape(-1, N_PARAMS),
-                    self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo, self.lqr, self.indi,
-                    self.smc,
-                    self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R, self.coord,
-                    self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
-                    self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
-            if self.plants is None:
-                self.kernel(NO_PLANT_STEP, *args)
-            else:
-                self.kernel(self._step_pointer, *args)
-                self._raise_plant_errors()
+            self.kfrom[:] = k0
+            self._chunk(k0, k1, kc0, sig)
+            while np.any(self.status == PAUSED):      # zero tuning engages: in Python, then on from that row
+                paused = np.flatnonzero(self.status == PAUSED)
+                self.kfrom[:] = k1                    # the others are at the chunk's end already
+                for r in paused:
+                    if self._engage(r):
+                        self.status[r], self.resume[r], self.kfrom[r] = RUNNING, 1, self.stop_k[r]
+                    else:
+                        self.status[r] = STOPPED_RAISED      # no row k: the controller raised at step k
+                self._chunk(k0, k1, kc0, sig)
             if self.keep:
                 for r in self.keep:
                     n_new = int(self.rows[r]) - k0
@@ -1287,10 +1374,31 @@ class _Engine:
                 break
         return self._results(interrupted)
 
-    def _raise_plant_errors(self):
+    def _chunk(self, k0, k1, kc0, sig):
+        """One call of the compiled loop over the chunk of plant steps ``k0 .. k1 - 1`` (each run taking up at
+        :attr:`kfrom`), then what a plant stepped through Python raised, re-raised if it is not a stop."""
+        every = self.every
+        args = (k0, k1, self.n_steps, every, self.dt, every * self.dt, self.k_after, self.k_from_lim,
+                self.lp_a, self.lp_b, *self.step_terms, *self.out_terms, self.X, self.Xn, self.Y,
+                self.Dp, self.U, self.alpha, self.max_step, self.pos_lim, self.max_out, self.max_cmd,
+                self.in_idx, self.iy, self.iyd, self.iydd, self.lkind, self.ndiag,
+                self.lpar.reshape(-1, N_PARAMS),
+                self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo, self.lqr, self.indi,
+                self.smc,
+                self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R, self.coord,
+                self.ident, self.kfrom, self.resume,
+                self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
+                self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
+        if self.plants is None:
+            self.kernel(NO_PLANT_STEP, *args)
+        else:
+            self.kernel(self._step_pointer, *args)
+            self._raise_errors()
+
+    def _raise_errors(self):
         """Re-raise what a plant stepped through Python raised, unless it is what the per-step loop turns into a
         stop (:func:`flightmfsmc.simulation.simulate`: an ``ArithmeticError``, ``ValueError`` or an interrupt)."""
-        for r, exc in self.plant_errors.items():
+        for r, exc in self.errors.items():
             if not isinstance(exc, (ArithmeticError, ValueError, KeyboardInterrupt)):
                 raise exc
 
@@ -1316,7 +1424,7 @@ class _Engine:
             values += [data[base + 3 * c + i] for i in range(3 if ch.yddot else 2)]
         values += [np.full(n, self._gain(r, o, i)) for o, i in gain_pairs(chans)]
         base += 3 * self.C
-        values += [data[base + i] for i in range(int(self.ndiag.sum()))]
+        values += [data[base + i] for i in range(self.n_logged_diag)]
         names = column_names(self.out_names, self.in_names, chans, self._diagnostic_names())
         if len(names) != len(values):
             raise RuntimeError(f"the compiled loop's row has {len(values)} values, the log {len(names)} columns")
@@ -1329,6 +1437,8 @@ class _Engine:
         ``diagnostic_names``."""
         if self._diag_names is None and self._whole_names is not None:
             self._diag_names = self._whole_names
+        if self._diag_names is None and self._id_names is not None:     # the controller's, identifier's included
+            self._diag_names = self._id_names
         if self._diag_names is None:
             names = []
             for ch in self.specs[0].channels:
@@ -1495,8 +1605,11 @@ class _Engine:
                 summary = self._summary(r, "stopped", self._reason(r), k * dt, rows, v)
             elif st == STOPPED_ZERO_DIVISION:
                 summary = self._summary(r, "stopped", f"{ZERO_DIVISION} at t = {k * dt:.4f} s", k * dt, rows, v)
-            elif st == STOPPED_PLANT:      # as the per-step loop words what the plant raised
-                status, reason, t = stop_reason(self.plant_errors[r], k * dt)
+            elif st == STOPPED_ID_NOT_FINITE:   # as IncrementalRLS.update raises it
+                status, reason, t = stop_reason(ArithmeticError(NOT_FINITE), k * dt)
+                summary = self._summary(r, status, reason, t, rows, v)
+            elif st == STOPPED_RAISED:      # as the per-step loop words what the plant or the engagement raised
+                status, reason, t = stop_reason(self.errors[r], k * dt)
                 summary = self._summary(r, status, reason, t, rows, v)
             else:       # stopped between chunks (on_chunk asked for it): as an interrupted single run
                 t = interrupted * dt

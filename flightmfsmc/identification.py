@@ -19,7 +19,11 @@ import numpy as np
 
 from .kernels.rls import N_SCALARS, RLS_NOT_FINITE, RLS_UPDATED, S_HAS_PREV, S_LAM, S_UPDATED, project, rls_update
 
-__all__ = ["IncrementalRLS", "ID_SCHEMA", "from_config", "Dither"]
+__all__ = ["NOT_FINITE", "IncrementalRLS", "ID_SCHEMA", "from_config", "Dither"]
+
+
+#: what an update that made the estimate non-finite raises (ArithmeticError), also the compiled loop's reason
+NOT_FINITE = "the effectiveness estimate became non-finite"
 
 
 class IncrementalRLS:
@@ -195,8 +199,13 @@ class IncrementalRLS:
             if not self.square or self._cond(B) <= self.cond_max:
                 self.B_law = B.copy()
         elif st == RLS_NOT_FINITE:
-            raise ArithmeticError("the effectiveness estimate became non-finite")
+            raise ArithmeticError(NOT_FINITE)
         return self.B_law
+
+    def state_arrays(self):
+        """The arrays :func:`~flightmfsmc.kernels.rls.rls_update` advances, as they are now (not copies):
+        ``theta, P, prev, cur, sc, err, inc, Pphi, gain`` (the compiled closed loop starts from them)."""
+        return (self.theta, self.P, self._prev, self._cur, self._sc, self.err, self._inc, self._Pphi, self._gain)
 
     @property
     def A_hat(self):

@@ -188,8 +188,7 @@ def _simulate(cfg, path, setup, sink):
         (sink or chunks.append)(chunk)
 
     linear = batched.unsupported(cfg) is None            # run.engine = "python" included
-    external = not linear and cfg["plant"]["type"] != "linear" and \
-        batched.unsupported_external(cfg, setup.plant) is None
+    external = not linear and batched.unsupported_external(cfg, setup.plant, setup.controller) is None
     compiled = linear or external
     if compiled and take_interrupt():
         # a Ctrl-C that arrived while building: taken at step 0, as the per-step loop takes it (no row)

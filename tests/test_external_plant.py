@@ -22,6 +22,7 @@ from flightmfsmc.coordination import Coordination
 from flightmfsmc.runner import run_scenario
 
 G5 = SCENARIOS / "jsbsim/global5000_roll_step.toml"
+ANY = SCENARIOS / "any"
 BANK_LIMIT = ['channels.aileron.command.signals=[{type="pulse", amplitude=0.6, t_start_s=0.0, width_s=8.0}]']
 CASES = [
     (G5, []),                                       # coordination "turn" (nonlinear form) on the rudder
@@ -37,6 +38,18 @@ CASES = [
     (G5, BANK_LIMIT),                                                            # the plant stops it
     (THESIS / "3_3_1_b1.toml", ["run.t_final_s=5"]),                             # an example plant (Python)
     (THESIS / "3_3_1_b1_as_printed.toml", []),                                   # diverges: an output bound
+    # zero tuning (the excitation, the identification, the engagement in Python, the adaptation after it)
+    # on JSBSim: the fleet's three manoeuvres, one on another aircraft, one with the adaptation off
+    (ANY / "roll_step.toml", []),
+    (ANY / "yaw_step.toml", ["run.t_final_s=5"]),
+    (ANY / "roll_doublet.toml", ['plant.aircraft="c172p"', "run.t_final_s=5"]),
+    (ANY / "roll_step.toml", ["controller.zero_tuning.adapt=false", "run.t_final_s=5"]),
+    (ANY / "roll_step.toml", ["run.t_final_s=5", "run.controller_every=2"]),     # a held command
+    # the engagement fails (no effectiveness distinguishable at 1e9 standard errors): a stop with no row k
+    (ANY / "roll_step.toml", ["controller.zero_tuning.sigma_factor=1e9"]),
+    # online identification of the SISO laws' b_hat (no zero tuning) on a linear plant, which the linear
+    # loop refuses and the Python-plant loop flies
+    (THESIS / "3_3_4_roll.toml", ["run.t_final_s=3", "controller.identification.enabled=true"]),
 ]
 
 
@@ -57,6 +70,7 @@ def test_the_cases_reach_each_way_a_run_ends():
         r = run_scenario(s, o).summary["reason"] or "completed"
         reasons[r.split(" ")[0]] = r
     assert "completed" in reasons and "da_nd_cmd" in reasons and "u_nd_cmd" in reasons
+    assert reasons["ValueError:"].startswith("ValueError: zero tuning: the effectiveness of")
     assert reasons["PlantLimit:"].startswith("PlantLimit: jsbsim:global5000: bank angle |phi|")
 
 
@@ -110,18 +124,19 @@ def _per_step_built(cfg, setup):
 
 
 @pytest.mark.parametrize("scenario, overrides, why", [
-    (SCENARIOS / "any/roll_step.toml", [], "zero_tuning"),        # the shipped zero-tuning case, on JSBSim
+    (THESIS / "3_3_4_roll.toml", ["controller.identification.enabled=true",
+                                  "controller.identification.dither_amplitude=0.01"], "dither"),
     (G5, ['sensors.p_radps.bias=0.001'], "sensors"),
     (G5, ['run.engine="python"'], "run.engine"),
 ])
 def test_what_the_compiled_loop_does_not_fly_on_a_python_plant_goes_to_the_per_step_loop(scenario, overrides, why):
-    """Zero tuning, sensors and an explicit ``run.engine = "python"`` keep the per-step loop, with the reason
+    """The identification's dither, sensors and an explicit ``run.engine = "python"`` keep the per-step loop, with the reason
     :func:`flightmfsmc.batched.unsupported_external` gives naming the key."""
     try:
         cfg, path, setup = _built(scenario, overrides)
     except Exception as exc:          # an override the scenario refuses is a broken case, not a pass
         pytest.fail(f"{overrides}: {exc}")
-    reason = batched.unsupported_external(cfg, setup.plant)
+    reason = batched.unsupported_external(cfg, setup.plant, setup.controller)
     assert reason is not None and why in reason
     with pytest.raises(Exception, match="compiled loop can fly"):
         batched.external_spec(cfg, setup, path)
@@ -132,7 +147,7 @@ def test_a_plant_whose_gains_vary_in_time_keeps_the_per_step_loop():
     3.3.1 case with a time-varying b, whose plant says so)."""
     cfg, path, setup = _built(THESIS / "3_3_1_bvar.toml")
     assert setup.plant.gains_time_varying
-    assert "vary in time" in batched.unsupported_external(cfg, setup.plant)
+    assert "vary in time" in batched.unsupported_external(cfg, setup.plant, setup.controller)
     assert run_scenario(THESIS / "3_3_1_bvar.toml", ["run.t_final_s=0.5"]).engine == "python"
 
 
@@ -206,3 +221,38 @@ b_low0 = 8.0
     out = run_scenario(f)
     _assert_same_as_per_step(out, _per_step(f, []))
     assert out.summary["status"] == "ok"
+
+
+def test_an_identification_gone_non_finite_stops_as_in_the_per_step_loop():
+    """A plant whose measured pdot turns nan at step 50, under the SISO laws' online identification: the RLS
+    estimate becomes non-finite at the next controller step and the run stops there with no row for it,
+    worded by ``IncrementalRLS.update``'s ArithmeticError; oracle: the per-step loop on the same plant."""
+    cfg, path, setup = _built(THESIS / "3_3_4_roll.toml", ["run.t_final_s=1", "controller.identification.enabled=true",
+                                                            "run.max_abs_output=inf"])
+    plant = setup.plant
+    step = plant.step
+    i_pdot = list(plant.output_names).index("pdot_radps2")
+
+    def arm():
+        calls = [0]
+
+        def poisoned(d):
+            calls[0] += 1
+            y = list(step(d))
+            if calls[0] >= 50:
+                y[i_pdot] = math.nan
+            return y
+
+        plant.step = poisoned
+
+    assert batched.unsupported_external(cfg, plant, setup.controller) is None
+    arm()
+    got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    arm()
+    ref = _per_step_built(cfg, setup)
+    assert ref.status == "stopped" and ref.reason.startswith("ArithmeticError: the effectiveness estimate")
+    assert (got.summary["status"], got.summary["reason"], got.summary["t_stop_s"]) == (ref.status, ref.reason,
+                                                                                       ref.t_stop_s)
+    assert len(got.log) == len(ref.log)
+    for c in ref.log.columns:
+        np.testing.assert_array_equal(got.log[c].to_numpy(), ref.log[c].to_numpy(), err_msg=c)

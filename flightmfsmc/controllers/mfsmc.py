@@ -303,8 +303,18 @@ class MfsmcSiso:
         if self.dither is not None:
             self.dither.reset(seed)
 
-    def _engage(self):
-        """End of the zero-tuning excitation: bounds and gains from the identification, laws rebuilt."""
+    def engage(self):
+        """End of the zero-tuning excitation: bounds and gains from the identification, laws rebuilt.
+
+        Called by :meth:`update` at the last excitation step (and by the compiled closed loop, which runs
+        the excitation and the identification itself, after loading their state into ``identifier`` and
+        ``zt``).
+
+        Raises
+        ------
+        ValueError
+            An effectiveness the excitation did not identify, or bounds no law accepts.
+        """
         zt, idt = self.zt, self.identifier
         B, G, sigma = zt.uncertainty(idt)
         record = {"t_engaged_s": zt.k * self.dt, "channels": {}}
@@ -338,7 +348,7 @@ class MfsmcSiso:
             zt.observe(idt)
             self._exc = 1.0
             if not zt.exciting:
-                self._engage()
+                self.engage()
             return out
         self._exc = 0.0
         if idt is not None and (zt is None or zt.cfg["adapt"]):

@@ -21,7 +21,10 @@ step functions of this package in the order of ``flightmfsmc.simulation.simulate
 4. the actuators (:func:`~.actuator.actuator_step`) and the plant (:func:`~.linear.linear_step`).
 
 A yaw-rate channel may add a turn-coordination term to its references from the row's measurements
-(:func:`coordination_term`).  A plant that is not a compiled linear one (a JSBSim aircraft, any plant
+(:func:`coordination_term`).  The SISO MFSMC laws may take their ``b_hat`` from an online
+identification (:func:`~.rls.rls_update` each controller step) and start with zero tuning's
+excitation; the end of the excitation pauses the run (``PAUSED``) for the caller to engage the laws
+(bounds and gains from the identification, in Python) and to resume at that row.  A plant that is not a compiled linear one (a JSBSim aircraft, any plant
 written in Python) is stepped by :func:`closed_loop_chunk_external`: the same loop, the plant advanced
 at each step by a Python call back (:mod:`.external`) in place of the linear plant step.
 
@@ -37,7 +40,8 @@ from .actuator import actuator_step
 from .filters import first_order_step, second_order_step
 from .jit import inline_kernel, kernel, parallel_kernel, prange
 from .linear import linear_step
-from .mfsmc import D_INSIDE, D_OK, D_PHI, N_DIAG, STEP_OK, siso_mfsmc_step
+from .mfsmc import D_INSIDE, D_OK, D_PHI, N_DIAG, P_C_B, S_G_HAT, STEP_OK, siso_mfsmc_step
+from .rls import RLS_NOT_FINITE, RLS_UPDATED, S_LAM, S_UPDATED, rls_update
 from .mimo import (D_INSIDE as MIMO_D_INSIDE, D_OK as MIMO_D_OK, D_PHI as MIMO_D_PHI, I_D, I_Y, I_YD, I_YDDOT,
                    I_YDDOTD, I_YDOT, I_YDOTD, N_DIAG as MIMO_N_DIAG, mimo_mfsmc_step)
 from .indi import (I_D as INDI_I_D, I_Y as INDI_I_Y, I_YD as INDI_I_YD, I_YDOT as INDI_I_YDOT,
@@ -46,7 +50,8 @@ from .lqr import lqr_step
 from .pid import pid_step
 from .smc import N_DIAG as SMC_N_DIAG, smc_step
 
-__all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION", "STOPPED_PLANT",
+__all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION", "STOPPED_RAISED", "STOPPED_ID_NOT_FINITE",
+           "PAUSED", "ID_NONE", "ID_ONLINE", "ID_ZERO_TUNING", "no_identification",
            "MF_MAXE", "MF_SUM_E2", "MF_MAXU", "MF_BU", "MF_UPREV", "MF_LP", "MF_TV_LP", "MF_MAXDU", "MF_MAXDU_LATE",
            "MF_TV", "MF_TV_AFTER", "MF_DU2", "MF_LPA", "MF_TV_LPA", "MF_PHIMIN", "MF_PHIMAX", "MF_DPREV",
            "MF_RATE_THR", "MF_POS_THR", "MF_Y_OS", "MF_YF", "MF_SGN", "MF_LO", "MF_HI", "N_MF",
@@ -59,7 +64,10 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION", "STOPPED
            "closed_loop_chunk_parallel", "closed_loop_chunk_external", "filter_max_abs"]
 
 # status of a run
-RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION, STOPPED_PLANT = 0, 1, 2, 3, 4
+RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION, STOPPED_RAISED, STOPPED_ID_NOT_FINITE, PAUSED = 0, 1, 2, 3, 4, 5, 6
+
+# the online identification of the SISO MFSMC laws (MfsmcSiso): none, identification, zero tuning
+ID_NONE, ID_ONLINE, ID_ZERO_TUNING = 0, 1, 2
 
 # float metrics per (run, channel)
 (MF_MAXE, MF_SUM_E2, MF_MAXU, MF_BU, MF_UPREV, MF_LP, MF_TV_LP, MF_MAXDU, MF_MAXDU_LATE, MF_TV, MF_TV_AFTER,
@@ -190,22 +198,75 @@ def coordination_term(kind, ix, cp, ri, rw, rn, Y, Dp, r, q):
     return a, b
 
 
+@inline_kernel
+def _cond_ok(th, m_in, cond_max):
+    """``IncrementalRLS._cond(B) <= cond_max`` of the square ``B = th[:, :m_in]`` (1 x 1 or 2 x 2: its
+    closed forms, the same float operations)."""
+    if m_in == 1:
+        c = 1.0 if th[0, 0] != 0.0 else math.inf
+    else:
+        a, b, cc, d = th[0, 0], th[0, 1], th[1, 0], th[1, 1]
+        det = abs(a * d - b * cc)
+        if det == 0.0:
+            c = math.inf
+        else:
+            f = a * a + b * b + cc * cc + d * d
+            g = f * f - 4.0 * det * det
+            s1 = math.sqrt(0.5 * (f + math.sqrt(g if not 0.0 > g else 0.0)))     # Python's max(g, 0.0)
+            c = s1 * s1 / det
+    return c <= cond_max
+
+
+@inline_kernel
+def _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg, BL, square,
+              min_exc):
+    """One sample of run ``r``'s online identification (``IncrementalRLS.update``): the measurements ``iidx``
+    (the identified derivatives, the channels' positions, the regressor states) into ``cur``, the RLS step
+    (:func:`~.rls.rls_update`, dead zone ``min_exc``) and, after an update whose ``B_hat`` is well
+    conditioned (square ``B``: ``_cond_ok``), ``B_law = B_hat``; the RLS status."""
+    for i in range(iidx.shape[0]):
+        cur[r, i] = _meas(Y, Dp, r, iidx[i], q)
+    m_in = BL.shape[2]
+    st = rls_update(th[r], Pm[r], prv[r], cur[r], isc[r], ierr[r], iinc[r], ipp[r], igain[r], m_in, ipar[r, 0],
+                    ipar[r, 1], ipar[r, 2], min_exc, imax[r], isg[r], ipar[r, 5])
+    if st == RLS_UPDATED:
+        if square == 0 or _cond_ok(th[r], m_in, ipar[r, 4]):
+            for i in range(BL.shape[1]):
+                for j in range(m_in):
+                    BL[r, i, j] = th[r, i, j]
+    return st
+
+
+def no_identification(n_channels):
+    """The ``ident`` argument of the closed loop for runs without online identification (``ID_NONE``)."""
+    import numpy as np
+
+    C = int(n_channels)
+    f1, f2, f3 = np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1)
+    return (np.zeros(4, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros((1, 6)), f2, f2, f1, f1, f1, f1,
+            f1, f1, f1, f2, f2, np.zeros((1, C, 1)), f1, np.zeros(1, dtype=np.int64), f2,
+            np.zeros(1, dtype=np.int64), f3)
+
+
 @kernel
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-               sig, sig_kc0, fkind, fpar, fst, R, coord, external, plant_step,
+               sig, sig_kc0, fkind, fpar, fst, R, coord, external, plant_step, ident, kfrom, resume,
                MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
     C = in_idx.shape[0]
     m = U.shape[1]
     q = Y.shape[1]
     slot = keep_slot[r]
-    phase = k0 % every
-    kc = k0 // every
-    for k in range(k0, k1):
+    ks = kfrom[r]
+    skip = resume[r] != 0       # the controller of step ks ran before a pause (zero tuning's engagement)
+    resume[r] = 0
+    phase = ks % every
+    kc = ks // every
+    for k in range(ks, k1):
         new_ctrl = phase == 0
-        if new_ctrl:
+        if new_ctrl and not (skip and k == ks):
             for c in range(C):
                 if ref_mode[c] == 0:
                     R[r, c, 0] = traj[c, kc, 0]
@@ -306,7 +367,58 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                         U[r, in_idx[c]] = acc
                     else:
                         U[r, in_idx[c]] = sw[r, c] / sbown[r, c]
-            for c in range(C if lkind[0] < LAW_MIMO else 0):
+            exciting = False
+            if ident[0][0] != ID_NONE and lkind[0] == LAW_MFSMC:
+                # the online identification of the SISO laws' b_hat, and zero tuning's excitation before it
+                # engages (flightmfsmc.controllers.mfsmc.MfsmcSiso.update)
+                (iflags, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg, BL, amp, kzt, smp,
+                 nsmp, exc) = ident
+                if iflags[0] == ID_ZERO_TUNING and kzt[r] < iflags[3]:
+                    exciting = True
+                    n_exc = iflags[3]
+                    slot_z = n_exc // C                 # ZeroTuning.excitation: a doublet per channel in turn
+                    i_ch = min(kzt[r] // slot_z, C - 1)
+                    jj = kzt[r] - i_ch * slot_z
+                    third = max(1, slot_z // 3)
+                    for c in range(C):
+                        v = 0.0
+                        if c == i_ch:
+                            if jj < third:
+                                v = amp[r, c]
+                            elif jj < 2 * third:
+                                v = -amp[r, c]
+                        U[r, in_idx[c]] = v
+                    if _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg,
+                                 BL, iflags[1], 0.0) == RLS_NOT_FINITE:
+                        status[r] = STOPPED_ID_NOT_FINITE
+                        stop_k[r] = k
+                        rows[r] = k
+                        return
+                    if isc[r, S_UPDATED] != 0.0:        # ZeroTuning.observe: the samples the estimate took
+                        for i in range(iinc.shape[1]):
+                            smp[r, nsmp[r], i] = iinc[r, i]
+                        nsmp[r] += 1
+                    kzt[r] += 1
+                    exc[r] = 1.0
+                    if kzt[r] == n_exc:
+                        # the engagement is the controller's own Python (bounds, gains, laws rebuilt): the
+                        # caller does it and resumes at row k with this step's controller done
+                        status[r] = PAUSED
+                        stop_k[r] = k
+                        rows[r] = k
+                        return
+                else:
+                    exc[r] = 0.0
+                    if iflags[0] == ID_ONLINE or iflags[2] != 0:
+                        if _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax,
+                                     isg, BL, iflags[1], ipar[r, 3]) == RLS_NOT_FINITE:
+                            status[r] = STOPPED_ID_NOT_FINITE
+                            stop_k[r] = k
+                            rows[r] = k
+                            return
+                        for c in range(C):                  # MfsmcSiso._use_identified: b_hat = g_hat c_b
+                            lst[r * C + c, S_G_HAT] = BL[r, c, c] / lpar[r * C + c, P_C_B]
+            for c in range(C if lkind[0] < LAW_MIMO and not exciting else 0):
                 j = in_idx[c]
                 if lkind[c] == LAW_MFSMC:
                     u, st = siso_mfsmc_step(lpar, lst, ldiag, r * C + c, Y[r, iy[c]], Y[r, iyd[c]],
@@ -457,6 +569,28 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     for i in range(ndiag[c]):
                         logbuf[slot, p, kk] = ldiag[r * C + c, i]
                         p += 1
+                if ident[0][0] != ID_NONE:
+                    # IncrementalRLS.diagnostics: B_hat row by row, tr P, lambda, errors, update flag; zero
+                    # tuning's excitation flag
+                    BL, Pm, isc, ierr = ident[14], ident[4], ident[7], ident[8]
+                    for i in range(BL.shape[1]):
+                        for j in range(BL.shape[2]):
+                            logbuf[slot, p, kk] = BL[r, i, j]
+                            p += 1
+                    tr = Pm[r, 0, 0]
+                    for i in range(1, Pm.shape[1]):
+                        tr += Pm[r, i, i]
+                    logbuf[slot, p, kk] = tr
+                    logbuf[slot, p + 1, kk] = isc[r, S_LAM]
+                    p += 2
+                    for i in range(ierr.shape[1]):
+                        logbuf[slot, p, kk] = ierr[r, i]
+                        p += 1
+                    logbuf[slot, p, kk] = 1.0 if isc[r, S_UPDATED] != 0.0 else 0.0
+                    p += 1
+                    if ident[0][0] == ID_ZERO_TUNING:
+                        logbuf[slot, p, kk] = ident[19][r]
+                        p += 1
         if history_every > 0 and k % history_every == 0:
             h = k // history_every
             for c in range(C):
@@ -498,7 +632,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             # and writes the outputs at t_k+1 to Y[r]
             code = plant_step(r)
             if code != 0:
-                status[r] = STOPPED_PLANT
+                status[r] = STOPPED_RAISED
                 stop_k[r] = k
                 rows[r] = k + 1     # row k is logged: the plant failed while advancing from it
                 bad_which[r] = code
@@ -517,14 +651,14 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                   in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                  sig, sig_kc0, fkind, fpar, fst, R, coord,
+                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, kfrom, resume,
                   MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in range(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, 0, plant_step,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, 0, plant_step, ident, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
@@ -532,14 +666,14 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
 def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                     in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                    sig, sig_kc0, fkind, fpar, fst, R, coord,
+                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, kfrom, resume,
                     MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in prange(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, 0, plant_step,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, 0, plant_step, ident, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
@@ -547,14 +681,14 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
 def _chunk_external(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                     in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                    sig, sig_kc0, fkind, fpar, fst, R, coord,
+                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, kfrom, resume,
                     MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in range(status.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, 1, plant_step,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, 1, plant_step, ident, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
@@ -627,6 +761,18 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         measurements it reads (C, N_CI), ``(g_over_v, k_beta)`` (C, 2) and its phidot and betadot rows
         (measurements (C, 2, n_row), weights (C, 2, n_row), lengths (C, 2)); the term of
         :func:`coordination_term` is added to ``y_ref`` and ``ydot_ref`` at each controller step.
+    ident : tuple of arrays
+        The SISO laws' online identification (:func:`no_identification` for none): flags ``(ID_*, square
+        B, adapt after zero tuning, excitation steps)`` (4,) int64; the measurements of a sample
+        ``iidx`` (the identified derivatives, the channels' positions, the regressor states); per run
+        ``(dt, lam_min, trace_max, min_excitation, cond_max, min_abs)`` (N, 6); the RLS arrays of
+        :func:`~.rls.rls_update` (``theta, P, prev, cur, sc, err, inc, Pphi, gain``, each with a
+        leading run axis); the bounds and signs (N, m, m_in); ``B_law`` (N, m, m_in); zero tuning's
+        excitation amplitudes (N, C), excitation step (N,) int64, the samples taken (N, steps, m + n)
+        and their count (N,) int64, and the logged excitation flag (N,).
+    kfrom, resume : (N,) int64
+        The step each run takes up in this call (``k0``, or a paused run's step) and whether that
+        step's references and controller already ran (a resumed engagement: 1, cleared on entry).
     MF, MI : (N, C, N_MF) float, (N, C, N_MI) int64
         Metric accumulators (``MF_*``, ``MI_*``); ``step_t0`` (C,): start of a step command (``inf``: none).
     keep_slot : (N,) int64
@@ -635,7 +781,7 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
     history_every : int
         > 0: ``dec[3c + (0, 1, 2), k // history_every, r]`` = y, y_ref, command of channel c.
     status, stop_k, rows, bad_which, bad_value : (N,)
-        ``RUNNING``/``DONE``/``STOPPED_*``, the last step, the rows logged, the first offender
+        ``RUNNING``/``DONE``/``STOPPED_*``/``PAUSED``, the last step, the rows logged, the first offender
         (command index, or ``m`` + output index) and its value.
     """
 
@@ -651,7 +797,7 @@ closed_loop_chunk_external.__doc__ = """As :func:`closed_loop_chunk` for runs wh
     ``X``, ``Xn``) are not read.  Each plant step of each run is the loop's body for that step
     (references, laws, metrics, log row, stop rule, actuators), then, in place of the linear plant
     step, the call back; a non-zero code stops the run
-    as ``STOPPED_PLANT`` with row ``k`` logged (``stop_k = k``, ``bad_which`` = the code).  The runs
+    as ``STOPPED_RAISED`` with row ``k`` logged (``stop_k = k``, ``bad_which`` = the code).  The runs
     advance one after another, on the calling thread.
     """
 
