@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import signal
 
-__all__ = ["SPARE_RESPAWNS", "BEFORE_READY", "BEFORE_START", "WHILE_IDLE", "exit_text", "give_up_text", "run_pool"]
+__all__ = ["SPARE_RESPAWNS", "BEFORE_READY", "BEFORE_START", "WHILE_IDLE", "BLAS_THREAD_VARIABLES", "exit_text",
+           "give_up_text", "run_pool"]
 
 
 SPARE_RESPAWNS = 2
@@ -140,7 +141,8 @@ class _Worker:
     def __init__(self, ctx, fn):
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker_main, args=(child, fn), daemon=True)
-        self.proc.start()
+        with _one_blas_thread_env():
+            self.proc.start()
         child.close()
         self.ready = False
         self.job = None
@@ -170,6 +172,35 @@ class _Worker:
             self.proc.kill()
             self.proc.join()
         self.conn.close()
+
+
+#: the thread counts of the BLAS libraries numpy and scipy may load, read when they are imported
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+class _one_blas_thread_env:
+    """Context: the environment a worker is spawned with asks its BLAS for one thread (unless the user set
+    the variable).  The pool already runs one worker per core; a threaded BLAS in each would put two
+    threads on a core for every small matrix a run factors (a command filter's ``expm``, a trim), whose
+    workers then wait for each other (measured while another process kept both cores busy, 200 calls
+    2 ms apart: a 2 x 2 ``expm`` took 0.12 ms median, 9.9 ms at the 90th percentile threaded, against
+    0.14 and 0.25 ms on one thread).  The parent's own environment is restored once the worker has
+    started."""
+
+    def __enter__(self):
+        import os
+
+        self.saved = {k: os.environ.get(k) for k in BLAS_THREAD_VARIABLES}
+        for k, v in self.saved.items():
+            if v is None:
+                os.environ[k] = "1"
+
+    def __exit__(self, *exc):
+        import os
+
+        for k, v in self.saved.items():
+            if v is None:
+                os.environ.pop(k, None)
 
 
 class _Pool:

@@ -50,6 +50,10 @@ CASES = [
     # online identification of the SISO laws' b_hat (no zero tuning) on a linear plant, which the linear
     # loop refuses and the Python-plant loop flies
     (THESIS / "3_3_4_roll.toml", ["run.t_final_s=3", "controller.identification.enabled=true"]),
+    # zero tuning on the thesis's linear model, and that model wrapped by the seeded Dryden turbulence (a
+    # plant object whose step draws from its own generator)
+    (THESIS / "ablation/3_3_4_roll_zero_tuning.toml", ["run.t_final_s=4"]),
+    (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=3"]),
 ]
 
 

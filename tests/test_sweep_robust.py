@@ -518,3 +518,25 @@ def test_pool_worker_that_cannot_import_the_function_dies_before_ready(tmp_path,
     assert got == [] and len(notes) == n_deaths
     assert all(n == f"a worker process died (exit code 1) {workerpool.BEFORE_READY}" for n in notes), notes
     assert f"({n_deaths} in a row" in str(err.value), str(err.value)
+
+
+def test_pool_workers_ask_their_blas_for_one_thread_and_the_parent_keeps_its_environment(tmp_path, monkeypatch):
+    """Every spawned worker starts with OPENBLAS_NUM_THREADS = OMP_NUM_THREADS = MKL_NUM_THREADS = 1 unless the
+    user set one (a set value is passed on unchanged), and the parent's environment is as it was; oracle: the
+    worker's own ``os.environ``, returned by the job."""
+    mod = tmp_path / "blas_env_job.py"
+    mod.write_text("import os\n"
+                   "def fn(job):\n"
+                   "    return [os.environ.get(k) for k in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', "
+                   "'MKL_NUM_THREADS')]\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for k in workerpool.BLAS_THREAD_VARIABLES:
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    import blas_env_job
+
+    got = []
+    workerpool.run_pool([0, 1], blas_env_job.fn, 2, got.append, lambda job, code: None, say=lambda text: None)
+    assert got == [["1", "3", "1"], ["1", "3", "1"]]
+    assert os.environ.get("OPENBLAS_NUM_THREADS") is None and os.environ.get("MKL_NUM_THREADS") is None
+    assert os.environ["OMP_NUM_THREADS"] == "3"
