@@ -20,9 +20,11 @@ from test_engines import _assert_same_as_per_step, _per_step
 from flightmfsmc import batched, scenario as scn
 from flightmfsmc.coordination import Coordination
 from flightmfsmc.runner import run_scenario
+from flightmfsmc.simulation import Instrumentation
 
 G5 = SCENARIOS / "jsbsim/global5000_roll_step.toml"
 ANY = SCENARIOS / "any"
+ANY_ROLL = ANY / "roll_step.toml"
 BANK_LIMIT = ['channels.aileron.command.signals=[{type="pulse", amplitude=0.6, t_start_s=0.0, width_s=8.0}]']
 CASES = [
     (G5, []),                                       # coordination "turn" (nonlinear form) on the rudder
@@ -50,6 +52,7 @@ CASES = [
     # online identification of the SISO laws' b_hat (no zero tuning) on a linear plant, which the linear
     # loop refuses and the Python-plant loop flies
     (THESIS / "3_3_4_roll.toml", ["run.t_final_s=3", "controller.identification.enabled=true"]),
+    (G5, ["run.t_final_s=3", "controller.identification.enabled=true"]),        # ... and on JSBSim
     # zero tuning on the thesis's linear model, and that model wrapped by the seeded Dryden turbulence (a
     # plant object whose step draws from its own generator)
     (THESIS / "ablation/3_3_4_roll_zero_tuning.toml", ["run.t_final_s=4"]),
@@ -260,3 +263,181 @@ def test_an_identification_gone_non_finite_stops_as_in_the_per_step_loop():
     assert len(got.log) == len(ref.log)
     for c in ref.log.columns:
         np.testing.assert_array_equal(got.log[c].to_numpy(), ref.log[c].to_numpy(), err_msg=c)
+
+
+# The tests below close mutations a review of this path left alive (named M.. after its list).
+# the "aircraft" plant type on a linear-model file: a LinearPlant that is not plant.type = "linear", so it
+# takes the compiled loop through the call back, with the LINEARIZED coordination form (c phi, the A rows)
+LINEAR_AIRCRAFT = ["plant.aircraft=thesis_lateral", "controller.zero_tuning.enabled=false", "run.t_final_s=3",
+                   "run.target_max_error_pct=0.0", "run.max_abs_command=100.0", "actuator.limit_from_plant=false",
+                   "controller.aileron.b_upp0=50.0", "controller.aileron.b_low0=25.0",
+                   "controller.rudder.b_upp0=4.0", "controller.rudder.b_low0=2.0"]
+
+
+def _same_log(got, ref):
+    assert list(got.columns) == list(ref.columns)
+    assert len(got) == len(ref)
+    for c in ref.columns:
+        a, b = got[c].to_numpy(), ref[c].to_numpy()
+        np.testing.assert_array_equal(a, b, err_msg=c)
+        assert np.array_equal(np.signbit(a), np.signbit(b)), c
+
+
+# ---- M07: the linearized coordination form (a mutation that dropped it from the loop survived)
+@pytest.mark.parametrize("extra", [[], ['channels.rudder.command.coordination="sideslip"',
+                                        "channels.rudder.command.sideslip_gain_ps=2.0"]], ids=["turn", "sideslip"])
+def test_the_linearized_coordination_flies_on_the_compiled_loop_as_the_per_step_loop(monkeypatch, extra):
+    from flightmfsmc import simulation
+
+    monkeypatch.setattr(simulation, "CHUNK_STEPS", 700)
+    ov = LINEAR_AIRCRAFT + extra
+    cfg, path, setup = _built(ANY_ROLL, ov)
+    co = setup.channels[1].coordination
+    assert co is not None and co.g_over_v is not None          # the linearized form is the one flown
+    out = run_scenario(ANY_ROLL, ov)
+    ref = _per_step(ANY_ROLL, ov)
+    _assert_same_as_per_step(out, ref)
+    assert out.summary["status"] == "ok"
+    assert np.abs(ref.log["r_radps_ref"]).max() > 1e-3        # the rudder's only reference is the coordination
+
+
+# ---- M31: a LINEAR plant (plant.type = "linear") with coordination must not reach run_spec, which drops it
+def test_a_linear_plant_with_coordination_logs_what_the_per_step_loop_logs():
+    ov = LINEAR_AIRCRAFT + ['plant.type="linear"']
+    out = run_scenario(ANY_ROLL, ov)
+    ref = _per_step(ANY_ROLL, ov)
+    assert np.abs(ref.log["r_radps_ref"]).max() > 1e-3
+    _same_log(out.log, ref.log)          # whichever engine flies it
+    assert (out.summary["status"], out.summary["reason"]) == (ref.status, ref.reason)
+
+
+# ---- M16, M17: an interrupt raised in the plant's step (Ctrl-C under the default SIGINT handler)
+def test_an_interrupt_in_the_plant_step_is_an_interrupted_run_as_in_the_per_step_loop():
+    """Per-step loop: KeyboardInterrupt while advancing from step k is "interrupted at t = k dt" with row k
+    kept.  The compiled loop must neither re-raise it nor lose it in the C call back."""
+    def arm(setup):
+        step, calls = setup.plant.step, [0]
+
+        def interrupted(d):
+            calls[0] += 1
+            if calls[0] > 100:
+                raise KeyboardInterrupt
+            return step(d)
+
+        setup.plant.step = interrupted
+
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
+    arm(setup)
+    try:
+        got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    except KeyboardInterrupt:           # caught here, or pytest itself would stop on it
+        pytest.fail("the compiled loop re-raised the plant's KeyboardInterrupt instead of stopping the run")
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
+    arm(setup)
+    ref = _per_step_built(cfg, setup)
+    assert ref.status == "interrupted" and ref.t_stop_s == pytest.approx(0.1)
+    assert (got.summary["status"], got.summary["reason"], got.summary["t_stop_s"]) == \
+        (ref.status, ref.reason, ref.t_stop_s)
+    assert len(got.log) == len(ref.log) == 101
+
+
+# ---- M19: the plant is handed a fresh list of the positions, not a view of the loop's array
+def test_a_plant_that_keeps_the_inputs_it_was_given_sees_them_unchanged():
+    """A plant with a one-step input delay keeps the sequence object it is given (the per-step loop hands
+    it a new list each step); a view of the loop's Dp row would change under it at the next step."""
+    def delay(setup):
+        step, held = setup.plant.step, [None]
+
+        def delayed(d):
+            prev, held[0] = held[0], d
+            return step(d if prev is None else prev)
+
+        setup.plant.step = delayed
+
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=2"])
+    delay(setup)
+    got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=2"])
+    delay(setup)
+    ref = _per_step_built(cfg, setup)
+    _same_log(got.log, ref.log)
+
+
+# ---- M20, M21: the plant's reset receives run.seed (not None, not another seed)
+def test_jsbsim_turbulence_with_a_non_default_seed_is_the_per_step_loops(monkeypatch):
+    """JSBSim's generators treat seeds 0 and 1 alike (minstd: 0 is taken as 1), so the default seed 0 cannot
+    tell a wrong seed; 12345 does (checked: its turbulence differs from seed 0's)."""
+    from flightmfsmc import simulation
+
+    monkeypatch.setattr(simulation, "CHUNK_STEPS", 700)
+    s = SCENARIOS / "robustness/global5000_roll_turbulence_moderate.toml"
+    ov = ["run.t_final_s=2", "run.seed=12345"]
+    ref = _per_step(s, ov)
+    assert not np.array_equal(ref.log["p_radps"], _per_step(s, ["run.t_final_s=2", "run.seed=0"]).log["p_radps"])
+    _assert_same_as_per_step(run_scenario(s, ov), ref)
+
+
+# ---- M22, M29: what the compiled loop does not fly on a Python plant keeps the per-step loop (a PID here;
+# the SISO laws' identification flies compiled, CASES)
+PID = ('controller={type="pid", model_scale=1.0, aileron={crossover_radps=12.5, N_i=4.0, T_d_s=0.04, '
+       'feedforward=true}, rudder={crossover_radps=12.5, N_i=4.0, T_d_s=0.04, feedforward=true}}')
+
+
+def test_another_law_on_a_python_plant_keeps_the_per_step_loop():
+    ov = ["run.t_final_s=1", PID]
+    cfg, path, setup = _built(G5, ov)
+    reason = batched.unsupported_external(cfg, setup.plant, setup.controller)
+    assert reason is not None and "controller type 'pid'" in reason
+    with pytest.raises(Exception, match="compiled loop can fly"):
+        batched.external_spec(cfg, setup, path)
+    assert run_scenario(G5, ov).engine == "python"
+
+
+# ---- M24, M25: a plant that carries its own sensors or faults (no [sensors]/[faults] table to refuse)
+@pytest.mark.parametrize("inst", [Instrumentation(sensors=object()), Instrumentation(faults=object())],
+                         ids=["sensors", "faults"])
+def test_a_plant_carrying_its_own_instrumentation_is_refused(inst):
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
+    assert batched.unsupported_external(cfg, setup.plant, setup.controller) is None
+    setup.plant.instrumentation = inst
+    reason = batched.unsupported_external(cfg, setup.plant, setup.controller)
+    assert reason is not None and "sensors or faults" in reason
+
+
+# ---- M32: runs of one batch each step their own plant
+def test_a_batch_of_python_plants_steps_each_runs_own_plant():
+    """3.3.1 with b = 1 and b = 3: the same signature, so simulate_batched flies them as one batch; each log
+    must be its own per-step run's (the plant of run r, its gains included)."""
+    specs, refs = [], []
+    for f in ("3_3_1_b1.toml", "3_3_1_b3.toml"):
+        cfg, path, setup = _built(THESIS / f, ["run.t_final_s=1"])
+        specs.append(batched.external_spec(cfg, setup, path))
+        cfg, path, setup = _built(THESIS / f, ["run.t_final_s=1"])
+        refs.append(_per_step_built(cfg, setup))
+    assert specs[0].signature() == specs[1].signature()       # one engine, N = 2
+    got = batched.simulate_batched(specs, keep=[0, 1])
+    for g, ref in zip(got, refs):
+        _same_log(g.log, ref.log)
+
+
+# ---- M04, M11: the coordination term at the edges the random test does not reach
+@pytest.mark.parametrize("layout", [["theta", "phi", "p", "vt", "q", "r"], ["phi", "p", "vt", "theta", "q", "r"]],
+                         ids=["theta_first", "theta_fourth"])
+@pytest.mark.parametrize("vt", [1.0, 0.999999, 1.000001, 150.0])
+def test_the_compiled_coordination_term_at_index_zero_and_at_the_airspeed_guard(layout, vt):
+    """A measurement at index 0 (theta first: ``>= 0`` is "measured") and an airspeed of exactly 1 m/s
+    (``g/V = 0`` at ``V <= 1``), against Coordination.term bit for bit."""
+    from flightmfsmc.kernels.closed_loop import coordination_term
+
+    index = {n: i for i, n in enumerate(layout)}
+    co = Coordination(index, None)
+    C_ = batched.coordination_arrays([batched.ChannelSpec("r", "dr", "r", "rdot", None, {}, {}, co)], q=6)
+    y = np.zeros(6)
+    vals = {"theta": 0.3, "phi": 0.5, "p": 0.2, "vt": vt, "q": 0.1, "r": -0.15}
+    for n, i in index.items():
+        y[i] = vals[n]
+    got = coordination_term(C_[0][0], C_[1][0], C_[2][0], C_[3][0], C_[4][0], C_[5][0], y[None].copy(),
+                            np.zeros((1, 0)), 0, 6)
+    want = co.term(list(y))
+    assert [float(v).hex() for v in got] == [float(v).hex() for v in want]
+    assert math.isfinite(got[0])
