@@ -47,7 +47,8 @@ from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND
                                   MI_N_IN, MI_N_OK, MI_N_OK_IN, MI_POS_HIT, MI_POS_HIT_AFTER, MI_RATE_HIT,
                                   MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
                                   RUNNING, PAUSED, STOPPED_BOUND, STOPPED_ID_NOT_FINITE, STOPPED_RAISED,
-                                  STOPPED_ZERO_DIVISION, ID_ONLINE, ID_ZERO_TUNING, no_identification, LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO,
+                                  STOPPED_ZERO_DIVISION, ID_ONLINE, ID_ZERO_TUNING, no_identification, LAW_INDI,
+                                  LAW_LQR, LAW_MFSMC, LAW_MIMO,
                                   LAW_PID, LAW_SMC, SMC_LOGGED, COORD_LINEAR, COORD_NONLINEAR, CI_BETA,
                                   CI_BETADOT, CI_P, CI_PHI, CI_Q, CI_R, CI_THETA, CI_VT, closed_loop_chunk,
                                   closed_loop_chunk_external, closed_loop_chunk_parallel, filter_max_abs,
@@ -60,8 +61,8 @@ from .kernels import indi as indi_kernel, lqr as lqr_kernel, mimo as mimo_kernel
 
 
 __all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "LAW_KINDS", "WHOLE_CONTROLLERS", "TOP_KEYS",
-           "NEUTRAL", "METRICS", "INACTIVE", "unsupported", "unsupported_external", "ChannelSpec", "RunSpec", "run_spec",
-           "external_spec", "coordination_arrays", "pid_law",
+           "NEUTRAL", "METRICS", "INACTIVE", "unsupported", "unsupported_external", "ChannelSpec", "RunSpec",
+           "run_spec", "external_spec", "coordination_arrays", "pid_law",
            "whole_controller", "BatchResult", "simulate_batched", "simulate_spec", "log_columns"]
 
 
@@ -191,7 +192,7 @@ def unsupported(cfg):
 
 def unsupported_external(cfg, plant, controller=None):
     """Why the compiled loop cannot fly a resolved scenario on its built plant ``plant`` stepped through
-    Python (:func:`external_spec`: a plant that is not linear, such as a JSBSim aircraft), or ``None``.
+    Python (:func:`external_spec`: any plant object, a JSBSim aircraft for one), or ``None``.
 
     It flies the SISO MFSMC laws (estimator on or off, or online identification of their b_hat, or
     zero tuning; no dither), turn coordination included, on a plant whose input gains do not vary in

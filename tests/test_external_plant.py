@@ -137,8 +137,8 @@ def _per_step_built(cfg, setup):
     (G5, ['run.engine="python"'], "run.engine"),
 ])
 def test_what_the_compiled_loop_does_not_fly_on_a_python_plant_goes_to_the_per_step_loop(scenario, overrides, why):
-    """The identification's dither, sensors and an explicit ``run.engine = "python"`` keep the per-step loop, with the reason
-    :func:`flightmfsmc.batched.unsupported_external` gives naming the key."""
+    """The identification's dither, sensors and an explicit ``run.engine = "python"`` keep the per-step loop, with
+    the reason :func:`flightmfsmc.batched.unsupported_external` gives naming the key."""
     try:
         cfg, path, setup = _built(scenario, overrides)
     except Exception as exc:          # an override the scenario refuses is a broken case, not a pass

@@ -24,9 +24,10 @@ A yaw-rate channel may add a turn-coordination term to its references from the r
 (:func:`coordination_term`).  The SISO MFSMC laws may take their ``b_hat`` from an online
 identification (:func:`~.rls.rls_update` each controller step) and start with zero tuning's
 excitation; the end of the excitation pauses the run (``PAUSED``) for the caller to engage the laws
-(bounds and gains from the identification, in Python) and to resume at that row.  A plant that is not a compiled linear one (a JSBSim aircraft, any plant
-written in Python) is stepped by :func:`closed_loop_chunk_external`: the same loop, the plant advanced
-at each step by a Python call back (:mod:`.external`) in place of the linear plant step.
+(bounds and gains from the identification, in Python) and to resume at that row.  A plant that is
+not a compiled linear one (a JSBSim aircraft, any plant written in Python) is stepped by
+:func:`closed_loop_chunk_external`: the same loop, the plant advanced at each step by a Python call
+back (:mod:`.external`) in place of the linear plant step.
 
 Everything a run carries from one step to the next lives in the arrays passed in, so a call
 resumes exactly where the previous one stopped (a caller streams the log and polls interrupts
@@ -59,9 +60,9 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION", "STOPPED
            "MI_RATE_HIT_AFTER", "MI_POS_HIT", "MI_POS_HIT_AFTER", "MI_CNT", "MI_K_LAST", "MI_ANY90", "MI_K_LO",
            "MI_K_HI", "MI_K_OUT", "N_MI", "REF_COMMON", "REF_SIGNAL", "FILTER_NONE", "FILTER_FIRST",
            "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "LAW_LQR", "LAW_INDI", "LAW_SMC", "SMC_LOGGED",
-           "COORD_NONE", "COORD_LINEAR", "COORD_NONLINEAR", "CI_PHI", "CI_P", "CI_VT", "CI_THETA", "CI_Q", "CI_R", "CI_BETA",
-           "CI_BETADOT", "N_CI", "G_MPS2", "no_coordination", "coordination_term", "log_width", "closed_loop_chunk",
-           "closed_loop_chunk_parallel", "closed_loop_chunk_external", "filter_max_abs"]
+           "COORD_NONE", "COORD_LINEAR", "COORD_NONLINEAR", "CI_PHI", "CI_P", "CI_VT", "CI_THETA", "CI_Q", "CI_R",
+           "CI_BETA", "CI_BETADOT", "N_CI", "G_MPS2", "no_coordination", "coordination_term", "log_width",
+           "closed_loop_chunk", "closed_loop_chunk_parallel", "closed_loop_chunk_external", "filter_max_abs"]
 
 # status of a run
 RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION, STOPPED_RAISED, STOPPED_ID_NOT_FINITE, PAUSED = 0, 1, 2, 3, 4, 5, 6
@@ -791,8 +792,8 @@ closed_loop_chunk.__doc__ = _DOC
 closed_loop_chunk_parallel = parallel_kernel(_chunk_parallel)
 closed_loop_chunk_parallel.__doc__ = _DOC
 closed_loop_chunk_external = kernel(_chunk_external)
-closed_loop_chunk_external.__doc__ = """As :func:`closed_loop_chunk` for runs whose plant is not compiled: the first argument,
-    ``plant_step`` (:func:`flightmfsmc.kernels.external.plant_step_pointer`), reads run ``r``'s applied
+closed_loop_chunk_external.__doc__ = """As :func:`closed_loop_chunk` for runs whose plant is not compiled: the first
+    argument, ``plant_step`` (:func:`flightmfsmc.kernels.external.plant_step_pointer`), reads run ``r``'s applied
     positions ``Dp[r]`` and writes its outputs ``Y[r]``; the linear plant's arrays (``sc .. of``,
     ``X``, ``Xn``) are not read.  Each plant step of each run is the loop's body for that step
     (references, laws, metrics, log row, stop rule, actuators), then, in place of the linear plant
