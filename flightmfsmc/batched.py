@@ -237,6 +237,10 @@ def unsupported_external(cfg, plant, controller=None):
         return "sensors or faults between the plant and the laws (not compiled)"
     if getattr(plant, "gains_time_varying", True):
         return "a plant whose input gains vary in time (their log column is read at every step)"
+    dt = cfg.get("run", {}).get("dt_s")
+    if getattr(plant, "dt", None) != dt:
+        return (f"a plant whose step dt = {getattr(plant, 'dt', None)!r} s is not run.dt_s = {dt!r} s (its actuators, "
+                "filters and laws were built at run.dt_s)")
     return _unknown_key(cfg, ("run",), TOP_KEYS + ("turbulence",), external=True)
 
 
@@ -245,34 +249,35 @@ def _unknown_key(cfg, tables, top_keys, external=False):
 
     ``tables``: the tables whose every key is checked (the plant's and actuators' are read from the built
     objects for a plant stepped through Python, ``external``, which also takes turn coordination)."""
+    who = "the compiled loop" if external else "the batched engine"
     for top, v in cfg.items():
         if top not in top_keys and not _inactive(top, v):
-            return f"scenario table [{top}] with {_short(v)} (the batched engine models no {top})"
+            return f"scenario table [{top}] with {_short(v)} ({who} models no {top})"
     for top in tables:
         for k, v in cfg.get(top, {}).items():
             if k not in KNOWN_KEYS[top] and not _neutral(v):
-                return f"key {top}.{k} (not known to the batched engine)"
+                return f"key {top}.{k} (not known to {who})"
     ctrl = cfg.get("controller", {})
     pid = ctrl.get("type") == "pid"
     command_keys = KNOWN_KEYS["command"] | ({"coordination"} if external else set())
     for name, ch in cfg.get("channels", {}).items():
         for k, v in ch.items():
             if k not in KNOWN_KEYS["channels"] and not _neutral(v):
-                return f"key channels.{name}.{k} (not known to the batched engine)"
+                return f"key channels.{name}.{k} (not known to {who})"
         for k, v in ch.get("command", {}).items():
             if k not in command_keys and not _neutral(v):
-                return f"key channels.{name}.command.{k} (not known to the batched engine)"
+                return f"key channels.{name}.command.{k} (not known to {who})"
         law = ctrl.get(name, {})
         for k, v in law.items():
             known = KNOWN_KEYS["pid_law" if pid else "smc_law" if ctrl.get("type") == "smc" else "law"]
             if k not in known and not _neutral(v):
-                return f"key controller.{name}.{k} (not known to the batched engine)"
+                return f"key controller.{name}.{k} (not known to {who})"
     whole = WHOLE_CONTROLLERS.get(ctrl.get("type"))
     own = KNOWN_KEYS["pid"] if pid else KNOWN_KEYS[whole] if whole else ()
     for k, v in ctrl.items():
         if k not in ("type", "identification", "zero_tuning") and k not in own and k not in cfg.get("channels", {}) \
                 and not _neutral(v):
-            return f"key controller.{k} (not known to the batched engine)"
+            return f"key controller.{k} (not known to {who})"
     return None
 
 
@@ -921,6 +926,17 @@ def _use_parallel(N, parallel):
     return N > 1 and threading.current_thread() is threading.main_thread()
 
 
+def _outputs(y, q, plant, method):
+    """``y`` as ``q`` floats, or a TypeError naming the plant's ``method`` and what it returned."""
+    try:
+        if len(y) == q:
+            return [float(v) for v in y]
+    except (TypeError, ValueError):
+        pass
+    raise TypeError(f"{type(plant).__name__}.{method} returned {type(y).__name__} {str(y)[:60]}, expected its "
+                    f"{q} outputs")
+
+
 _COORD_INDEX = {"phi": CI_PHI, "p": CI_P, "vt": CI_VT, "theta": CI_THETA, "q": CI_Q, "r": CI_R, "beta": CI_BETA,
                 "betadot": CI_BETADOT}
 
@@ -1000,7 +1016,7 @@ class _Engine:
             if self.plants is None:
                 linear_output(*self.out_terms, self.X, zero, self.Y, r)
             else:
-                self.Y[r] = self.plants[r].reset(specs[r].seed)
+                self.Y[r] = _outputs(self.plants[r].reset(specs[r].seed), q, self.plants[r], "reset")
         # actuators
         act = [[Actuator(dt, *s.actuators[j]) for j in range(m)] for s in specs]
         self.alpha = np.array([[a.alpha for a in row] for row in act]).reshape(N, m)
@@ -1069,10 +1085,16 @@ class _Engine:
 
     def _plant_step(self, r):
         """Advance run ``r``'s plant stepped through Python from ``Dp[r]`` into ``Y[r]``: 0, or 1 with what it
-        raised kept in :attr:`errors` (called by the compiled loop)."""
+        raised kept in :attr:`errors` (called by the compiled loop).  Outputs that are not ``q`` numbers are
+        a broken plant, not a diverged run: a TypeError (re-raised, as the per-step loop raises on them)."""
         try:
-            self.Y[r] = self.plants[r].step(self.Dp[r].tolist())
+            y = self.plants[r].step(self.Dp[r].tolist())
         except BaseException as exc:    # carried past the compiled code, judged by run()
+            self.errors[r] = exc
+            return 1
+        try:
+            self.Y[r] = _outputs(y, self.q, self.plants[r], "step")
+        except TypeError as exc:
             self.errors[r] = exc
             return 1
         return 0

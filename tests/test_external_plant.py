@@ -441,3 +441,77 @@ def test_the_compiled_coordination_term_at_index_zero_and_at_the_airspeed_guard(
     want = co.term(list(y))
     assert [float(v).hex() for v in got] == [float(v).hex() for v in want]
     assert math.isfinite(got[0])
+
+
+# ---- two defects the review found, fixed
+@pytest.mark.parametrize("broken", ["step_returns_none", "step_returns_short", "reset_returns_none"])
+def test_a_plant_that_breaks_the_protocol_raises_as_in_the_per_step_loop(broken):
+    """The per-step loop raises (TypeError / IndexError) on a plant returning None or too few outputs: a broken
+    plant, not a diverged run.  The compiled loop raised nothing and reported a stopped run (None became nan,
+    a short list a ValueError worded as a stop); it now raises a TypeError naming the method."""
+    def arm(setup):
+        plant, step, calls = setup.plant, setup.plant.step, [0]
+        if broken == "reset_returns_none":
+            plant.reset = lambda seed=None: None
+            return
+
+        def bad(d):
+            calls[0] += 1
+            y = step(d)
+            if calls[0] > 100:
+                return None if broken == "step_returns_none" else y[:-1]
+            return y
+
+        plant.step = bad
+
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
+    arm(setup)
+    with pytest.raises((TypeError, IndexError)):
+        _per_step_built(cfg, setup)                      # the oracle raises
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
+    arm(setup)
+    method = "reset" if broken == "reset_returns_none" else "step"
+    with pytest.raises(TypeError, match=rf"\.{method} returned .*expected its 3 outputs"):
+        batched.simulate_spec(batched.external_spec(cfg, setup, path))
+
+
+def test_a_plant_whose_dt_is_not_run_dt_keeps_the_per_step_loop(tmp_path, monkeypatch):
+    """A plug-in plant that steps at its own 0.02 s under run.dt_s = 0.01: scenario.build made the actuators,
+    filters and laws at run.dt_s, which the per-step loop keeps, while the compiled loop would clock them at
+    the plant's dt (the review measured the actuator positions 0.02 apart); it is refused, naming both, and
+    flies the per-step loop."""
+    (tmp_path / "fixed_dt_plant.py").write_text(
+        "from first_order_plant import FirstOrderPlant\n\n\n"
+        "class FixedDtPlant(FirstOrderPlant):\n"
+        "    @classmethod\n"
+        "    def from_config(cls, cfg, dt, ctx):\n"
+        "        return cls(cfg['a_ps'], cfg['b_ps2'], 0.02, cfg['p0_radps'])     # its own step, not dt\n")
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent / "extplugins"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    f = tmp_path / "s.toml"
+    f.write_text("""
+[run]
+dt_s = 0.01
+t_final_s = 2.0
+[plant]
+type = "fixed_dt_plant:FixedDtPlant"
+[actuator]
+tau_s = 0.05
+[channels.roll]
+input = "da"
+y = "p_radps"
+ydot = "pdot_radps2"
+[channels.roll.command]
+filter = "first_order"
+tau_s = 0.3
+signals = [{ type = "step", amplitude = 0.2, t_start_s = 0.0 }]
+[controller]
+type = "mfsmc_siso"
+[controller.roll]
+b_upp0 = 12.0
+b_low0 = 8.0
+""")
+    cfg, path, setup = _built(f)
+    why = batched.unsupported_external(cfg, setup.plant, setup.controller)
+    assert why is not None and "0.02" in why and "run.dt_s = 0.01" in why
+    assert run_scenario(f).engine == "python"
