@@ -926,15 +926,10 @@ def _use_parallel(N, parallel):
     return N > 1 and threading.current_thread() is threading.main_thread()
 
 
-def _outputs(y, q, plant, method):
-    """``y`` as ``q`` floats, or a TypeError naming the plant's ``method`` and what it returned."""
-    try:
-        if len(y) == q:
-            return [float(v) for v in y]
-    except (TypeError, ValueError):
-        pass
-    raise TypeError(f"{type(plant).__name__}.{method} returned {type(y).__name__} {str(y)[:60]}, expected its "
-                    f"{q} outputs")
+def _not_outputs(y, q, plant, method):
+    """The TypeError of a plant whose ``method`` returned ``y``, which is not its ``q`` outputs as numbers."""
+    return TypeError(f"{type(plant).__name__}.{method} returned {type(y).__name__} {str(y)[:60]}, expected its "
+                     f"{q} outputs")
 
 
 _COORD_INDEX = {"phi": CI_PHI, "p": CI_P, "vt": CI_VT, "theta": CI_THETA, "q": CI_Q, "r": CI_R, "beta": CI_BETA,
@@ -1016,7 +1011,13 @@ class _Engine:
             if self.plants is None:
                 linear_output(*self.out_terms, self.X, zero, self.Y, r)
             else:
-                self.Y[r] = _outputs(self.plants[r].reset(specs[r].seed), q, self.plants[r], "reset")
+                y = self.plants[r].reset(specs[r].seed)
+                try:
+                    if len(y) != q:
+                        raise ValueError
+                    self.Y[r] = y
+                except Exception:
+                    raise _not_outputs(y, q, self.plants[r], "reset") from None
         # actuators
         act = [[Actuator(dt, *s.actuators[j]) for j in range(m)] for s in specs]
         self.alpha = np.array([[a.alpha for a in row] for row in act]).reshape(N, m)
@@ -1093,9 +1094,11 @@ class _Engine:
             self.errors[r] = exc
             return 1
         try:
-            self.Y[r] = _outputs(y, self.q, self.plants[r], "step")
-        except TypeError as exc:
-            self.errors[r] = exc
+            if len(y) != self.q:
+                raise ValueError
+            self.Y[r] = y
+        except Exception:           # no length, or not numbers (numpy's conversion)
+            self.errors[r] = _not_outputs(y, self.q, self.plants[r], "step")
             return 1
         return 0
 
