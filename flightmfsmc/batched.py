@@ -47,13 +47,13 @@ from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND
                                   MI_N_IN, MI_N_OK, MI_N_OK_IN, MI_POS_HIT, MI_POS_HIT_AFTER, MI_RATE_HIT,
                                   MI_RATE_HIT_AFTER, MI_UFIN, MI_UFIN_AFTER, N_MF, N_MI, REF_COMMON, REF_SIGNAL,
                                   RUNNING, PAUSED, STOPPED_BOUND, STOPPED_ID_NOT_FINITE, STOPPED_RAISED,
-                                  STOPPED_ZERO_DIVISION, ID_ONLINE, ID_ZERO_TUNING, no_identification, LAW_INDI,
+                                  STOPPED_ZERO_DIVISION, ID_ONLINE, ID_ZERO_TUNING, LAW_INDI,
                                   LAW_LQR, LAW_MFSMC, LAW_MIMO,
                                   LAW_PID, LAW_SMC, SMC_LOGGED, COORD_LINEAR, COORD_NONLINEAR, CI_BETA,
                                   CI_BETADOT, CI_P, CI_PHI, CI_Q, CI_R, CI_THETA, CI_VT, closed_loop_chunk,
                                   closed_loop_chunk_external, closed_loop_chunk_parallel, filter_max_abs,
-                                  log_width, no_coordination)
-from .kernels.external import NO_PLANT_STEP, plant_step_pointer
+                                  log_width)
+from .kernels.external import plant_step_pointer
 from .kernels.linear import affine_terms, linear_output
 from .kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 from .kernels.pid import N_DIAG as PID_N_DIAG, N_PARAMS as PID_N_PARAMS, pid_parameters
@@ -938,10 +938,11 @@ _COORD_INDEX = {"phi": CI_PHI, "p": CI_P, "vt": CI_VT, "theta": CI_THETA, "q": C
 
 def coordination_arrays(chans, q):
     """The closed loop's ``coord`` arrays of the channels' :class:`~flightmfsmc.coordination.Coordination`
-    (measurement indices as the controller's: outputs, then inputs, so ``< q`` is an output)."""
+    (measurement indices as the controller's: outputs, then inputs, so ``< q`` is an output), or ``None``
+    when no channel is coordinated."""
     coords = [ch.coordination for ch in chans]
     if all(c is None for c in coords):
-        return no_coordination(len(chans))
+        return None         # the loop is compiled without the coordination block
     width = max([1] + [max(len(c.phidot_row), len(c.betadot_row)) for c in coords if c is not None])
     kind, ix, cp = np.zeros(len(chans), dtype=np.int64), np.full((len(chans), len(_COORD_INDEX)), -1, np.int64), \
         np.zeros((len(chans), 2))
@@ -1161,7 +1162,7 @@ class _Engine:
         self.n_id_diag = 0
         self._id_names = None
         if ctrls[0] is None:
-            self.ident = no_identification(C)
+            self.ident = None       # the loop is compiled without the identification blocks
             return
         for ctrl, s in zip(ctrls, specs):
             ctrl.reset(s.seed)
@@ -1416,7 +1417,7 @@ class _Engine:
                 self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
                 self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
         if self.plants is None:
-            self.kernel(NO_PLANT_STEP, *args)
+            self.kernel(None, *args)
         else:
             self.kernel(self._step_pointer, *args)
             self._raise_errors()

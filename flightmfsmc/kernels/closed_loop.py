@@ -52,7 +52,7 @@ from .pid import pid_step
 from .smc import N_DIAG as SMC_N_DIAG, smc_step
 
 __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION", "STOPPED_RAISED", "STOPPED_ID_NOT_FINITE",
-           "PAUSED", "ID_NONE", "ID_ONLINE", "ID_ZERO_TUNING", "no_identification",
+           "PAUSED", "ID_NONE", "ID_ONLINE", "ID_ZERO_TUNING",
            "MF_MAXE", "MF_SUM_E2", "MF_MAXU", "MF_BU", "MF_UPREV", "MF_LP", "MF_TV_LP", "MF_MAXDU", "MF_MAXDU_LATE",
            "MF_TV", "MF_TV_AFTER", "MF_DU2", "MF_LPA", "MF_TV_LPA", "MF_PHIMIN", "MF_PHIMAX", "MF_DPREV",
            "MF_RATE_THR", "MF_POS_THR", "MF_Y_OS", "MF_YF", "MF_SGN", "MF_LO", "MF_HI", "N_MF",
@@ -61,7 +61,7 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION", "STOPPED
            "MI_K_HI", "MI_K_OUT", "N_MI", "REF_COMMON", "REF_SIGNAL", "FILTER_NONE", "FILTER_FIRST",
            "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "LAW_LQR", "LAW_INDI", "LAW_SMC", "SMC_LOGGED",
            "COORD_NONE", "COORD_LINEAR", "COORD_NONLINEAR", "CI_PHI", "CI_P", "CI_VT", "CI_THETA", "CI_Q", "CI_R",
-           "CI_BETA", "CI_BETADOT", "N_CI", "G_MPS2", "no_coordination", "coordination_term", "log_width",
+           "CI_BETA", "CI_BETADOT", "N_CI", "G_MPS2", "coordination_term", "log_width",
            "closed_loop_chunk", "closed_loop_chunk_parallel", "closed_loop_chunk_external", "filter_max_abs"]
 
 # status of a run
@@ -99,17 +99,6 @@ CI_PHI, CI_P, CI_VT, CI_THETA, CI_Q, CI_R, CI_BETA, CI_BETADOT = range(8)
 N_CI = 8
 #: standard gravity (m/s^2), as flightmfsmc.coordination.G_MPS2
 G_MPS2 = 9.80665
-
-
-def no_coordination(n_channels):
-    """The ``coord`` argument of the closed loop for channels without coordination: ``(kind (C,) int64,
-    index (C, N_CI) int64, (g_over_v, k_beta) (C, 2), row measurements (C, 2, 1) int64, row weights
-    (C, 2, 1), row lengths (C, 2) int64)``; row 0 is the phidot row, row 1 the betadot row."""
-    import numpy as np
-
-    C = int(n_channels)
-    return (np.zeros(C, dtype=np.int64), np.full((C, N_CI), -1, dtype=np.int64), np.zeros((C, 2)),
-            np.zeros((C, 2, 1), dtype=np.int64), np.zeros((C, 2, 1)), np.zeros((C, 2), dtype=np.int64))
 
 
 def log_width(q, m, n_channels, n_diag=None):
@@ -238,22 +227,11 @@ def _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, i
     return st
 
 
-def no_identification(n_channels):
-    """The ``ident`` argument of the closed loop for runs without online identification (``ID_NONE``)."""
-    import numpy as np
-
-    C = int(n_channels)
-    f1, f2, f3 = np.zeros((1, 1)), np.zeros((1, 1, 1)), np.zeros(1)
-    return (np.zeros(4, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros((1, 6)), f2, f2, f1, f1, f1, f1,
-            f1, f1, f1, f2, f2, np.zeros((1, C, 1)), f1, np.zeros(1, dtype=np.int64), f2,
-            np.zeros(1, dtype=np.int64), f3)
-
-
 @kernel
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-               sig, sig_kc0, fkind, fpar, fst, R, coord, external, plant_step, ident, kfrom, resume,
+               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
                MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
     C = in_idx.shape[0]
@@ -297,13 +275,14 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                         R[r, c, 2] = r2
                         fst[r, c, 0] = y_next
                         fst[r, c, 1] = yd_next
-            ckind = coord[0]
-            for c in range(C):
-                if ckind[c] != COORD_NONE:      # added to the sampled references, and logged with them
-                    ta, tb = coordination_term(ckind[c], coord[1][c], coord[2][c], coord[3][c], coord[4][c],
-                                               coord[5][c], Y, Dp, r, q)
-                    R[r, c, 0] = R[r, c, 0] + ta
-                    R[r, c, 1] = R[r, c, 1] + tb
+            if coord is not None:       # (None: compiled without this block)
+                ckind = coord[0]
+                for c in range(C):
+                    if ckind[c] != COORD_NONE:      # added to the sampled references, and logged with them
+                        ta, tb = coordination_term(ckind[c], coord[1][c], coord[2][c], coord[3][c], coord[4][c],
+                                                   coord[5][c], Y, Dp, r, q)
+                        R[r, c, 0] = R[r, c, 0] + ta
+                        R[r, c, 1] = R[r, c, 1] + tb
             failed = False
             if lkind[0] == LAW_MIMO:
                 # one coupled law over all channels: its inputs in channel order, its commands to their inputs
@@ -369,56 +348,57 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     else:
                         U[r, in_idx[c]] = sw[r, c] / sbown[r, c]
             exciting = False
-            if ident[0][0] != ID_NONE and lkind[0] == LAW_MFSMC:
-                # the online identification of the SISO laws' b_hat, and zero tuning's excitation before it
-                # engages (flightmfsmc.controllers.mfsmc.MfsmcSiso.update)
-                (iflags, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg, BL, amp, kzt, smp,
-                 nsmp, exc) = ident
-                if iflags[0] == ID_ZERO_TUNING and kzt[r] < iflags[3]:
-                    exciting = True
-                    n_exc = iflags[3]
-                    slot_z = n_exc // C                 # ZeroTuning.excitation: a doublet per channel in turn
-                    i_ch = min(kzt[r] // slot_z, C - 1)
-                    jj = kzt[r] - i_ch * slot_z
-                    third = max(1, slot_z // 3)
-                    for c in range(C):
-                        v = 0.0
-                        if c == i_ch:
-                            if jj < third:
-                                v = amp[r, c]
-                            elif jj < 2 * third:
-                                v = -amp[r, c]
-                        U[r, in_idx[c]] = v
-                    if _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg,
-                                 BL, iflags[1], 0.0) == RLS_NOT_FINITE:
-                        status[r] = STOPPED_ID_NOT_FINITE
-                        stop_k[r] = k
-                        rows[r] = k
-                        return
-                    if isc[r, S_UPDATED] != 0.0:        # ZeroTuning.observe: the samples the estimate took
-                        for i in range(iinc.shape[1]):
-                            smp[r, nsmp[r], i] = iinc[r, i]
-                        nsmp[r] += 1
-                    kzt[r] += 1
-                    exc[r] = 1.0
-                    if kzt[r] == n_exc:
-                        # the engagement is the controller's own Python (bounds, gains, laws rebuilt): the
-                        # caller does it and resumes at row k with this step's controller done
-                        status[r] = PAUSED
-                        stop_k[r] = k
-                        rows[r] = k
-                        return
-                else:
-                    exc[r] = 0.0
-                    if iflags[0] == ID_ONLINE or iflags[2] != 0:
-                        if _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax,
-                                     isg, BL, iflags[1], ipar[r, 3]) == RLS_NOT_FINITE:
+            if ident is not None and ident[0][0] != ID_NONE:    # (None: compiled without this block)
+                if lkind[0] == LAW_MFSMC:
+                    # the online identification of the SISO laws' b_hat, and zero tuning's excitation before it
+                    # engages (flightmfsmc.controllers.mfsmc.MfsmcSiso.update)
+                    (iflags, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg, BL, amp, kzt, smp,
+                     nsmp, exc) = ident
+                    if iflags[0] == ID_ZERO_TUNING and kzt[r] < iflags[3]:
+                        exciting = True
+                        n_exc = iflags[3]
+                        slot_z = n_exc // C                 # ZeroTuning.excitation: a doublet per channel in turn
+                        i_ch = min(kzt[r] // slot_z, C - 1)
+                        jj = kzt[r] - i_ch * slot_z
+                        third = max(1, slot_z // 3)
+                        for c in range(C):
+                            v = 0.0
+                            if c == i_ch:
+                                if jj < third:
+                                    v = amp[r, c]
+                                elif jj < 2 * third:
+                                    v = -amp[r, c]
+                            U[r, in_idx[c]] = v
+                        if _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg,
+                                     BL, iflags[1], 0.0) == RLS_NOT_FINITE:
                             status[r] = STOPPED_ID_NOT_FINITE
                             stop_k[r] = k
                             rows[r] = k
                             return
-                        for c in range(C):                  # MfsmcSiso._use_identified: b_hat = g_hat c_b
-                            lst[r * C + c, S_G_HAT] = BL[r, c, c] / lpar[r * C + c, P_C_B]
+                        if isc[r, S_UPDATED] != 0.0:        # ZeroTuning.observe: the samples the estimate took
+                            for i in range(iinc.shape[1]):
+                                smp[r, nsmp[r], i] = iinc[r, i]
+                            nsmp[r] += 1
+                        kzt[r] += 1
+                        exc[r] = 1.0
+                        if kzt[r] == n_exc:
+                            # the engagement is the controller's own Python (bounds, gains, laws rebuilt): the
+                            # caller does it and resumes at row k with this step's controller done
+                            status[r] = PAUSED
+                            stop_k[r] = k
+                            rows[r] = k
+                            return
+                    else:
+                        exc[r] = 0.0
+                        if iflags[0] == ID_ONLINE or iflags[2] != 0:
+                            if _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax,
+                                         isg, BL, iflags[1], ipar[r, 3]) == RLS_NOT_FINITE:
+                                status[r] = STOPPED_ID_NOT_FINITE
+                                stop_k[r] = k
+                                rows[r] = k
+                                return
+                            for c in range(C):                  # MfsmcSiso._use_identified: b_hat = g_hat c_b
+                                lst[r * C + c, S_G_HAT] = BL[r, c, c] / lpar[r * C + c, P_C_B]
             for c in range(C if lkind[0] < LAW_MIMO and not exciting else 0):
                 j = in_idx[c]
                 if lkind[c] == LAW_MFSMC:
@@ -570,7 +550,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     for i in range(ndiag[c]):
                         logbuf[slot, p, kk] = ldiag[r * C + c, i]
                         p += 1
-                if ident[0][0] != ID_NONE:
+                if ident is not None and ident[0][0] != ID_NONE:
                     # IncrementalRLS.diagnostics: B_hat row by row, tr P, lambda, errors, update flag; zero
                     # tuning's excitation flag
                     BL, Pm, isc, ierr = ident[14], ident[4], ident[7], ident[8]
@@ -624,7 +604,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
         # ---- actuators d[k+1] from d[k] and u[k], then the plant over [t_k, t_k+1]
         for i in range(m):
             Dp[r, i] = actuator_step(Dp[r, i], U[r, i], alpha[r, i], max_step[r, i], pos_lim[r, i])
-        if external == 0:
+        if plant_step is None:      # a linear plant (the other branch compiled only for a plant stepped in Python)
             linear_step(sc, ss, sf, oc, os_, of, X, Dp, Xn, Y, r)
             for i in range(X.shape[1]):
                 X[r, i] = Xn[r, i]
@@ -659,7 +639,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, 0, plant_step, ident, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
@@ -674,7 +654,7 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, 0, plant_step, ident, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
@@ -689,7 +669,7 @@ def _chunk_external(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, 1, plant_step, ident, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
@@ -698,8 +678,8 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
 
     Parameters (N runs, n states, m inputs, q outputs, C channels; every array C-contiguous)
     ----------
-    plant_step : ctypes function pointer
-        :data:`~.external.NO_PLANT_STEP` (not called: the linear plants step in the loop).
+    plant_step : None
+        The linear plants step in the loop (:func:`closed_loop_chunk_external` takes a pointer here).
     k0, k1, n_steps : int
         The chunk and the last step of the runs (``round(t_final/dt)``).
     every : int
@@ -757,13 +737,13 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         ``fkind[c]`` with constants ``fpar[c]`` (C, 9) and state ``fst[r, c]`` (N, C, 2).
     R : (N, C, 3)
         The references of the last controller step.
-    coord : tuple of arrays
-        Each channel's turn coordination (:func:`no_coordination` for none): its kind (``COORD_*``), the
+    coord : tuple of arrays or None
+        Each channel's turn coordination (``None``: no channel coordinated, the block compiled out): its kind (``COORD_*``), the
         measurements it reads (C, N_CI), ``(g_over_v, k_beta)`` (C, 2) and its phidot and betadot rows
         (measurements (C, 2, n_row), weights (C, 2, n_row), lengths (C, 2)); the term of
         :func:`coordination_term` is added to ``y_ref`` and ``ydot_ref`` at each controller step.
-    ident : tuple of arrays
-        The SISO laws' online identification (:func:`no_identification` for none): flags ``(ID_*, square
+    ident : tuple of arrays or None
+        The SISO laws' online identification (``None``: none, the blocks compiled out): flags ``(ID_*, square
         B, adapt after zero tuning, excitation steps)`` (4,) int64; the measurements of a sample
         ``iidx`` (the identified derivatives, the channels' positions, the regressor states); per run
         ``(dt, lam_min, trace_max, min_excitation, cond_max, min_abs)`` (N, 6); the RLS arrays of

@@ -1,8 +1,8 @@
 """The step of a plant that is not compiled, as a C function pointer the compiled closed loop calls.
 
-Owns :data:`PLANT_STEP` (the C signature ``int64 step(int64 r)``), :func:`plant_step_pointer`, which
-wraps a Python function ``step(r) -> int`` in it, and :data:`NO_PLANT_STEP`, the pointer passed where
-no plant is stepped through Python (a linear plant's loop never calls it).  The closed loop calls the
+Owns :data:`PLANT_STEP` (the C signature ``int64 step(int64 r)``) and :func:`plant_step_pointer`,
+which wraps a Python function ``step(r) -> int`` in it (a linear plant's loop gets ``None`` instead,
+and is compiled without the call).  The closed loop calls the
 pointer in place of the linear plant step (about 0.13 us a call, measured, against about 1 us for a
 ``numba.objmode`` block); the Python function advances the plant of run ``r`` from and into the
 loop's own arrays.  This module knows no plant and imports nothing of the package.
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import ctypes
 
-__all__ = ["PLANT_STEP", "plant_step_pointer", "NO_PLANT_STEP"]
+__all__ = ["PLANT_STEP", "plant_step_pointer"]
 
 #: ``int64 step(int64 r)``: advance run ``r``'s plant one step; 0, or a code that stops the run
 PLANT_STEP = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_int64)
@@ -26,9 +26,3 @@ def plant_step_pointer(step):
     """
     return PLANT_STEP(step)
 
-
-def _never(r):
-    return 1         # pragma: no cover (a linear plant's loop does not call it; 1 would stop the run)
-
-
-NO_PLANT_STEP = plant_step_pointer(_never)
