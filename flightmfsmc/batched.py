@@ -51,7 +51,7 @@ from .kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND
                                   LAW_LQR, LAW_MFSMC, LAW_MIMO,
                                   LAW_PID, LAW_SMC, SMC_LOGGED, COORD_LINEAR, COORD_NONLINEAR, CI_BETA,
                                   CI_BETADOT, CI_P, CI_PHI, CI_Q, CI_R, CI_THETA, CI_VT, closed_loop_chunk,
-                                  closed_loop_chunk_external, closed_loop_chunk_parallel, filter_max_abs,
+                                  closed_loop_chunk_parallel, filter_max_abs,
                                   log_width)
 from .kernels.external import plant_step_pointer
 from .kernels.linear import affine_terms, linear_output
@@ -1071,7 +1071,7 @@ class _Engine:
         self.logbuf = self._new_logbuf()
         self._diag_names = None
         if self.plants is not None:
-            self.kernel = closed_loop_chunk_external
+            self.kernel = closed_loop_chunk       # serial: the plant's step holds the GIL
             self._step_pointer = plant_step_pointer(self._plant_step)    # alive as long as the engine
         else:
             self.kernel = closed_loop_chunk_parallel if _use_parallel(N, parallel) else closed_loop_chunk

@@ -26,7 +26,7 @@ identification (:func:`~.rls.rls_update` each controller step) and start with ze
 excitation; the end of the excitation pauses the run (``PAUSED``) for the caller to engage the laws
 (bounds and gains from the identification, in Python) and to resume at that row.  A plant that is
 not a compiled linear one (a JSBSim aircraft, any plant written in Python) is stepped by
-:func:`closed_loop_chunk_external`: the same loop, the plant advanced at each step by a Python call
+:func:`closed_loop_chunk` given a ``plant_step``: the same loop, the plant advanced at each step by a Python call
 back (:mod:`.external`) in place of the linear plant step.
 
 Everything a run carries from one step to the next lives in the arrays passed in, so a call
@@ -62,7 +62,7 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION", "STOPPED
            "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "LAW_LQR", "LAW_INDI", "LAW_SMC", "SMC_LOGGED",
            "COORD_NONE", "COORD_LINEAR", "COORD_NONLINEAR", "CI_PHI", "CI_P", "CI_VT", "CI_THETA", "CI_Q", "CI_R",
            "CI_BETA", "CI_BETADOT", "N_CI", "G_MPS2", "coordination_term", "log_width",
-           "closed_loop_chunk", "closed_loop_chunk_parallel", "closed_loop_chunk_external", "filter_max_abs"]
+           "closed_loop_chunk", "closed_loop_chunk_parallel", "filter_max_abs"]
 
 # status of a run
 RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION, STOPPED_RAISED, STOPPED_ID_NOT_FINITE, PAUSED = 0, 1, 2, 3, 4, 5, 6
@@ -659,27 +659,17 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
                        bad_value)
 
 
-def _chunk_external(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
-                    sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                    in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, kfrom, resume,
-                    MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
-    for r in range(status.shape[0]):
-        if status[r] == RUNNING:
-            _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
-                       sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
-                       in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
-                       MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
-                       bad_value)
-
-
 _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive); resumable.
 
     Parameters (N runs, n states, m inputs, q outputs, C channels; every array C-contiguous)
     ----------
-    plant_step : None
-        The linear plants step in the loop (:func:`closed_loop_chunk_external` takes a pointer here).
+    plant_step : ctypes function pointer or None
+        ``None``: the linear plants step in the loop (the call below is compiled out).  A pointer
+        (:func:`flightmfsmc.kernels.external.plant_step_pointer`; serial build only): runs whose plant
+        is not compiled; it reads run ``r``'s applied positions ``Dp[r]`` and writes its outputs
+        ``Y[r]`` in place of the linear step (``sc .. of``, ``X``, ``Xn`` not read); a non-zero code
+        stops the run as ``STOPPED_RAISED`` with row ``k`` logged (``stop_k = k``, ``bad_which`` = the
+        code).
     k0, k1, n_steps : int
         The chunk and the last step of the runs (``round(t_final/dt)``).
     every : int
@@ -771,18 +761,6 @@ closed_loop_chunk = kernel(_chunk_serial)
 closed_loop_chunk.__doc__ = _DOC
 closed_loop_chunk_parallel = parallel_kernel(_chunk_parallel)
 closed_loop_chunk_parallel.__doc__ = _DOC
-closed_loop_chunk_external = kernel(_chunk_external)
-closed_loop_chunk_external.__doc__ = """As :func:`closed_loop_chunk` for runs whose plant is not compiled: the first
-    argument, ``plant_step`` (:func:`flightmfsmc.kernels.external.plant_step_pointer`), reads run ``r``'s applied
-    positions ``Dp[r]`` and writes its outputs ``Y[r]``; the linear plant's arrays (``sc .. of``,
-    ``X``, ``Xn``) are not read.  Each plant step of each run is the loop's body for that step
-    (references, laws, metrics, log row, stop rule, actuators), then, in place of the linear plant
-    step, the call back; a non-zero code stops the run
-    as ``STOPPED_RAISED`` with row ``k`` logged (``stop_k = k``, ``bad_which`` = the code).  The runs
-    advance one after another, on the calling thread.
-    """
-
-
 @kernel
 def filter_max_abs(kind, fpar, u, udot, fst, out):
     """Largest ``|y_d|`` of each run's filtered command: ``u, udot`` (N, n) samples, ``fst`` (N, 2)
