@@ -1216,24 +1216,12 @@ class _Engine:
 
     def _whole_laws(self, specs, cdt):
         """The arrays of each run's law over all channels (:attr:`mimo`, :attr:`lqr`, :attr:`indi`,
-        :attr:`smc`; placeholders for the kinds not flown), read from the controllers the single-run
+        :attr:`smc`; ``None`` for the kinds not flown), read from the controllers the single-run
         builder makes (:func:`whole_controller`), with their diagnostics' names."""
         N, C = self.N, self.C
         M, L, I = mimo_kernel, lqr_kernel, indi_kernel
         kind = self.lkind[0]
-        self.mimo = (np.zeros((1, M.N_PARAMS)), np.zeros((1, M.N_CH, 1)), np.zeros((1, M.N_MAT, 1, 1)),
-                     np.zeros((1, M.N_STATE, 1)), np.zeros((1, M.N_INPUT, 1)), np.zeros((1, M.N_WORK, 1)),
-                     np.zeros((1, 1)), np.zeros((1, 1)))
-        self.lqr = (np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros((1, 1)), np.zeros(1),
-                    np.zeros(1, dtype=np.int64), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)),
-                    np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
-        self.indi = (np.zeros((1, 2, 1)), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)), np.zeros(1), np.zeros((1, 1)),
-                     np.zeros((1, I.N_INPUT, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
-        i1 = np.zeros((1, 1), dtype=np.int64)
-        self.smc = (np.zeros((1, 1, smc_kernel.N_PARAMS)), np.zeros((1, 1, 1)), np.zeros((1, 1, 1)),
-                    np.zeros((1, 1, 1)), i1, np.zeros(1, dtype=np.int64), i1, np.zeros((1, 1, 1)),
-                    np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros((1, 1, 1)), np.zeros((1, 1)),
-                    np.zeros((1, 1)), np.zeros((1, 1)))
+        self.mimo = self.lqr = self.indi = self.smc = None     # (the kernel's blocks of the others compiled out)
         self._whole_names = None
         if kind < LAW_MIMO:
             return

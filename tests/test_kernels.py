@@ -514,3 +514,28 @@ def test_no_two_compiled_builds_share_a_cache_entry():
     from flightmfsmc.kernels.closed_loop import closed_loop_chunk, closed_loop_chunk_parallel
     assert closed_loop_chunk_parallel.targetoptions.get("parallel") is True
     assert not closed_loop_chunk.targetoptions.get("parallel")
+
+
+@pytest.mark.skipif(bool(os.environ.get("NUMBA_DISABLE_JIT")), reason="no dispatchers without the JIT")
+def test_every_kernel_is_compiled_without_reference_counting():
+    """numba's reference counting of arrays (NRT) puts an atomic incref/decref call pair per array argument
+    around an inlined step with a branch (its pruning pass does not reach across branches): 6 such calls
+    per SISO law step took the law from 12 to 49 ns and the batched loop from about 8,300 to 5,300
+    run-s per s on one thread (benchmarks/bench_sweep.py).  The kernels allocate nothing, so they are
+    compiled with ``_nrt=False``.  Oracle: the target options of every dispatcher of the kernel package
+    (a kernel decorated with bare ``numba.njit`` would fail)."""
+    import importlib
+    import pkgutil
+
+    import numba.core.registry
+
+    import flightmfsmc.kernels as pkg
+
+    found = with_nrt = 0
+    for info in pkgutil.iter_modules(pkg.__path__):
+        mod = importlib.import_module(f"{pkg.__name__}.{info.name}")
+        for name, obj in vars(mod).items():
+            if isinstance(obj, numba.core.registry.CPUDispatcher):
+                found += 1
+                with_nrt += obj.targetoptions.get("_nrt", True) is not False
+    assert found > 20 and with_nrt == 0, (found, with_nrt)

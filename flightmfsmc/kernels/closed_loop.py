@@ -136,6 +136,15 @@ def _fmin(a, b):
 
 
 @inline_kernel
+def _log_values(dg, r, logbuf, slot, p, kk):
+    """Run ``r``'s row of ``dg`` into the log buffer from value ``p`` on; the next value's place."""
+    for i in range(dg.shape[1]):
+        logbuf[slot, p, kk] = dg[r, i]
+        p += 1
+    return p
+
+
+@inline_kernel
 def _meas(Y, Dp, r, i, q):
     """Measurement ``i`` of run ``r``: output ``i`` below ``q``, else the applied position ``i - q``."""
     return Y[r, i] if i < q else Dp[r, i - q]
@@ -284,7 +293,9 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                         R[r, c, 0] = R[r, c, 0] + ta
                         R[r, c, 1] = R[r, c, 1] + tb
             failed = False
-            if lkind[0] == LAW_MIMO:
+            # a law over all channels: its arrays are passed for the law flown, None for the others (their
+            # blocks compiled out)
+            if mimo is not None:
                 # one coupled law over all channels: its inputs in channel order, its commands to their inputs
                 mpar, mch, mmat, mst, minp, mwork, mu, mdiag = mimo
                 for c in range(C):
@@ -301,7 +312,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 else:
                     for c in range(C):
                         U[r, in_idx[c]] = mu[r, c]
-            elif lkind[0] == LAW_LQR:
+            if lqr is not None:
                 # the LQR servo law: the fed-back states z from the measurements (outputs, then positions)
                 F, Kz, Ki, bd, ldt, iz, xi, z, yv, ydv, lu, ldg = lqr
                 for i in range(iz.shape[0]):
@@ -312,7 +323,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 lqr_step(F[r], Kz[r], Ki[r], bd[r], ldt[r], xi[r], z[r], yv[r], ydv[r], lu[r], ldg[r])
                 for c in range(C):
                     U[r, in_idx[c]] = lu[r, c]
-            elif lkind[0] == LAW_INDI:
+            if indi is not None:
                 K, Bm, Binv, ldt, e_int, iinp, lu, ldg = indi
                 for c in range(C):
                     iinp[r, INDI_I_Y, c] = Y[r, iy[c]]
@@ -323,7 +334,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 indi_step(K[r], Bm[r], Binv[r], ldt[r], e_int[r], iinp[r], lu[r], ldg[r, :INDI_N_DIAG * C])
                 for c in range(C):
                     U[r, in_idx[c]] = lu[r, c]
-            elif lkind[0] == LAW_SMC:
+            if smc is not None:
                 # the model-based SMC: per channel w = v - K sat(s/phi) less the known coupling of the other
                 # inputs' measured positions, then u = B_cc^-1 w (inverse coupling) or w / b_ii
                 sp, smf, sst, sx, six, snx, sdi, sdb, snd, sinv, sbinv, sbown, sw, sdg = smc
@@ -468,16 +479,25 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     lpa = lp_a * MF[r, c, MF_LPA] + MF[r, c, MF_BU]
                     MF[r, c, MF_TV_LPA] += abs(lpa - MF[r, c, MF_LPA])
                     MF[r, c, MF_LPA] = lpa
-            if lkind[c] == LAW_MFSMC or lkind[c] == LAW_MIMO or lkind[c] == LAW_SMC:   # sliding counts, layer
-                if lkind[c] == LAW_MIMO:
-                    ok = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_OK] != 0.0
-                    inside = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_INSIDE] != 0.0
-                elif lkind[c] == LAW_SMC:
-                    ok = smc[13][r, SMC_LOGGED * c + SMC_D_OK] != 0.0
-                    inside = smc[13][r, SMC_LOGGED * c + SMC_D_INSIDE] != 0.0
-                else:
-                    ok = ldiag[r * C + c, D_OK] != 0.0
-                    inside = ldiag[r * C + c, D_INSIDE] != 0.0
+            # a sliding-mode channel's counts and boundary layer (the SISO MFSMC law's, the MIMO law's, the SMC's)
+            sliding = lkind[c] == LAW_MFSMC
+            ok = inside = False
+            phi = 0.0
+            if sliding:
+                ok = ldiag[r * C + c, D_OK] != 0.0
+                inside = ldiag[r * C + c, D_INSIDE] != 0.0
+                phi = ldiag[r * C + c, D_PHI]
+            if mimo is not None:
+                sliding = True
+                ok = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_OK] != 0.0
+                inside = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_INSIDE] != 0.0
+                phi = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_PHI]
+            if smc is not None:
+                sliding = True
+                ok = smc[13][r, SMC_LOGGED * c + SMC_D_OK] != 0.0
+                inside = smc[13][r, SMC_LOGGED * c + SMC_D_INSIDE] != 0.0
+                phi = smc[13][r, SMC_LOGGED * c + SMC_D_PHI]
+            if sliding:
                 if ok:
                     MI[r, c, MI_N_OK] += 1
                 if inside:
@@ -485,12 +505,6 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 if ok and inside:
                     MI[r, c, MI_N_OK_IN] += 1
                 if new_ctrl:
-                    if lkind[c] == LAW_MIMO:
-                        phi = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_PHI]
-                    elif lkind[c] == LAW_SMC:
-                        phi = smc[13][r, SMC_LOGGED * c + SMC_D_PHI]
-                    else:
-                        phi = ldiag[r * C + c, D_PHI]
                     MF[r, c, MF_PHIMIN] = _fmin(MF[r, c, MF_PHIMIN], phi)
                     MF[r, c, MF_PHIMAX] = _fmax(MF[r, c, MF_PHIMAX], phi)
             d = Dp[r, j]
@@ -540,11 +554,14 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     logbuf[slot, p, kk] = R[r, c, i]
                     p += 1
             if lkind[0] >= LAW_MIMO:       # a law over all channels: its diagnostics (then B_hat, if logged)
-                dg = mimo[7] if lkind[0] == LAW_MIMO else (lqr[11] if lkind[0] == LAW_LQR else
-                                                           (indi[7] if lkind[0] == LAW_INDI else smc[13]))
-                for i in range(dg.shape[1]):
-                    logbuf[slot, p, kk] = dg[r, i]
-                    p += 1
+                if mimo is not None:
+                    p = _log_values(mimo[7], r, logbuf, slot, p, kk)
+                if lqr is not None:
+                    p = _log_values(lqr[11], r, logbuf, slot, p, kk)
+                if indi is not None:
+                    p = _log_values(indi[7], r, logbuf, slot, p, kk)
+                if smc is not None:
+                    p = _log_values(smc[13], r, logbuf, slot, p, kk)
             else:
                 for c in range(C):
                     for i in range(ndiag[c]):
@@ -698,23 +715,23 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         The laws' constants, states and diagnostics in the layouts of their step functions (a PID row
         uses the first columns), channel ``c`` of run ``r`` in row ``r C + c``.
     mimo : tuple of arrays
-        The coupled law of each run (read when ``lkind[0] == LAW_MIMO``, else any arrays of these
-        dimensions): ``p`` (N, mimo.N_PARAMS), ``ch`` (N, N_CH, C), ``mat`` (N, N_MAT, C, C), ``st``
+        The coupled law of each run when ``lkind[0] == LAW_MIMO``, else ``None`` (as ``lqr``, ``indi``
+        and ``smc``: each block is compiled for the law flown only): ``p`` (N, mimo.N_PARAMS), ``ch`` (N, N_CH, C), ``mat`` (N, N_MAT, C, C), ``st``
         (N, N_STATE, C), ``inp`` (N, N_INPUT, C), ``work`` (N, N_WORK, C), ``u`` (N, C) and the
         logged diagnostics (N, MIMO_N_DIAG C + C^2): the law's, then ``B_hat`` row by row.
     lqr : tuple of arrays
-        The LQR servo law of each run (read when ``lkind[0] == LAW_LQR``): ``F`` (N, C, C), ``K_z``
+        The LQR servo law of each run (``lkind[0] == LAW_LQR``, else ``None``): ``F`` (N, C, C), ``K_z``
         (N, C, n_z), ``K_i`` (N, C, C), ``b_design`` (N, C), its step ``dt`` (N,), ``iz`` (n_z,)
         int64 (each fed-back state's measurement: an output ``< q``, else ``q`` + an input), the
         integrators (N, C), scratch ``z`` (N, n_z), ``y``, ``y_d``, ``u`` (N, C) and the logged
         diagnostics (N, lqr.N_DIAG C).
     indi : tuple of arrays
-        INDI of each run (read when ``lkind[0] == LAW_INDI``): ``K`` (N, 2, C), ``B_hat`` and its
+        INDI of each run (``lkind[0] == LAW_INDI``, else ``None``): ``K`` (N, 2, C), ``B_hat`` and its
         inverse (N, C, C), ``dt`` (N,), the integrators (N, C), scratch inputs (N, indi.N_INPUT,
         C), ``u`` (N, C) and the logged diagnostics (N, indi.N_DIAG C + C^2): the law's, then
         ``B_hat`` row by row.
     smc : tuple of arrays
-        The model-based SMC of each run (read when ``lkind[0] == LAW_SMC``): per channel the law's
+        The model-based SMC of each run (``lkind[0] == LAW_SMC``, else ``None``): per channel the law's
         constants (N, C, smc.N_PARAMS), model rows ``f`` (N, C, n_f), error integrals (N, C, 1),
         scratch states (N, C, n_f), their measurements ``ix`` (C, n_f) int64 and counts (C,), the
         other inputs' measurements (C, n_d) int64, their coefficients (N, C, n_d) and counts (C,),

@@ -5,7 +5,10 @@ Owns :func:`kernel` (a plain compiled function) and :func:`parallel_kernel` (the
 ``inf``/``nan`` instead of an exception (the kernels test their divisors themselves and return a
 status, so compiled code and plain Python, under ``NUMBA_DISABLE_JIT=1``, behave alike).  No
 ``fastmath``: every float operation is the IEEE one the Python code does, in the same order, so
-compiled and interpreted results are equal bit for bit.
+compiled and interpreted results are equal bit for bit.  No reference counting (numba's
+``_nrt=False``): the kernels allocate nothing, and numba's counting of the arrays passed to an
+inlined step with a branch costs an atomic call pair per array per step that its pruning pass does
+not remove (measured: the SISO law step 49 ns with them, 12 ns without).
 
 numba's on-disk cache of a function notices edits to its own file only, and the closed loop
 inlines the step functions of the other kernel files; :func:`drop_stale_cache` (run at import)
@@ -70,8 +73,9 @@ prange = numba.prange
 
 
 def kernel(fn):
-    """``fn`` compiled with ``numba.njit(cache=True, error_model="numpy")`` (the function itself without JIT)."""
-    return numba.njit(cache=True, error_model="numpy")(fn)
+    """``fn`` compiled with ``numba.njit(cache=True, error_model="numpy", _nrt=False)`` (the function itself
+    without JIT).  ``fn`` must not create arrays (no reference counting: views of its arguments only)."""
+    return numba.njit(cache=True, error_model="numpy", _nrt=False)(fn)
 
 
 def inline_kernel(fn):
@@ -79,9 +83,9 @@ def inline_kernel(fn):
     a call.  For the small step functions of the closed loop: a call passes every array as its exploded
     struct (pointer, shape, strides...) through the stack and stops the compiler from keeping values in
     registers across it.  The float operations are the same, in the same order (no numeric change)."""
-    return numba.njit(cache=True, error_model="numpy", inline="always")(fn)
+    return numba.njit(cache=True, error_model="numpy", inline="always", _nrt=False)(fn)
 
 
 def parallel_kernel(fn):
     """As :func:`kernel`, with ``parallel=True``: its ``prange`` loops run over the cores."""
-    return numba.njit(cache=True, error_model="numpy", parallel=True)(fn)
+    return numba.njit(cache=True, error_model="numpy", parallel=True, _nrt=False)(fn)
