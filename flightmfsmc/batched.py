@@ -1046,6 +1046,7 @@ class _Engine:
         for i, r in enumerate(self.keep):
             self.keep_slot[r] = i
         self.hist = {r: [] for r in self.keep}
+        self.taken = {}         # run -> log rows handed over by take_history (a streamed log)
         self.history_every = int(history_every)
         if self.history_every > 0:
             ns = self.n_steps // self.history_every + 1
@@ -1421,7 +1422,19 @@ class _Engine:
     def _finish_history(self, r):
         if r not in self.hist:
             return None
-        return self.history_frame(r, self.hist.pop(r), 0)
+        blocks = self.hist.pop(r)
+        if r in self.taken and not blocks:
+            return None     # streamed: every row was taken (a frame of none costs as much as a full one)
+        return self.history_frame(r, blocks, self.taken.get(r, 0))
+
+    def take_history(self, r):
+        """The log rows of kept run ``r`` not taken yet (from ``on_chunk``), as a DataFrame: the log is
+        then streamed, and the run's :attr:`BatchResult.log` holds the rows after the last take (``None``
+        when there are none)."""
+        blocks, self.hist[r] = self.hist[r], []
+        frame = self.history_frame(r, blocks, self.taken.get(r, 0))
+        self.taken[r] = self.taken.get(r, 0) + len(frame)
+        return frame
 
     def history_frame(self, r, blocks, k0):
         """The log rows of run ``r`` in ``blocks`` (blocks of :attr:`hist`, each (values, rows)), the first at
@@ -1710,9 +1723,9 @@ def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chu
 
     The closed loop of :func:`simulate_batched` with one run, on the calling thread: the log (the
     columns of :func:`flightmfsmc.simulation.simulate`, bit for bit) and ``summary.json``'s metrics.
-    A caller that streams the log reads the rows of each chunk in ``on_chunk(engine, k_end)``
-    (``engine.hist[0]``, a list of blocks of rows, the newest last; see :func:`log_columns`) and may
-    stop the run there (return ``True``: interrupted, as by Ctrl-C).
+    A caller that streams the log takes the rows of each chunk in ``on_chunk(engine, k_end)``
+    (``engine.take_history(0)``, a DataFrame; or the raw blocks ``engine.hist[0]``, see
+    :func:`log_columns`) and may stop the run there (return ``True``: interrupted, as by Ctrl-C).
 
     Parameters
     ----------

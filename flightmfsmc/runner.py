@@ -201,18 +201,14 @@ def _simulate(cfg, path, setup, sink):
     elif compiled:
         spec = batched.run_spec(cfg, path, controller=setup.controller) if linear else \
             batched.external_spec(cfg, setup, path)
-        state = {"k0": 0}
 
         def on_chunk(engine, k_end):
-            blocks, engine.hist[0] = engine.hist[0], []
-            frame = engine.history_frame(0, blocks, state["k0"])
-            state["k0"] += len(frame)
-            take(frame)
+            take(engine.take_history(0))
             return take_interrupt()
 
         res = batched.simulate_spec(spec, keep_log=True, on_chunk=on_chunk,
                                     chunk_steps=simulation.CHUNK_STEPS * run["controller_every"])
-        if res.log is None or len(res.log):   # on_chunk runs after every chunk (the first included) and takes them
+        if res.log is not None:     # on_chunk runs after every chunk (the first included) and takes them all
             raise RuntimeError("the compiled loop left log rows that no chunk took")
         s = res.summary
         result = RunResult(None, s["status"], s["reason"], s["t_stop_s"])
