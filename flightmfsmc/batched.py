@@ -1063,7 +1063,11 @@ class _Engine:
         self.kfrom = np.zeros(N, dtype=np.int64)      # where each run takes up a chunk (after a pause: mid-chunk)
         self.resume = np.zeros(N, dtype=np.int64)     # 1: the controller of that step already ran
         self.n_logged_diag = int(self.ndiag.sum()) + self.n_id_diag
-        self.width = width = log_width(q, m, C, self.n_logged_diag)
+        self.lref = np.array([3 if ch.yddot else 2 for ch in chans], dtype=np.int64)    # references logged
+        pairs = gain_pairs(chans)
+        self.lgain = np.array([[self._gain(r, o, i) for o, i in pairs] for r in range(N)],
+                              dtype=float).reshape(N, len(pairs))
+        self.width = width = log_width(q, m, int(self.lref.sum()), len(pairs), self.n_logged_diag)
         if chunk_steps is None:
             # bounded buffers: at most ~32 MiB of kept rows and of command samples per chunk
             per_step = 8 * (len(self.keep) * width + (N * C * 3 / every if self.vector_refs else 0)) + 1
@@ -1403,7 +1407,8 @@ class _Engine:
                 self.smc,
                 self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R, self.coord,
                 self.ident, self.kfrom, self.resume,
-                self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.history_every, self.dec,
+                self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.lref, self.lgain,
+                self.history_every, self.dec,
                 self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
         if self.plants is None:
             self.kernel(None, *args)
@@ -1443,21 +1448,14 @@ class _Engine:
 
         data = (blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=1) if blocks
                 else np.zeros((self.width, 0)))
-        n = data.shape[1]
-        kk = np.arange(k0, k0 + n, dtype=np.int64)
-        chans = self.specs[0].channels
-        values = [kk * self.dt, kk] + [data[i] for i in range(self.q + 2 * self.m)]
-        base = self.q + 2 * self.m
-        for c, ch in enumerate(chans):
-            values += [data[base + 3 * c + i] for i in range(3 if ch.yddot else 2)]
-        values += [np.full(n, self._gain(r, o, i)) for o, i in gain_pairs(chans)]
-        base += 3 * self.C
-        values += [data[base + i] for i in range(self.n_logged_diag)]
-        names = column_names(self.out_names, self.in_names, chans, self._diagnostic_names())
-        if len(names) != len(values):
-            raise RuntimeError(f"the compiled loop's row has {len(values)} values, the log {len(names)} columns")
-        # each column its own block, a contiguous view (no copy: no chunk writes into a block handed over)
-        return pd.DataFrame(dict(zip(names, values)), copy=False)
+        names = column_names(self.out_names, self.in_names, self.specs[0].channels, self._diagnostic_names())
+        if len(names) != self.width + 1:
+            raise RuntimeError(f"the compiled loop's row has {self.width} values, the log {len(names)} columns (k too)")
+        # the block is the log's float columns in order (one pandas block, a view: no chunk writes into a block
+        # handed over), then the step index
+        frame = pd.DataFrame(data.T, columns=[names[0]] + names[2:], copy=False)
+        frame.insert(1, names[1], np.arange(k0, k0 + data.shape[1], dtype=np.int64))
+        return frame
 
     def _diagnostic_names(self):
         """The controller's diagnostic columns: channel after channel (:meth:`SisoMfsmcLaw.diagnostic_names`,
@@ -1745,12 +1743,8 @@ def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chu
 
 
 def log_columns(engine):
-    """The names of the rows of a block of ``engine.hist[r]`` (shape (values, log rows); before the gains
-    and ``t_s``, ``k``): outputs, applied positions, commands, then per channel ``y_ref, ydot_ref,
-    yddot_ref`` (the last one named ``""`` where the channel has no ``yddot``), then the controller's
-    diagnostics (the columns of its ``diagnostic_names``)."""
-    chans = engine.specs[0].channels
-    names = list(engine.out_names) + list(engine.in_names) + [f"{c}_cmd" for c in engine.in_names]
-    for ch in chans:
-        names += [f"{ch.y}_ref", f"{ch.ydot}_ref", f"{ch.yddot}_ref" if ch.yddot else ""]
-    return names + engine._diagnostic_names()
+    """The names of the rows of a block of ``engine.hist[r]`` (shape (values, log rows)): the log's columns
+    (:func:`flightmfsmc.simulation.column_names`) but the step index ``k`` -- ``t_s``, outputs, applied
+    positions, commands, references, the effectiveness values, the controller's diagnostics."""
+    names = column_names(engine.out_names, engine.in_names, engine.specs[0].channels, engine._diagnostic_names())
+    return [names[0]] + names[2:]

@@ -41,7 +41,7 @@ from .actuator import actuator_step
 from .filters import first_order_step, second_order_step
 from .jit import inline_kernel, kernel, parallel_kernel, prange
 from .linear import linear_step
-from .mfsmc import D_INSIDE, D_OK, D_PHI, N_DIAG, P_C_B, S_G_HAT, STEP_OK, siso_mfsmc_step
+from .mfsmc import D_INSIDE, D_OK, D_PHI, P_C_B, S_G_HAT, STEP_OK, siso_mfsmc_step
 from .rls import RLS_NOT_FINITE, RLS_UPDATED, S_LAM, S_UPDATED, rls_update
 from .mimo import (D_INSIDE as MIMO_D_INSIDE, D_OK as MIMO_D_OK, D_PHI as MIMO_D_PHI, I_D, I_Y, I_YD, I_YDDOT,
                    I_YDDOTD, I_YDOT, I_YDOTD, N_DIAG as MIMO_N_DIAG, mimo_mfsmc_step)
@@ -101,10 +101,11 @@ N_CI = 8
 G_MPS2 = 9.80665
 
 
-def log_width(q, m, n_channels, n_diag=None):
-    """Values per row of the log buffer: outputs, positions, commands, 3 references per channel and the
-    laws' diagnostics (``n_diag`` in all; default :data:`~.mfsmc.N_DIAG` per channel, the SISO MFSMC law's)."""
-    return q + 2 * m + 3 * n_channels + (N_DIAG * n_channels if n_diag is None else int(n_diag))
+def log_width(q, m, n_refs, n_gains, n_diag):
+    """Values per row of the log buffer, the float columns of the log in its order: the time, outputs,
+    positions, commands, the channels' references (``n_refs`` in all), the logged effectiveness values
+    (``n_gains``) and the laws' diagnostics (``n_diag``)."""
+    return 1 + q + 2 * m + int(n_refs) + int(n_gains) + int(n_diag)
 
 
 @inline_kernel
@@ -241,7 +242,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
                sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
-               MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+               MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
     C = in_idx.shape[0]
     m = U.shape[1]
@@ -539,7 +540,8 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
         # ---- the logged row
         if slot >= 0:
             kk = k - k0
-            p = 0
+            logbuf[slot, 0, kk] = k * dt
+            p = 1
             for i in range(q):
                 logbuf[slot, p, kk] = Y[r, i]
                 p += 1
@@ -550,9 +552,12 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 logbuf[slot, p, kk] = U[r, i]
                 p += 1
             for c in range(C):
-                for i in range(3):
+                for i in range(lref[c]):
                     logbuf[slot, p, kk] = R[r, c, i]
                     p += 1
+            for i in range(lgain.shape[1]):
+                logbuf[slot, p, kk] = lgain[r, i]
+                p += 1
             if lkind[0] >= LAW_MIMO:       # a law over all channels: its diagnostics (then B_hat, if logged)
                 if mimo is not None:
                     p = _log_values(mimo[7], r, logbuf, slot, p, kk)
@@ -650,14 +655,14 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                   in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
                   sig, sig_kc0, fkind, fpar, fst, R, coord, ident, kfrom, resume,
-                  MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+                  MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in range(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
                        sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
-                       MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
+                       MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
 
@@ -665,14 +670,14 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                     in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
                     sig, sig_kc0, fkind, fpar, fst, R, coord, ident, kfrom, resume,
-                    MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+                    MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows, bad_which, bad_value):
     for r in prange(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
                        sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
-                       MF, MI, step_t0, keep_slot, logbuf, history_every, dec, status, stop_k, rows, bad_which,
+                       MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows, bad_which,
                        bad_value)
 
 
@@ -766,6 +771,10 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
     keep_slot : (N,) int64
         Block of ``logbuf`` (n_keep, :func:`log_width`, k1 - k0) a run's rows go to, or -1: value ``p``
         of row ``k`` at ``logbuf[slot, p, k - k0]`` (column-major, so each log column is contiguous).
+        A row is the log's float columns in its order (:func:`log_width`): ``t = k dt``, outputs,
+        positions, commands, the first ``lref[c]`` references of each channel (``lref`` (C,) int64: 3,
+        or 2 without ``yddot``), the run's logged effectiveness values ``lgain[r]`` (N, n_gains), then
+        the diagnostics; so the block of a run is the log's frame as it is (no copy).
     history_every : int
         > 0: ``dec[3c + (0, 1, 2), k // history_every, r]`` = y, y_ref, command of channel c.
     status, stop_k, rows, bad_which, bad_value : (N,)
