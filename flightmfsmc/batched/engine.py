@@ -427,8 +427,13 @@ class _Engine:
         self.n_logged_diag = int(self.ndiag.sum()) + self.n_id_diag
         self.lref = np.array([3 if ch.yddot else 2 for ch in chans], dtype=np.int64)    # references logged
         pairs = gain_pairs(chans)
-        self.lgain = np.array([[self._gain(r, o, i) for o, i in pairs] for r in range(N)],
-                              dtype=float).reshape(N, len(pairs))
+        if self.plants is None:     # D of each linear plant (as _gain reads it), gathered at once
+            oi = np.array([s0.output_names.index(o) for o, _ in pairs], dtype=np.int64)
+            ii = np.array([s0.input_names.index(i) for _, i in pairs], dtype=np.int64)
+            self.lgain = np.ascontiguousarray(self.Dm[:, oi, ii]).reshape(N, len(pairs))
+        else:
+            self.lgain = np.array([[self._gain(r, o, i) for o, i in pairs] for r in range(N)],
+                                  dtype=float).reshape(N, len(pairs))
         self.width = width = log_width(q, m, int(self.lref.sum()), len(pairs), self.n_logged_diag)
         if chunk_steps is None:
             # bounded buffers: at most ~32 MiB of kept rows and of command samples per chunk
@@ -633,7 +638,8 @@ class _Engine:
         for c, ch in enumerate(specs[0].channels):
             cmds = [s.channels[c].command for s in specs]
             key = f"channels.{ch.name}.command"
-            if all(exact_key(cmd) == exact_key(cmds[0]) for cmd in cmds):
+            k0 = exact_key(cmds[0])     # runs made by RunSpec.with_B share their channels' dicts: no key to make
+            if all(cmd is cmds[0] or exact_key(cmd) == k0 for cmd in cmds):
                 self.refs.append(_CommonRef(cmds[0], cdt, self.n_ctrl, self.n_mag, self.file, key))
             else:
                 self.refs.append(_VectorRef(cmds, cdt, self.file, key))
