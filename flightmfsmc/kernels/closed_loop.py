@@ -242,7 +242,8 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
                sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
-               MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+               MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
+               bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
     C = in_idx.shape[0]
     m = U.shape[1]
@@ -655,30 +656,32 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                   in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
                   sig, sig_kc0, fkind, fpar, fst, R, coord, ident, kfrom, resume,
-                  MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+                  MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
+                  bad_which, bad_value):
     for r in range(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
                        sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
-                       MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows, bad_which,
-                       bad_value)
+                       MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
+                       bad_which, bad_value)
 
 
 def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                     in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
                     sig, sig_kc0, fkind, fpar, fst, R, coord, ident, kfrom, resume,
-                    MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows, bad_which, bad_value):
+                    MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
+                    bad_which, bad_value):
     for r in prange(X.shape[0]):
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
                        sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
-                       MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows, bad_which,
-                       bad_value)
+                       MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
+                       bad_which, bad_value)
 
 
 _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive); resumable.
@@ -721,9 +724,10 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         uses the first columns), channel ``c`` of run ``r`` in row ``r C + c``.
     mimo : tuple of arrays
         The coupled law of each run when ``lkind[0] == LAW_MIMO``, else ``None`` (as ``lqr``, ``indi``
-        and ``smc``: each block is compiled for the law flown only): ``p`` (N, mimo.N_PARAMS), ``ch`` (N, N_CH, C), ``mat`` (N, N_MAT, C, C), ``st``
-        (N, N_STATE, C), ``inp`` (N, N_INPUT, C), ``work`` (N, N_WORK, C), ``u`` (N, C) and the
-        logged diagnostics (N, MIMO_N_DIAG C + C^2): the law's, then ``B_hat`` row by row.
+        and ``smc``: each block is compiled for the law flown only): ``p`` (N, mimo.N_PARAMS), ``ch``
+        (N, N_CH, C), ``mat`` (N, N_MAT, C, C), ``st`` (N, N_STATE, C), ``inp`` (N, N_INPUT, C),
+        ``work`` (N, N_WORK, C), ``u`` (N, C) and the logged diagnostics (N, MIMO_N_DIAG C + C^2): the
+        law's, then ``B_hat`` row by row.
     lqr : tuple of arrays
         The LQR servo law of each run (``lkind[0] == LAW_LQR``, else ``None``): ``F`` (N, C, C), ``K_z``
         (N, C, n_z), ``K_i`` (N, C, C), ``b_design`` (N, C), its step ``dt`` (N,), ``iz`` (n_z,)
@@ -750,9 +754,9 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
     R : (N, C, 3)
         The references of the last controller step.
     coord : tuple of arrays or None
-        Each channel's turn coordination (``None``: no channel coordinated, the block compiled out): its kind (``COORD_*``), the
-        measurements it reads (C, N_CI), ``(g_over_v, k_beta)`` (C, 2) and its phidot and betadot rows
-        (measurements (C, 2, n_row), weights (C, 2, n_row), lengths (C, 2)); the term of
+        Each channel's turn coordination (``None``: no channel coordinated, the block compiled out): its
+        kind (``COORD_*``), the measurements it reads (C, N_CI), ``(g_over_v, k_beta)`` (C, 2) and its
+        phidot and betadot rows (measurements (C, 2, n_row), weights (C, 2, n_row), lengths (C, 2)); the term of
         :func:`coordination_term` is added to ``y_ref`` and ``ydot_ref`` at each controller step.
     ident : tuple of arrays or None
         The SISO laws' online identification (``None``: none, the blocks compiled out): flags ``(ID_*, square
