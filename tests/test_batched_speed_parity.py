@@ -264,3 +264,25 @@ def test_an_lqr_with_B_copy_keeping_D_is_designed_on_its_own_B():
     got = simulate_batched([base, other], keep=[0, 1])[1].log
     want = simulate_batched([dataclasses.replace(other, meta={})], keep=[0])[0].log
     _same_logs(got, want)
+
+
+def test_a_channel_with_yddot_after_one_without_logs_its_own_three_references():
+    """The logged row holds ``lref[c]`` references per channel (3 with a ``yddot``, else 2), so a channel's
+    references start after the previous channels' own counts: here the first channel (r, a first-order
+    rate law) logs 2 and the second (phi, a second-order law through pdot, stepped) logs 3 -- a row laid out with
+    the first channel's count for every channel would shift the second channel's references and all that
+    follows.  Oracle: the per-step loop (:func:`flightmfsmc.simulation.simulate`) on the same scenario,
+    every column bit for bit (tolerance: none)."""
+    ov = ["run.t_final_s=0.3", 'channels.aileron.input="dr_rad"', 'channels.aileron.y="r_radps"',
+          'channels.aileron.ydot="rdot_radps2"', 'channels.rudder.input="da_rad"', 'channels.rudder.y="phi_rad"',
+          'channels.rudder.ydot="p_radps"', 'channels.rudder.yddot="pdot_radps2"', "controller.rudder.order=2",
+          'channels.rudder.command.signals=[{type="step", amplitude=0.3, t_start_s=0.0}]']
+    cfg, path = scn.load(ROLL, ov)
+    spec = run_spec(cfg, path)
+    assert [bool(ch.yddot) for ch in spec.channels] == [False, True]
+    got = simulate_batched([spec], keep=[0])[0]
+    ref, _ = single_run_scaled(ROLL, ov)
+    assert got.summary["status"] == ref.status == "ok"
+    assert {"r_radps_ref", "rdot_radps2_ref", "phi_rad_ref", "p_radps_ref", "pdot_radps2_ref"} <= set(got.log)
+    assert np.any(got.log["pdot_radps2_ref"].to_numpy() != 0.0)      # the second channel's yddot reference moves
+    _same_logs(ref.log, got.log)

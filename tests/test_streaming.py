@@ -248,3 +248,29 @@ def test_step_figures_streamed_with_a_cut_at_every_row_near_the_settling_time():
         got = acc.result()
         for k in ("overshoot_pct", "rise_time_s", "settling_time_s"):
             assert got[k] == pytest.approx(want[k], rel=1e-12), (cut, k)
+
+
+def test_a_log_taken_in_part_leaves_its_tail_numbered_after_the_rows_taken():
+    """``engine.take_history`` streams a compiled run's log; the rows no ``on_chunk`` took are the result's
+    ``log``, numbered from where the takes stopped (``k`` and ``t_s = k dt`` continue the taken rows, not
+    restart at 0).  Here only the first of 4 chunks is taken.  Oracle: the per-step loop
+    (:func:`flightmfsmc.simulation.simulate`) on the same scenario: the taken rows and the tail together
+    are its log, bit for bit (tolerance: none), and the tail's ``k`` is ``len(taken) ..``."""
+    from conftest import single_run_scaled
+    from flightmfsmc import scenario as scn
+    from flightmfsmc.batched import run_spec, simulate_spec
+
+    ov = ["run.t_final_s=0.4"]
+    spec = run_spec(*scn.load(THESIS / "3_3_4_roll.toml", ov))
+    taken = []
+
+    def on_chunk(engine, k_end):
+        if not taken:
+            taken.append(engine.take_history(0))
+        return False
+
+    res = simulate_spec(spec, keep_log=True, chunk_steps=100, on_chunk=on_chunk)
+    ref, _ = single_run_scaled(THESIS / "3_3_4_roll.toml", ov)
+    assert len(taken[0]) == 100 and res.log is not None and len(res.log) == len(ref.log) - 100 == 301
+    assert res.log["k"].iloc[0] == 100 and res.log["t_s"].iloc[0] == ref.log["t_s"].iloc[100]
+    _logs_equal(pd.concat([taken[0], res.log], ignore_index=True), ref.log)
