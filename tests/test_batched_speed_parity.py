@@ -286,3 +286,17 @@ def test_a_channel_with_yddot_after_one_without_logs_its_own_three_references():
     assert {"r_radps_ref", "rdot_radps2_ref", "phi_rad_ref", "p_radps_ref", "pdot_radps2_ref"} <= set(got.log)
     assert np.any(got.log["pdot_radps2_ref"].to_numpy() != 0.0)      # the second channel's yddot reference moves
     _same_logs(ref.log, got.log)
+
+
+def test_commands_differing_in_the_sign_of_a_zero_gain_are_not_one_batch():
+    """Two runs whose commands differ only in a filter ``gain`` of ``0.0`` and ``-0.0``: equal as floats, not
+    as results (the sign of the zero reaches the reference column), so they must not share one batch whose
+    filter is the first run's (found by a mutation review: the batch key compared the command fields as
+    floats).  Oracle: each run's own per-step loop (:func:`flightmfsmc.simulation.simulate`), every column
+    bit for bit, the sign of zero included (tolerance: none)."""
+    ovs = [["run.t_final_s=0.01", f"channels.aileron.command.gain={g}"] for g in ("0.0", "-0.0")]
+    got = simulate_batched([run_spec(*scn.load(ROLL, ov)) for ov in ovs], keep=[0, 1])
+    for ov, res in zip(ovs, got):
+        ref, _ = single_run_scaled(ROLL, ov)
+        assert np.signbit(ref.log["p_radps_ref"].iloc[0]) == (ov[-1].endswith("-0.0"))
+        _same_logs(ref.log, res.log)

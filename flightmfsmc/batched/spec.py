@@ -393,13 +393,14 @@ class RunSpec:
 
 
 def _command_shape(cmd):
-    """The command table with its per-run amplitude fields blanked (hashable)."""
+    """The command table with its per-run amplitude fields blanked (hashable; :func:`exact_key` values, so
+    that commands differing in the sign of a zero -- a filter ``gain`` of ``-0.0`` -- are not one batch's)."""
     sigs = []
     for s in cmd["signals"]:
         amp = AMPLITUDE_FIELDS.get(s.get("type"))
-        sigs.append(tuple(sorted((k, None if k == amp else v) for k, v in s.items())))
-    return tuple(sorted((k, None if k == "magnitude" else v) for k, v in cmd.items() if k != "signals")) + \
-        (tuple(sigs),)
+        sigs.append(tuple(sorted((k, None if k == amp else exact_key(v)) for k, v in s.items())))
+    return tuple(sorted((k, None if k == "magnitude" else exact_key(v)) for k, v in cmd.items()
+                        if k != "signals")) + (tuple(sigs),)
 
 
 def run_spec(cfg, file=None, B_scale=None, controller=None):
