@@ -27,12 +27,12 @@ runs advanced together, their logs and summaries).  This package re-exports thei
 from __future__ import annotations
 
 from .spec import (AMPLITUDE_FIELDS, INACTIVE, KNOWN_KEYS, LAW_KINDS, LAW_OF_TYPE, METRICS, NEUTRAL, TOP_KEYS,
-                   WHOLE_CONTROLLERS, ZERO_DIVISION, ChannelSpec, RunSpec, command_reference, exact_key,
+                   WHOLE_CONTROLLERS, ZERO_DIVISION, ChannelSpec, RunSpec, exact_key,
                    external_spec, pid_law, run_spec, unsupported, unsupported_external, whole_controller)
 from .engine import BatchResult, coordination_arrays, log_columns, simulate_batched, simulate_spec
 
 __all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "LAW_KINDS", "LAW_OF_TYPE", "WHOLE_CONTROLLERS",
            "TOP_KEYS", "NEUTRAL", "METRICS", "INACTIVE", "exact_key", "unsupported", "unsupported_external",
            "ChannelSpec", "RunSpec", "run_spec", "external_spec", "coordination_arrays", "pid_law",
-           "whole_controller", "command_reference", "BatchResult", "simulate_batched", "simulate_spec",
+           "whole_controller", "BatchResult", "simulate_batched", "simulate_spec",
            "log_columns"]

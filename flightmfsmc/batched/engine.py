@@ -26,6 +26,7 @@ from ..controllers.mfsmc import SisoMfsmcLaw
 from ..controllers import pid as pid_controller
 from ..discretize import zoh
 from ..identification import NOT_FINITE
+from ..scenario import build_reference
 from ..simulation import column_names, gain_pairs, stop_reason
 from ..kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND, MF_DU2, MF_HI, MF_LO, MF_MAXDU,
                                   MF_MAXDU_LATE, MF_MAXE, MF_MAXU, MF_PHIMAX, MF_PHIMIN, MF_POS_THR, MF_RATE_THR,
@@ -45,7 +46,7 @@ from ..kernels.linear import affine_terms, linear_output
 from ..kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 from ..kernels.pid import N_DIAG as PID_N_DIAG, N_PARAMS as PID_N_PARAMS, pid_parameters
 from ..kernels import indi as indi_kernel, lqr as lqr_kernel, mimo as mimo_kernel, smc as smc_kernel
-from .spec import (AMPLITUDE_FIELDS, LAW_OF_TYPE, ZERO_DIVISION, command_reference, exact_key, pid_law,
+from .spec import (AMPLITUDE_FIELDS, LAW_OF_TYPE, ZERO_DIVISION, exact_key, pid_law,
                    whole_controller)
 
 
@@ -183,7 +184,7 @@ class _CommonRef:
     vector = False
 
     def __init__(self, cmd, cdt, n_ctrl, n_mag, file, key):
-        ref = command_reference(cmd, cdt, file, key)
+        ref = build_reference(cmd, cdt, file, key)
         self.traj = np.ascontiguousarray(ref.trajectory_array(n_ctrl, cdt))
         y = ref.trajectory_array(n_mag, cdt)[:, 0] if n_mag != n_ctrl else self.traj[:, 0]
         self.auto_magnitude = float(np.max(np.abs(y)))
@@ -209,7 +210,7 @@ class _VectorRef:
             kw[amp] = np.array([float(c["signals"][p][amp]) for c in cmds])
             comps.append(cls(**kw))
         self.signal = commands.SignalSum(comps)
-        f = command_reference(base, cdt, file, key).filter
+        f = build_reference(base, cdt, file, key).filter
         self.cdt = cdt
         self.n = len(cmds)
         self.kind, self.fpar = _filter_constants(f)
@@ -394,10 +395,18 @@ class _Engine:
         self.iyd = np.array([s0.output_names.index(ch.ydot) for ch in chans], dtype=np.int64)
         self.iydd = np.array([s0.output_names.index(ch.yddot) if ch.yddot else self.iyd[c]
                               for c, ch in enumerate(chans)], dtype=np.int64)
-        # b_true: D[ydot or yddot, input] (linear plants: constant)
-        deriv = [ch.yddot or ch.ydot for ch in chans]
-        self.b_true = np.array([[self._gain(r, o, ch.input) for r in range(N)]
-                                for o, ch in zip(deriv, chans)]).reshape(C, N)
+        # the logged effectiveness values (simulation.gain_pairs): D of a linear plant, gathered at once, or the
+        # input_gain at t = 0 of a plant stepped through Python (constant: see unsupported_external); each
+        # channel's own pair (its b_true) comes first
+        pairs = gain_pairs(chans)
+        if self.plants is None:
+            oi = np.array([s0.output_names.index(o) for o, _ in pairs], dtype=np.int64)
+            ii = np.array([s0.input_names.index(i) for _, i in pairs], dtype=np.int64)
+            self.lgain = np.ascontiguousarray(self.Dm[:, oi, ii]).reshape(N, len(pairs))
+        else:
+            self.lgain = np.array([[float(p.input_gain(o, i, 0.0)) for o, i in pairs] for p in self.plants],
+                                  dtype=float).reshape(N, len(pairs))
+        self.b_true = np.ascontiguousarray(self.lgain[:, :C].T)
         self.coord = coordination_arrays(chans, q)
         self._laws(specs, cdt)
         self._identification(specs)
@@ -426,14 +435,6 @@ class _Engine:
         self.resume = np.zeros(N, dtype=np.int64)     # 1: the controller of that step already ran
         self.n_logged_diag = int(self.ndiag.sum()) + self.n_id_diag
         self.lref = np.array([3 if ch.yddot else 2 for ch in chans], dtype=np.int64)    # references logged
-        pairs = gain_pairs(chans)
-        if self.plants is None:     # D of each linear plant (as _gain reads it), gathered at once
-            oi = np.array([s0.output_names.index(o) for o, _ in pairs], dtype=np.int64)
-            ii = np.array([s0.input_names.index(i) for _, i in pairs], dtype=np.int64)
-            self.lgain = np.ascontiguousarray(self.Dm[:, oi, ii]).reshape(N, len(pairs))
-        else:
-            self.lgain = np.array([[self._gain(r, o, i) for o, i in pairs] for r in range(N)],
-                                  dtype=float).reshape(N, len(pairs))
         self.width = width = log_width(q, m, int(self.lref.sum()), len(pairs), self.n_logged_diag)
         if chunk_steps is None:
             # bounded buffers: at most ~32 MiB of kept rows and of command samples per chunk
@@ -447,15 +448,6 @@ class _Engine:
             self._step_pointer = plant_step_pointer(self._plant_step)    # alive as long as the engine
         else:
             self.kernel = closed_loop_chunk_parallel if _use_parallel(N, parallel) else closed_loop_chunk
-
-    def _gain(self, r, output, input):
-        """Run ``r``'s effectiveness d ``output`` / d ``input`` (its log column ``b_true``): D of a linear
-        plant, the ``input_gain`` at t = 0 of a plant stepped through Python (constant: see
-        :func:`unsupported_external`)."""
-        s = self.specs[r]
-        if self.plants is not None:
-            return float(self.plants[r].input_gain(output, input, 0.0))
-        return float(s.D[s.output_names.index(output), s.input_names.index(input)])
 
     def _plant_step(self, r):
         """Advance run ``r``'s plant stepped through Python from ``Dp[r]`` into ``Y[r]``: 0, or 1 with what it
@@ -816,13 +808,13 @@ class _Engine:
 
         data = (blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=1) if blocks
                 else np.zeros((self.width, 0)))
-        names = column_names(self.out_names, self.in_names, self.specs[0].channels, self._diagnostic_names())
-        if len(names) != self.width + 1:
-            raise RuntimeError(f"the compiled loop's row has {self.width} values, the log {len(names)} columns (k too)")
+        names = log_columns(self)
+        if len(names) != self.width:
+            raise RuntimeError(f"the compiled loop's row has {self.width} values, the log {len(names)} besides k")
         # the block is the log's float columns in order (one pandas block, a view: no chunk writes into a block
         # handed over), then the step index
-        frame = pd.DataFrame(data.T, columns=[names[0]] + names[2:], copy=False)
-        frame.insert(1, names[1], np.arange(k0, k0 + data.shape[1], dtype=np.int64))
+        frame = pd.DataFrame(data.T, columns=names, copy=False)
+        frame.insert(1, "k", np.arange(k0, k0 + data.shape[1], dtype=np.int64))
         return frame
 
     def _diagnostic_names(self):

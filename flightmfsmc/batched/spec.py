@@ -30,8 +30,7 @@ from ..kernels.closed_loop import (LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO, LAW_P
 
 __all__ = ["ZERO_DIVISION", "AMPLITUDE_FIELDS", "KNOWN_KEYS", "LAW_KINDS", "LAW_OF_TYPE", "WHOLE_CONTROLLERS",
            "TOP_KEYS", "NEUTRAL", "METRICS", "INACTIVE", "exact_key", "unsupported", "unsupported_external",
-           "ChannelSpec", "RunSpec", "run_spec", "external_spec", "pid_law", "whole_controller",
-           "command_reference"]
+           "ChannelSpec", "RunSpec", "run_spec", "external_spec", "pid_law", "whole_controller"]
 
 
 def _zero_division_reason():
@@ -482,7 +481,7 @@ def run_spec(cfg, file=None, B_scale=None, controller=None):
         for sig in ("y", "ydot", "yddot"):      # as scenario.build: y and ydot required; yddot "" means none
             if (ch[sig] or sig != "yddot") and ch[sig] not in outputs:
                 raise ScenarioError(file, f"{key}.{sig}", "a plant output: " + ", ".join(outputs), ch[sig])
-        command_reference(ch["command"], cdt, file, f"{key}.command")  # validation of the filter
+        build_reference(ch["command"], cdt, file, f"{key}.command")  # validation of the filter
         law = cfg["controller"].get(name)
         if cfg["controller"]["type"] == "pid":
             kw = {"type": "pid", "table": law, "model_scale": cfg["controller"]["model_scale"]}
@@ -651,11 +650,3 @@ def _whole_key(spec, cdt):
     law = spec.channels[0].law
     return (id(law["table"]), cdt) + (() if law["type"] == "mimo" else (
         spec.A.tobytes(), spec.B.tobytes(), spec.C.tobytes(), spec.D.tobytes(), spec.actuators))
-
-
-def command_reference(cmd, cdt, file, key):
-    """A channel's command reference (:func:`flightmfsmc.scenario.build_reference`: its signals and filter at
-    the controller step ``cdt``, s), built as the single-run builder builds it."""
-    return build_reference(cmd, cdt, file, key)
-
-
