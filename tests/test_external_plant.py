@@ -201,30 +201,36 @@ def test_the_compiled_coordination_term_is_the_python_one_bit_for_bit(form):
         assert math.isfinite(got[0])
 
 
-def test_a_plant_from_outside_the_package_flies_on_the_compiled_loop(tmp_path, monkeypatch):
-    """The example plug-in plant (``tests/extplugins/first_order_plant.py``, named ``module:Class``) under the
-    SISO MFSMC law: a plant written by a user, with no compiled code, gets the compiled loop (it says its
-    gains do not vary in time); oracle: the per-step loop, bit for bit."""
-    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent / "extplugins"))
-    f = tmp_path / "plugin_mfsmc.toml"
-    f.write_text("""
+def _plugin_scenario(f, plant_type, actuator="", command=""):
+    """Write a 2 s roll step (dt 0.01 s) of the plug-in plant ``plant_type`` under the SISO MFSMC law to ``f``,
+    with ``actuator`` and ``command`` TOML lines added to their tables; ``f``."""
+    f.write_text(f"""
 [run]
 dt_s = 0.01
 t_final_s = 2.0
 [plant]
-type = "first_order_plant:FirstOrderPlant"
-[channels.roll]
+type = "{plant_type}"
+{actuator}[channels.roll]
 input = "da"
 y = "p_radps"
 ydot = "pdot_radps2"
 [channels.roll.command]
-signals = [{ type = "step", amplitude = 0.2, t_start_s = 0.0 }]
+{command}signals = [{{ type = "step", amplitude = 0.2, t_start_s = 0.0 }}]
 [controller]
 type = "mfsmc_siso"
 [controller.roll]
 b_upp0 = 12.0
 b_low0 = 8.0
 """)
+    return f
+
+
+def test_a_plant_from_outside_the_package_flies_on_the_compiled_loop(tmp_path, monkeypatch):
+    """The example plug-in plant (``tests/extplugins/first_order_plant.py``, named ``module:Class``) under the
+    SISO MFSMC law: a plant written by a user, with no compiled code, gets the compiled loop (it says its
+    gains do not vary in time); oracle: the per-step loop, bit for bit."""
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent / "extplugins"))
+    f = _plugin_scenario(tmp_path / "plugin_mfsmc.toml", "first_order_plant:FirstOrderPlant")
     out = run_scenario(f)
     _assert_same_as_per_step(out, _per_step(f, []))
     assert out.summary["status"] == "ok"
@@ -488,29 +494,8 @@ def test_a_plant_whose_dt_is_not_run_dt_keeps_the_per_step_loop(tmp_path, monkey
         "        return cls(cfg['a_ps'], cfg['b_ps2'], 0.02, cfg['p0_radps'])     # its own step, not dt\n")
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parent / "extplugins"))
     monkeypatch.syspath_prepend(str(tmp_path))
-    f = tmp_path / "s.toml"
-    f.write_text("""
-[run]
-dt_s = 0.01
-t_final_s = 2.0
-[plant]
-type = "fixed_dt_plant:FixedDtPlant"
-[actuator]
-tau_s = 0.05
-[channels.roll]
-input = "da"
-y = "p_radps"
-ydot = "pdot_radps2"
-[channels.roll.command]
-filter = "first_order"
-tau_s = 0.3
-signals = [{ type = "step", amplitude = 0.2, t_start_s = 0.0 }]
-[controller]
-type = "mfsmc_siso"
-[controller.roll]
-b_upp0 = 12.0
-b_low0 = 8.0
-""")
+    f = _plugin_scenario(tmp_path / "s.toml", "fixed_dt_plant:FixedDtPlant", actuator="[actuator]\ntau_s = 0.05\n",
+                         command='filter = "first_order"\ntau_s = 0.3\n')
     cfg, path, setup = _built(f)
     why = batched.unsupported_external(cfg, setup.plant, setup.controller)
     assert why is not None and "0.02" in why and "run.dt_s = 0.01" in why
