@@ -300,3 +300,40 @@ def test_commands_differing_in_the_sign_of_a_zero_gain_are_not_one_batch():
         ref, _ = single_run_scaled(ROLL, ov)
         assert np.signbit(ref.log["p_radps_ref"].iloc[0]) == (ov[-1].endswith("-0.0"))
         _same_logs(ref.log, res.log)
+
+
+# ---------------------------------------------------------------- faults
+# each run's own faults, in one batch: different steps and numbers of fault steps, a delay and a stuck
+# rudder, limits cut with a B entry changed, and a rudder rate limit set by a fault only (the rudder has
+# none before it): from 1.9 s, and at 2.0 s (the last step: no row has it, its rate_limited_pct is None)
+FAULT_RUNS = [
+    '[{type="effectiveness", input="da_rad", t_s=0.5, factor=0.5}]',
+    '[{type="delay", input="da_rad", t_s=0.2, samples=9}, {type="stuck", input="dr_rad", t_s=0.9}]',
+    '[{type="rate_limit", input="da_rad", t_s=0.3, rate_limit_ps=0.2}, {type="position_limit", input="dr_rad", '
+    't_s=0.6, position_limit=0.02}, {type="B_step", state="p_radps", input="da_rad", t_s=1.0, factor=0.6}]',
+    '[{type="rate_limit", input="dr_rad", t_s=1.9, rate_limit_ps=0.01}]',
+    '[{type="rate_limit", input="dr_rad", t_s=2.0, rate_limit_ps=0.01}]',
+]
+
+
+def test_runs_with_different_faults_in_one_batch_equal_their_single_runs():
+    """A batch whose runs each have their own faults (the loop's per-run fault steps, delay lines, gains,
+    limits, plant terms and the metrics' limit thresholds).  Oracle: each run alone on the per-step loop
+    (``run.engine = "python"``, :class:`flightmfsmc.faults.FaultSet`); logs bit for bit, metrics to 1e-10
+    relative (the on-the-fly sums) with the same metric names (a limit that no logged row has gives
+    ``None``, as :func:`flightmfsmc.metrics.limit_activity`)."""
+    from flightmfsmc.runner import run_scenario
+
+    scenario = SCENARIOS / "robustness/thesis_roll.toml"
+    ov = ["run.t_final_s=2", "actuator.per_input.dr_rad={rate_limit_ps=inf}"]
+    specs = [run_spec(*scn.load(scenario, ov + [f"faults={f}"])) for f in FAULT_RUNS]
+    assert len({s.signature() for s in specs}) == 1       # one batch
+    got = simulate_batched(specs, keep=range(len(specs)))
+    rudder = []
+    for i, (faults, res) in enumerate(zip(FAULT_RUNS, got)):
+        ref = run_scenario(scenario, ov + [f"faults={faults}", 'run.engine="python"'])
+        assert ref.engine == "python" and ref.summary["status"] == "ok"
+        _same_logs(ref.log, res.log, i)
+        assert_metrics_close(ref.summary, res.summary, (i,), same_names=True)
+        rudder.append(res.summary["channels"]["r_radps"]["rate_limited_pct"])
+    assert rudder[3] > 0 and rudder[4] is None and rudder[0] is None

@@ -1,8 +1,8 @@
 """The runner's two loops: the compiled closed loop and the per-step loop give the same run.
 
 ``run_scenario`` flies a linear plant with SISO MFSMC, coupled MIMO MFSMC, PID, LQR, INDI (constant B_hat) or
-the model-based SMC and nothing else in the loop on the compiled closed loop (``engine == "compiled"``),
-everything else on :func:`flightmfsmc.simulation.simulate`.
+the model-based SMC, with or without faults and nothing else in the loop, on the compiled closed loop
+(``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
 Oracle: the per-step loop itself, called directly on the same built scenario: the log must be equal
 bit for bit (every column, the sign of zero included) and the status, reason and stop time equal,
 for completed runs, runs stopped by an output or a command bound, and a held command (``controller_every`` > 1),
@@ -84,6 +84,45 @@ CASES = [
     (SCENARIOS / "baselines/3_3_4_roll_smc.toml", ["run.t_final_s=2", 'controller.aileron.switching="sign"',
                                                    "run.controller_every=2"]),
     (SCENARIOS / "baselines/3_3_4_roll_smc.toml", ["run.t_final_s=2", "controller.model_scale=0.5"]),
+    # faults (flightmfsmc.faults) on the compiled loop: the shipped ones (rate and position limits cut and a
+    # rudder stuck where it is; a transport delay from t = 0; an effectiveness loss; a B entry changed), a
+    # delay lengthened twice at one step and a -0.0 stuck value beside a delayed-then-stuck-then-delayed
+    # input, effectiveness losses composed with a reversal, floating with A and B changed at one step (and
+    # a fault after the run's end), a reversed aileron (the roll runs away: pdot passes the bound of 5 at
+    # 0.759 s), a held command, and the baselines with faults (PID, LQR with a B step and a stuck rudder,
+    # the MIMO law)
+    (SCENARIOS / "robustness/thesis_roll_actuator_faults.toml", ["run.t_final_s=4.5"]),
+    (SCENARIOS / "robustness/thesis_roll_delay_20ms.toml", ["run.t_final_s=1"]),
+    (SCENARIOS / "robustness/thesis_roll_aileron_loss.toml", ["run.t_final_s=2.5"]),
+    (SCENARIOS / "robustness/thesis_roll_plant_change.toml", ["run.t_final_s=2.5"]),
+    (SCENARIOS / "robustness/thesis_roll.toml", ["run.t_final_s=1.5", 'faults=[{type="delay", input="da_rad", '
+                                                 't_s=0.5, samples=7}, {type="delay", input="da_rad", t_s=1.0, '
+                                                 'samples=5}, {type="delay", input="da_rad", t_s=1.0, samples=2}, '
+                                                 '{type="stuck", input="dr_rad", t_s=0.2, value=-0.0}]']),
+    (SCENARIOS / "robustness/thesis_roll.toml", ["run.t_final_s=2.5", 'faults=[{type="delay", input="dr_rad", '
+                                                 't_s=0.3, samples=4}, {type="stuck", input="dr_rad", t_s=1.5}, '
+                                                 '{type="delay", input="dr_rad", t_s=2.0, samples=3}, {type="effectiveness", '
+                                                 'input="da_rad", t_s=0.4, factor=0.5}, {type="effectiveness", '
+                                                 'input="da_rad", t_s=0.8, factor=0.3}, {type="reversed", '
+                                                 'input="da_rad", t_s=1.0}]']),
+    (SCENARIOS / "robustness/thesis_roll.toml", ["run.t_final_s=2", 'faults=[{type="floating", input="dr_rad", '
+                                                 't_s=0.7}, {type="A_step", state="p_radps", of="p_radps", t_s=1.2, '
+                                                 'factor=0.5}, {type="B_step", state="r_radps", input="dr_rad", '
+                                                 't_s=1.2, value=0.0}, {type="stuck", input="da_rad", t_s=9.0}]']),
+    (SCENARIOS / "robustness/thesis_roll.toml", ["run.t_final_s=4", "run.max_abs_output=5",
+                                                 'faults=[{type="reversed", input="da_rad", '
+                                                 't_s=0.5}]']),
+    (SCENARIOS / "robustness/thesis_roll.toml", ["run.t_final_s=1.5", "run.controller_every=3",
+                                                 'faults=[{type="delay", input="da_rad", t_s=0.2, samples=3}, '
+                                                 '{type="rate_limit", input="dr_rad", t_s=0.0, rate_limit_ps=0.05}]']),
+    (SCENARIOS / "baselines/3_3_4_roll_pid.toml", ["run.t_final_s=1.5", 'faults=[{type="effectiveness", '
+                                                   'input="da_rad", t_s=0.5, factor=0.5}, {type="delay", '
+                                                   'input="da_rad", t_s=0.1, samples=3}]']),
+    (SCENARIOS / "baselines/3_3_4_roll_lqr.toml", ["run.t_final_s=1.5", 'faults=[{type="B_step", state="p_radps", '
+                                                   'input="da_rad", t_s=0.5, factor=0.5}, {type="stuck", '
+                                                   'input="dr_rad", t_s=1.0}]']),
+    (THESIS / "3_3_6_roll.toml", ["run.t_final_s=1.5", 'faults=[{type="effectiveness", input="da_rad", t_s=0.5, '
+                                  'factor=0.4}, {type="stuck", input="dr_rad", t_s=1.0, value=0.01}]']),
 ]
 
 

@@ -25,6 +25,7 @@ from ..actuators import Actuator
 from ..controllers.mfsmc import SisoMfsmcLaw
 from ..controllers import pid as pid_controller
 from ..discretize import zoh
+from ..faults import FaultSet
 from ..identification import NOT_FINITE
 from ..scenario import build_reference
 from ..simulation import column_names, gain_pairs, stop_reason
@@ -42,6 +43,7 @@ from ..kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECON
                                   closed_loop_chunk_parallel, filter_max_abs,
                                   log_width)
 from ..kernels.external import plant_step_pointer
+from ..kernels.faults import OP_DELAY, OP_STUCK_AT, OP_STUCK_HERE
 from ..kernels.linear import affine_terms, linear_output
 from ..kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 from ..kernels.pid import N_DIAG as PID_N_DIAG, N_PARAMS as PID_N_PARAMS, pid_parameters
@@ -412,6 +414,7 @@ class _Engine:
         self._identification(specs)
         self._refs(specs, cdt)
         self._metrics_init(specs)
+        self._faults(specs, pairs)
         self.keep = sorted({int(r) for r in keep if 0 <= int(r) < N})
         self.keep_slot = np.full(N, -1, dtype=np.int64)
         for i, r in enumerate(self.keep):
@@ -435,7 +438,8 @@ class _Engine:
         self.resume = np.zeros(N, dtype=np.int64)     # 1: the controller of that step already ran
         self.n_logged_diag = int(self.ndiag.sum()) + self.n_id_diag
         self.lref = np.array([3 if ch.yddot else 2 for ch in chans], dtype=np.int64)    # references logged
-        self.width = width = log_width(q, m, int(self.lref.sum()), len(pairs), self.n_logged_diag)
+        self.width = width = log_width(q, m, int(self.lref.sum()), len(pairs), self.n_logged_diag,
+                                       faults=self.flt is not None)
         if chunk_steps is None:
             # bounded buffers: at most ~32 MiB of kept rows and of command samples per chunk
             per_step = 8 * (len(self.keep) * width + (N * C * 3 / every if self.vector_refs else 0)) + 1
@@ -516,6 +520,96 @@ class _Engine:
                     self.lpar[r, c] = law_.params
                     self.lst[r, c] = law_.initial_state()
         self.channel_names = [ch.name for ch in chans]
+
+    def _faults(self, specs, pairs):
+        """The arrays of the runs' faults (:attr:`flt`; ``None`` without faults, the loop's fault blocks then
+        compiled out).  What a fault step leaves of the gains, actuator limits, the logged effectiveness and
+        the plant's matrices does not depend on the trajectory: it is read from the single run's own
+        :class:`~flightmfsmc.faults.FaultSet`, fired step by step on a copy of the run's plant and
+        actuators; the stuck and delay faults, which read where the surface is, start in the loop
+        (:func:`~flightmfsmc.kernels.faults.fault_start`).  The metrics' limit thresholds follow
+        :func:`flightmfsmc.metrics.limit_activity`'s rule (the changes in sorted order, from the row after)."""
+        from ..metrics import LIMIT_RTOL
+        from ..plants.linear import LinearPlant
+
+        self.flt = None
+        if not specs[0].faults:
+            return
+        N, m, C, q, n, dt = self.N, self.m, self.C, self.q, self.n, self.dt
+        runs = []
+        for s in specs:
+            plant = LinearPlant(s.A, s.B, s.C, s.D, dt, s.state_names, s.input_names, s.output_names, x0=s.x0)
+            acts = [Actuator(dt, *a) for a in s.actuators]
+            fs = FaultSet(s.faults, plant, acts, dt, s.file)
+            changes = [sorted((f["t_s"], f["type"], f["rate_limit_ps" if f["type"] == "rate_limit" else
+                                                     "position_limit"])
+                              for f in s.faults if f["type"] in ("rate_limit", "position_limit")
+                              and f["input"] == s.input_names[j]) for j in self.in_idx]
+            steps = []
+            for k in fs.event_steps:
+                ops = [(OP_DELAY, f["index"], f["samples"], 0.0) if f["type"] == "delay" else
+                       (OP_STUCK_HERE, f["index"], 0, 0.0) if f["value"] is None else
+                       (OP_STUCK_AT, f["index"], 0, float(f["value"]))
+                       for f in fs.specs if f["k"] == k and f["type"] in ("stuck", "delay")]
+                changed = fs.fire(k)
+                thr = []
+                for c, j in enumerate(self.in_idx):
+                    rate, pos = float(s.actuators[j][1]), float(s.actuators[j][2])
+                    for t_s, kind, v in changes[c]:
+                        if int(round(t_s / dt)) <= k:
+                            rate, pos = (v, pos) if kind == "rate_limit" else (rate, v)
+                    thr.append(((rate * dt) * (1.0 - LIMIT_RTOL), pos * (1.0 - LIMIT_RTOL)))
+                terms = None
+                if changed:
+                    terms = (affine_terms(plant.Ad[None], plant.Bd[None]), affine_terms(plant.C[None], plant.D[None]))
+                steps.append((k, ops, list(fs.gain), [a.max_step for a in acts], [a.position_limit for a in acts],
+                              [plant.input_gain(o, i, k * dt) * fs.input_factor(i) for o, i in pairs], thr, terms))
+            delay = [sum(f["samples"] for f in s.faults if f["type"] == "delay" and f["input"] == name)
+                     for name in s.input_names]
+            runs.append((steps, changes, max(delay)))
+        E = max(1, max(len(st) for st, _, _ in runs))
+        O = max(1, max(sum(len(x[1]) for x in st) for st, _, _ in runs))
+        cap = max(d for _, _, d in runs) + 1
+        evk = np.full((N, E), -1, dtype=np.int64)
+        olo = np.zeros((N, E + 1), dtype=np.int64)
+        okind, oin, osmp = (np.zeros((N, O), dtype=np.int64) for _ in range(3))
+        oval = np.zeros((N, O))
+        pg, pms, ppl = np.ones((N, E, m)), np.zeros((N, E, m)), np.zeros((N, E, m))
+        plg = np.zeros((N, E, self.lgain.shape[1]))
+        pthr = np.zeros((N, E, C, 2))
+        pmat = np.zeros((N, E), dtype=np.int64)
+        terms = [np.zeros((N, E) + a.shape[1:], dtype=a.dtype) for a in (*self.step_terms, *self.out_terms)]
+        self.limit_changes = []
+        for r, (steps, changes, _) in enumerate(runs):
+            o = 0
+            for e, (k, ops, g, ms, pl, lg, thr, tm) in enumerate(steps):
+                evk[r, e] = k
+                olo[r, e] = o
+                for kind, i, smp, v in ops:
+                    okind[r, o], oin[r, o], osmp[r, o], oval[r, o] = kind, i, smp, v
+                    o += 1
+                pg[r, e], pms[r, e], ppl[r, e], plg[r, e], pthr[r, e] = g, ms, pl, lg, thr
+                if tm is not None:
+                    pmat[r, e] = 1
+                    for dst, src in zip(terms, (*tm[0], *tm[1])):
+                        dst[r, e] = src[0]
+            olo[r, len(steps):] = o
+            self.limit_changes.append(changes)
+        Dp0 = self.Dp.copy()
+        self.flt = (Dp0.copy(), Dp0.copy(), np.ones((N, m)), np.zeros((N, m), dtype=np.int64), np.zeros((N, m)),
+                    np.zeros((N, m, cap)), np.zeros((N, m), dtype=np.int64), np.zeros((N, m), dtype=np.int64),
+                    evk, np.zeros(N, dtype=np.int64), olo, okind, oin, osmp, oval, pg, pms, ppl, plg, pthr, pmat,
+                    *terms)
+
+    def _fault_limits_seen(self):
+        """``m_rate_on``, ``m_pos_on`` of runs with faults: a limit counts when it is finite at some logged
+        row (a change at step ``k_f`` holds from row ``k_f + 1``), as :func:`flightmfsmc.metrics.limit_activity`."""
+        for r, changes in enumerate(self.limit_changes):
+            rows = int(self.rows[r])
+            for c, ch in enumerate(changes):
+                for t_s, kind, v in ch:
+                    if int(round(t_s / self.dt)) + 1 <= rows - 1 and math.isfinite(v):
+                        (self.m_rate_on if kind == "rate_limit" else self.m_pos_on)[c, r] = True
 
     def _identification(self, specs):
         """The arrays of each run's online identification and zero tuning (:attr:`ident`), from its
@@ -766,7 +860,7 @@ class _Engine:
                 self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo, self.lqr, self.indi,
                 self.smc,
                 self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R, self.coord,
-                self.ident, self.kfrom, self.resume,
+                self.ident, self.flt, self.kfrom, self.resume,
                 self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.lref, self.lgain,
                 self.history_every, self.dec,
                 self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
@@ -840,6 +934,9 @@ class _Engine:
     def _summary_values(self):
         """The per-run values :meth:`_summary` reads, each indexed ``[c][p]`` (steps: ``[c][name][p]``)."""
         MF, MI = self.MF, self.MI
+        if self.flt is not None:
+            self._fault_limits_seen()
+            self.b_true = np.ascontiguousarray(self.lgain[:, :self.C].T)   # the effectiveness the faults left
         f = lambda i: MF[:, :, i].T.tolist()        # noqa: E731
         g = lambda i: MI[:, :, i].T.tolist()        # noqa: E731
         v = {"magnitude": self.magnitude.tolist(), "m_maxe": f(MF_MAXE), "m_tv": f(MF_TV),
@@ -1106,6 +1203,7 @@ def log_columns(engine):
     """The names of the rows of a block of ``engine.hist[r]`` (shape (values, log rows)): the log's columns
     (:func:`flightmfsmc.simulation.column_names`) but the step index ``k`` -- ``t_s``, outputs, applied
     positions, commands, references, the effectiveness values, the controller's diagnostics."""
-    names = column_names(engine.out_names, engine.in_names, engine.specs[0].channels, engine._diagnostic_names())
+    names = column_names(engine.out_names, engine.in_names, engine.specs[0].channels, engine._diagnostic_names(),
+                         faults=engine.flt is not None)
     return [names[0]] + names[2:]
 

@@ -24,6 +24,7 @@ from ..controllers.mfsmc import SisoMfsmcLaw, check_layer_start, law_kwargs
 from ..controllers import (indi as indi_controller, lqr as lqr_controller, mfsmc_mimo, pid as pid_controller,
                           smc as smc_controller)
 from ..errors import ScenarioError
+from ..faults import FaultSet
 from ..scenario import build_reference
 from ..plants.linear import LinearPlant, load_linear_model, output_derivative_rows, scale_input_matrices
 from ..kernels.closed_loop import (LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO, LAW_PID, LAW_SMC)
@@ -154,7 +155,7 @@ def unsupported(cfg):
         return f"controller.adaptive = {ctrl['adaptive']!r} (online identification is not batched)"
     if ctrl.get("zero_tuning", {}).get("enabled"):
         return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not batched)"
-    return _unknown_key(cfg, ("run", "plant", "actuator"), TOP_KEYS)
+    return _unknown_key(cfg, ("run", "plant", "actuator"), TOP_KEYS + ("faults",))
 
 
 def unsupported_external(cfg, plant, controller=None):
@@ -328,6 +329,8 @@ class RunSpec:
         The built SISO MFSMC controller of a run with online identification or zero tuning
         (:func:`external_spec`): the loop starts from its reset state and calls its ``engage`` when
         the excitation ends.
+    faults : tuple of dict
+        The run's validated ``[[faults]]`` entries (:class:`flightmfsmc.faults.FaultSet`), empty for none.
     """
 
     dt_s: float
@@ -351,6 +354,7 @@ class RunSpec:
     plant: object = None
     seed: int | None = None
     controller: object = None
+    faults: tuple = ()
 
     def with_B(self, B, D=None):
         """A copy with another continuous input matrix ``B`` (and ``D``; by default :func:`scale_input_matrices`'s
@@ -388,7 +392,7 @@ class RunSpec:
             coord = None if ch.coordination is None else id(ch.coordination)
             chans.append((ch.name, ch.input, ch.y, ch.ydot, ch.yddot) + shape + (_command_shape(ch.command), coord))
         return (self.dt_s, self.t_final_s, self.controller_every, self.transient_s, self.state_names,
-                self.input_names, self.output_names, tuple(chans), self.plant is not None)
+                self.input_names, self.output_names, tuple(chans), self.plant is not None, bool(self.faults))
 
 
 def _command_shape(cmd):
@@ -522,6 +526,12 @@ def run_spec(cfg, file=None, B_scale=None, controller=None):
         if controller is not None and B_scale is None:
             spec.meta["whole_controller"] = (_whole_key(spec, cdt), spec.channels[0].law["table"], controller)
         whole_controller(spec, cdt)     # the single-run builder's checks and messages
+    if cfg.get("faults"):
+        # after the controller, as scenario.build: the fault set's checks and messages, on the run's own plant
+        spec.faults = tuple(dict(f) for f in cfg["faults"])
+        plant = LinearPlant(spec.A, spec.B, spec.C, spec.D, spec.dt_s, spec.state_names, spec.input_names,
+                            spec.output_names, x0=spec.x0)
+        FaultSet(spec.faults, plant, [Actuator(spec.dt_s, *a) for a in spec.actuators], spec.dt_s, file)
     return spec
 
 

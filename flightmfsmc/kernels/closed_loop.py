@@ -18,7 +18,9 @@ step functions of this package in the order of ``flightmfsmc.simulation.simulate
    the step-response samples); the row of a kept run into the log buffer, the decimated history;
 3. the stop rule: a command or an output not finite or outside its bound stops the run (row
    ``k`` kept), the first offender recorded (commands first, then outputs);
-4. the actuators (:func:`~.actuator.actuator_step`) and the plant (:func:`~.linear.linear_step`).
+4. the faults starting at this step (:func:`~.faults.fault_start` and the changes worked out by the
+   caller), the actuators (:func:`~.actuator.actuator_step`), the fault path between them and the plant
+   (:func:`~.faults.fault_transform`) and the plant (:func:`~.linear.linear_step`).
 
 A yaw-rate channel may add a turn-coordination term to its references from the row's measurements
 (:func:`coordination_term`).  The SISO MFSMC laws may take their ``b_hat`` from an online
@@ -38,6 +40,7 @@ from __future__ import annotations
 import math
 
 from .actuator import actuator_step
+from .faults import fault_start, fault_transform
 from .filters import first_order_step, second_order_step
 from .jit import inline_kernel, kernel, parallel_kernel, prange
 from .linear import linear_step
@@ -101,11 +104,11 @@ N_CI = 8
 G_MPS2 = 9.80665
 
 
-def log_width(q, m, n_refs, n_gains, n_diag):
+def log_width(q, m, n_refs, n_gains, n_diag, faults=False):
     """Values per row of the log buffer, the float columns of the log in its order: the time, outputs,
-    positions, commands, the channels' references (``n_refs`` in all), the logged effectiveness values
-    (``n_gains``) and the laws' diagnostics (``n_diag``)."""
-    return 1 + q + 2 * m + int(n_refs) + int(n_gains) + int(n_diag)
+    positions, commands, with ``faults`` the plant's inputs, the channels' references (``n_refs`` in
+    all), the logged effectiveness values (``n_gains``) and the laws' diagnostics (``n_diag``)."""
+    return 1 + q + (3 if faults else 2) * m + int(n_refs) + int(n_gains) + int(n_diag)
 
 
 @inline_kernel
@@ -237,11 +240,22 @@ def _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, i
     return st
 
 
+@inline_kernel
+def _copy_terms(pc, ps, pf, cnt, src, coef, r, e):
+    """Phase ``e``'s affine terms of run ``r`` (``pc[r, e]`` ..., shapes (R, E, rows) and (R, E, rows, n + m))
+    into its plant's (``cnt[r]`` ...)."""
+    for i in range(cnt.shape[1]):
+        cnt[r, i] = pc[r, e, i]
+        for j in range(src.shape[2]):
+            src[r, i, j] = ps[r, e, i, j]
+            coef[r, i, j] = pf[r, e, i, j]
+
+
 @kernel
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
+               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, kfrom, resume,
                MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
@@ -552,6 +566,10 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             for i in range(m):
                 logbuf[slot, p, kk] = U[r, i]
                 p += 1
+            if flt is not None:         # with faults: what the plant received (its <input>_plant columns)
+                for i in range(m):
+                    logbuf[slot, p, kk] = flt[1][r, i]
+                    p += 1
             for c in range(C):
                 for i in range(lref[c]):
                     logbuf[slot, p, kk] = R[r, c, i]
@@ -624,11 +642,45 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             stop_k[r] = k
             rows[r] = k + 1
             return
+        # ---- the faults starting at step k (flightmfsmc.faults.FaultSet.fire): the stuck and delay faults
+        # from the run's state, then what the faults of step k leave of the gains, actuator limits, logged
+        # effectiveness, limit thresholds of the metrics and the plant's matrices (worked out by the caller)
+        if flt is not None:
+            evk, evn = flt[8], flt[9]
+            e = evn[r]
+            if e < evk.shape[1] and evk[r, e] == k:
+                olo = flt[10]
+                for o in range(olo[r, e], olo[r, e + 1]):
+                    fault_start(flt[11][r, o], flt[12][r, o], flt[13][r, o], flt[14][r, o], flt[0], flt[3], flt[4],
+                                flt[5], flt[6], flt[7], r)
+                pg, pms, ppl, plg, pthr, pmat = flt[15], flt[16], flt[17], flt[18], flt[19], flt[20]
+                for i in range(m):
+                    flt[2][r, i] = pg[r, e, i]
+                    max_step[r, i] = pms[r, e, i]
+                    pos_lim[r, i] = ppl[r, e, i]
+                for i in range(lgain.shape[1]):
+                    lgain[r, i] = plg[r, e, i]
+                for c in range(C):
+                    MF[r, c, MF_RATE_THR] = pthr[r, e, c, 0]
+                    MF[r, c, MF_POS_THR] = pthr[r, e, c, 1]
+                if pmat[r, e] != 0:     # a matrix fault: the plant's new discrete terms from step k on
+                    _copy_terms(flt[21], flt[22], flt[23], sc, ss, sf, r, e)
+                    _copy_terms(flt[24], flt[25], flt[26], oc, os_, of, r, e)
+                evn[r] = e + 1
         # ---- actuators d[k+1] from d[k] and u[k], then the plant over [t_k, t_k+1]
-        for i in range(m):
-            Dp[r, i] = actuator_step(Dp[r, i], U[r, i], alpha[r, i], max_step[r, i], pos_lim[r, i])
+        if flt is None:
+            for i in range(m):
+                Dp[r, i] = actuator_step(Dp[r, i], U[r, i], alpha[r, i], max_step[r, i], pos_lim[r, i])
+            Din = Dp
+        else:
+            # with faults the actuators' own positions, and what the plant and the position sensors get of them
+            Da = flt[0]
+            for i in range(m):
+                Da[r, i] = actuator_step(Da[r, i], U[r, i], alpha[r, i], max_step[r, i], pos_lim[r, i])
+            fault_transform(Da, Dp, flt[1], flt[2], flt[3], flt[4], flt[5], flt[6], flt[7], r)
+            Din = flt[1]
         if plant_step is None:      # a linear plant (the other branch compiled only for a plant stepped in Python)
-            linear_step(sc, ss, sf, oc, os_, of, X, Dp, Xn, Y, r)
+            linear_step(sc, ss, sf, oc, os_, of, X, Din, Xn, Y, r)
             for i in range(X.shape[1]):
                 X[r, i] = Xn[r, i]
         else:
@@ -655,7 +707,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                   in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, kfrom, resume,
+                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, kfrom, resume,
                   MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                   bad_which, bad_value):
     for r in range(X.shape[0]):
@@ -663,7 +715,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                        bad_which, bad_value)
 
@@ -671,7 +723,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
 def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                     in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, kfrom, resume,
+                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, kfrom, resume,
                     MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                     bad_which, bad_value):
     for r in prange(X.shape[0]):
@@ -679,7 +731,7 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                        bad_which, bad_value)
 
@@ -767,6 +819,18 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         leading run axis); the bounds and signs (N, m, m_in); ``B_law`` (N, m, m_in); zero tuning's
         excitation amplitudes (N, C), excitation step (N,) int64, the samples taken (N, steps, m + n)
         and their count (N,) int64, and the logged excitation flag (N,).
+    flt : tuple of arrays or None
+        The runs' input and plant faults (``None``: none, the blocks compiled out), E fault steps and O
+        stuck or delay faults per run at most: the actuators' own positions ``Da`` (N, m) (``Dp`` is then
+        what the position sensors read), what the plant receives ``Dpl`` (N, m), the state of
+        :func:`~.faults.fault_transform` (gains (N, m), stuck flags (N, m) int64 and values (N, m), delay
+        lines (N, m, cap), heads and lengths (N, m) int64); each run's fault steps (N, E) int64 (``-1``
+        after its last), its next one (N,) int64, the range of its stuck and delay faults of each step
+        (N, E + 1) int64 and their kind, input, samples (N, O) int64 and value (N, O)
+        (:func:`~.faults.fault_start`); after the faults of its step ``e``: the gains, ``max_step`` and
+        ``pos_lim`` (N, E, m), the logged effectiveness (N, E, n_gains), the metrics' rate and position
+        thresholds of each channel (N, E, C, 2), whether the plant changed (N, E) int64 and its
+        :func:`~.linear.affine_terms` of ``(Ad, Bd)`` and ``(C, D)`` (N, E, rows[, n + m]).
     kfrom, resume : (N,) int64
         The step each run takes up in this call (``k0``, or a paused run's step) and whether that
         step's references and controller already ran (a resumed engagement: 1, cleared on entry).
@@ -777,7 +841,8 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         of row ``k`` at ``logbuf[slot, p, k - k0]`` (column-major, so each log column is contiguous).
         A row is the log's float columns in its order (:func:`log_width`): ``t = k dt``, outputs,
         positions, commands, the first ``lref[c]`` references of each channel (``lref`` (C,) int64: 3,
-        or 2 without ``yddot``), the run's logged effectiveness values ``lgain[r]`` (N, n_gains), then
+        or 2 without ``yddot``) -- with faults the plant's inputs ``Dpl`` between the commands and
+        the references --, the run's logged effectiveness values ``lgain[r]`` (N, n_gains), then
         the diagnostics; so the block of a run is the log's frame as it is (no copy).
     history_every : int
         > 0: ``dec[3c + (0, 1, 2), k // history_every, r]`` = y, y_ref, command of channel c.
