@@ -95,6 +95,8 @@ CASES = [
     (SCENARIOS / "robustness/thesis_roll_delay_20ms.toml", ["run.t_final_s=1"]),
     (SCENARIOS / "robustness/thesis_roll_aileron_loss.toml", ["run.t_final_s=2.5"]),
     (SCENARIOS / "robustness/thesis_roll_plant_change.toml", ["run.t_final_s=2.5"]),
+    # a B step that makes the discretized model overflow: stopped at the fault's step, its row logged
+    (SCENARIOS / "robustness/thesis_roll_plant_change.toml", ["run.t_final_s=2.5", "faults.1.factor=-1e6"]),
     (SCENARIOS / "robustness/thesis_roll.toml", ["run.t_final_s=1.5", 'faults=[{type="delay", input="da_rad", '
                                                  't_s=0.5, samples=7}, {type="delay", input="da_rad", t_s=1.0, '
                                                  'samples=5}, {type="delay", input="da_rad", t_s=1.0, samples=2}, '

@@ -551,7 +551,13 @@ class _Engine:
                        (OP_STUCK_HERE, f["index"], 0, 0.0) if f["value"] is None else
                        (OP_STUCK_AT, f["index"], 0, float(f["value"]))
                        for f in fs.specs if f["k"] == k and f["type"] in ("stuck", "delay")]
-                changed = fs.fire(k)
+                try:
+                    changed = fs.fire(k)
+                except (ArithmeticError, ValueError) as exc:    # e.g. a changed model that overflows
+                    # the per-step loop's stop at step k, row k logged: the loop stops the run there
+                    self.errors[len(runs)] = exc
+                    steps.append((k, [], None, None, None, None, None, "raised"))
+                    break
                 thr = []
                 for c, j in enumerate(self.in_idx):
                     rate, pos = float(s.actuators[j][1]), float(s.actuators[j][2])
@@ -588,6 +594,9 @@ class _Engine:
                 for kind, i, smp, v in ops:
                     okind[r, o], oin[r, o], osmp[r, o], oval[r, o] = kind, i, smp, v
                     o += 1
+                if tm == "raised":
+                    pmat[r, e] = -1
+                    continue
                 pg[r, e], pms[r, e], ppl[r, e], plg[r, e], pthr[r, e] = g, ms, pl, lg, thr
                 if tm is not None:
                     pmat[r, e] = 1

@@ -649,6 +649,11 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             evk, evn = flt[8], flt[9]
             e = evn[r]
             if e < evk.shape[1] and evk[r, e] == k:
+                if flt[20][r, e] < 0:   # the faults of step k raised (a changed model that overflows): a stop
+                    status[r] = STOPPED_RAISED
+                    stop_k[r] = k
+                    rows[r] = k + 1
+                    return
                 olo = flt[10]
                 for o in range(olo[r, e], olo[r, e + 1]):
                     fault_start(flt[11][r, o], flt[12][r, o], flt[13][r, o], flt[14][r, o], flt[0], flt[3], flt[4],
@@ -829,7 +834,8 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         (N, E + 1) int64 and their kind, input, samples (N, O) int64 and value (N, O)
         (:func:`~.faults.fault_start`); after the faults of its step ``e``: the gains, ``max_step`` and
         ``pos_lim`` (N, E, m), the logged effectiveness (N, E, n_gains), the metrics' rate and position
-        thresholds of each channel (N, E, C, 2), whether the plant changed (N, E) int64 and its
+        thresholds of each channel (N, E, C, 2), whether the plant changed (N, E) int64: 1, or -1 when
+        the faults of that step raised (the run stops as ``STOPPED_RAISED``, row ``k`` logged), and its
         :func:`~.linear.affine_terms` of ``(Ad, Bd)`` and ``(C, D)`` (N, E, rows[, n + m]).
     kfrom, resume : (N,) int64
         The step each run takes up in this call (``k0``, or a paused run's step) and whether that
