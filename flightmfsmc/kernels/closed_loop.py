@@ -39,6 +39,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .actuator import actuator_step
 from .faults import fault_start, fault_transform
 from .filters import first_order_step, second_order_step
@@ -731,7 +733,8 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
                     sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, kfrom, resume,
                     MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                     bad_which, bad_value):
-    for r in prange(X.shape[0]):
+    for i in prange(X.shape[0]):
+        r = np.int64(i)     # prange's index is unsigned: a signed one shares _run_chunk's build with the serial loop
         if status[r] == RUNNING:
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
