@@ -30,15 +30,17 @@ type                plant receives                  position sensor reads
 
 Faults on one input compose: ``d_plant = gain * delayed(d)`` with ``gain`` the
 product of the effectiveness factors (``-1`` reversed, ``0`` floating), unless
-stuck.
+stuck.  The per-step path (the transport delay lines, the stuck surfaces, the
+gains) and the start of a stuck or delay fault are the compiled functions of
+:mod:`flightmfsmc.kernels.faults` over this set's state arrays, the ones the
+compiled closed loop runs.
 """
 from __future__ import annotations
-
-from collections import deque
 
 import numpy as np
 
 from .errors import ScenarioError
+from .kernels.faults import OP_DELAY, OP_STUCK_AT, OP_STUCK_HERE, fault_start, fault_transform
 from .schema import Field
 
 __all__ = ["INPUT_FAULTS", "MATRIX_FAULTS", "FAULT_TYPES", "fault_schema", "FaultSet"]
@@ -143,13 +145,21 @@ class FaultSet:
             self.A0 = np.array(plant.A, dtype=float)
             self.B0 = np.array(plant.B, dtype=float)
         self.limits0 = [(a.rate_limit_ps, a.position_limit) for a in self.actuators]
+        # a delay line holds at most the input's delay faults' samples, and one more while a step goes through
+        self._cap = 1 + max([sum(f["samples"] for f in self.specs if f["type"] == "delay" and f["index"] == i)
+                             for i in range(self.n_in)] + [0])
         self.reset()
 
     def reset(self):
         """Back to the healthy plant: nominal A, B and actuator limits, no fault active."""
-        self.gain = [1.0] * self.n_in
-        self.stuck = [None] * self.n_in
-        self.delay = [None] * self.n_in
+        m = self.n_in
+        # the state of flightmfsmc.kernels.faults.fault_transform (one run): actuator positions, what the
+        # sensors and the plant get, gains, stuck flags and values, delay lines with their heads and lengths
+        self._Da, self._Dp, self._Dpl = np.zeros((1, m)), np.zeros((1, m)), np.zeros((1, m))
+        self._gain = np.ones((1, m))
+        self._stk, self._stv = np.zeros((1, m), dtype=np.int64), np.zeros((1, m))
+        self._dbuf = np.zeros((1, m, self._cap))
+        self._dhead, self._dlen = np.zeros((1, m), dtype=np.int64), np.zeros((1, m), dtype=np.int64)
         self.active = False
         self._next = 0
         if self.matrix:
@@ -178,20 +188,17 @@ class FaultSet:
             t, i = f["type"], f["index"]
             self.active = True
             if t == "effectiveness":
-                self.gain[i] *= f["factor"]
+                self._gain[0, i] *= f["factor"]
             elif t == "reversed":
-                self.gain[i] = -self.gain[i]
+                self._gain[0, i] = -self._gain[0, i]
             elif t == "floating":
-                self.gain[i] = 0.0
-            elif t == "stuck":
-                self.stuck[i] = self.actuators[i].d if f["value"] is None else float(f["value"])
-            elif t == "delay":
-                line = self.delay[i]
-                now = self.actuators[i].d
-                if line is None:
-                    self.delay[i] = deque([now] * f["samples"])
-                else:
-                    line.extend([line[-1]] * f["samples"])
+                self._gain[0, i] = 0.0
+            elif t in ("stuck", "delay"):
+                # where the surface is now: the actuator's own position
+                self._Da[0, i] = self.actuators[i].d
+                kind = OP_DELAY if t == "delay" else OP_STUCK_HERE if f["value"] is None else OP_STUCK_AT
+                fault_start(kind, i, f.get("samples", 0), 0.0 if f.get("value") is None else float(f["value"]),
+                            self._Da, self._stk, self._stv, self._dbuf, self._dhead, self._dlen, 0)
             elif t == "rate_limit":
                 a = self.actuators[i]
                 _set_limits(a, f["rate_limit_ps"], a.position_limit)
@@ -212,6 +219,11 @@ class FaultSet:
             self._next += 1
         return changed
 
+    @property
+    def gain(self):
+        """Each input's effectiveness factor (the product of its factors; 1 when healthy), a list."""
+        return self._gain[0].tolist()
+
     def input_factor(self, name):
         """What the active faults leave of input ``name``'s effectiveness: the gain factor, 0 when stuck.
 
@@ -219,25 +231,17 @@ class FaultSet:
         true gain of a channel is the healthy plant's gain times this factor.
         """
         i = list(self.plant.input_names).index(name)
-        return 0.0 if self.stuck[i] is not None else self.gain[i]
+        return 0.0 if self._stk[0, i] != 0 else float(self._gain[0, i])
 
     def transform(self, d):
-        """``(d_plant, d_sensed)`` for the actuator positions ``d`` of this step."""
+        """``(d_plant, d_sensed)`` for the actuator positions ``d`` of this step
+        (:func:`flightmfsmc.kernels.faults.fault_transform`)."""
         if not self.active:
             return d, d
-        dp, ds = list(d), list(d)
-        for i in range(self.n_in):
-            s = self.stuck[i]
-            if s is not None:
-                dp[i] = ds[i] = s
-                continue
-            v = d[i]
-            line = self.delay[i]
-            if line is not None:
-                line.append(v)
-                v = line.popleft()
-            dp[i] = self.gain[i] * v
-        return dp, ds
+        self._Da[0] = d
+        fault_transform(self._Da, self._Dp, self._Dpl, self._gain, self._stk, self._stv, self._dbuf, self._dhead,
+                        self._dlen, 0)
+        return self._Dpl[0].tolist(), self._Dp[0].tolist()
 
 
 def _set_limits(a, rate_limit_ps, position_limit):

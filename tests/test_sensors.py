@@ -246,6 +246,30 @@ def test_a_fault_at_t_changes_the_plant_exactly_at_that_step(kind):
         assert faulty[col].iloc[k] == 36.4909 and faulty[col].iloc[k + 1] == pytest.approx(0.5 * 36.4909)
 
 
+@pytest.mark.parametrize("engine", ["auto", "python"])
+def test_delay_lines_and_a_stuck_surface_against_the_positions_they_are_made_of(engine):
+    """The plant's input under transport delays and a stuck surface, against closed forms in the logged
+    (sensed) positions ``d``: a delay of 7 steps from step k1 = 500 holds ``d[k1]`` and then passes
+    ``d[j - 7]``; two more delays (5 and 2 steps) at k2 = 1000 repeat the newest value ``d[k2]`` for 7
+    steps, then pass ``d[j - 14]``; a rudder stuck at -0.0 from step 200 gives the plant and the position
+    sensor -0.0 (its sign kept).  Exact equality: the plant's input is a copy of a position."""
+    faults = ('faults=[{type="delay", input="da_rad", t_s=0.5, samples=7}, {type="delay", input="da_rad", '
+              't_s=1.0, samples=5}, {type="delay", input="da_rad", t_s=1.0, samples=2}, {type="stuck", '
+              'input="dr_rad", t_s=0.2, value=-0.0}]')
+    out = run_scenario(THESIS_ROLL, ["run.t_final_s=1.5", f'run.engine="{engine}"', faults])
+    assert out.engine == {"auto": "compiled"}.get(engine, engine)
+    d, dp = out.log["da_rad"].to_numpy(), out.log["da_rad_plant"].to_numpy()
+    k1, k2 = 500, 1000
+    j = np.arange(len(d))
+    idx = np.where(j <= k1, j, np.where(j <= k2 + 7, np.maximum(j - 7, k1), np.maximum(j - 14, k2)))
+    np.testing.assert_array_equal(dp, d[idx])
+    assert np.ptp(d[k1:]) > 0              # the aileron moves: the delays are seen
+    r, rp = out.log["dr_rad"].to_numpy(), out.log["dr_rad_plant"].to_numpy()
+    np.testing.assert_array_equal(rp[:201], r[:201])
+    assert np.all(rp[201:] == 0.0) and np.all(np.signbit(rp[201:])) and np.all(np.signbit(r[201:]))
+    assert not np.all(r[:201] == 0.0)
+
+
 def test_faults_reset_between_runs_and_are_validated():
     from flightmfsmc.scenario import build, load
     from flightmfsmc.simulation import simulate
