@@ -42,15 +42,17 @@ from __future__ import annotations
 
 import math
 import zlib
-from collections import deque
 
 import numpy as np
 
+from .kernels.sensors import (FP_A00, FP_A01, FP_A10, FP_A11, FP_B0, FP_B1, FP_C0, FP_C1, FP_QUANTUM, FP_SIGMA,
+                              FP_TS, FP_WALK, FS_B, FS_HELD, N_FP, N_IS, N_FS, SENSOR_FLOOR_INF, ST_CHAIN, ST_DIFF, ST_FDIFF,
+                              ST_LEVANT, ST_SYNC, measure_call, stage_call)
 from .units import unit_suffix
 
 __all__ = ["Normals", "DEG", "TACTICAL_GYRO", "SOURCES", "LEVANT_LAMBDA1", "LEVANT_LAMBDA0", "LEVANT_BOUND_FACTOR",
            "signal_rng", "Sensor", "Difference", "LowPass", "FilteredDifference", "LevantDifferentiator",
-           "Synchronizer", "SensorSuite", "SENSOR_SCHEMA", "build_suite"]
+           "Synchronizer", "SensorSuite", "SENSOR_SCHEMA", "build_suite", "floor_error"]
 
 
 DEG = math.pi / 180.0
@@ -106,7 +108,62 @@ class Normals:
         return self.buf[i]
 
 
-class Sensor:
+def floor_error(code):
+    """The exception Python's ``math.floor`` raises on the quantized value a sensor step reported
+    (:data:`flightmfsmc.kernels.sensors.SENSOR_FLOOR_INF` or ``SENSOR_FLOOR_NAN``)."""
+    if code == SENSOR_FLOOR_INF:
+        return OverflowError("cannot convert float infinity to integer")
+    return ValueError("cannot convert float NaN to integer")
+
+
+class _Stage:
+    """One stage of :mod:`flightmfsmc.kernels.sensors` with its own state arrays (a run, a stage): what each
+    sensor class's call runs.  A subclass sets :attr:`kind`, :attr:`every` and its parameters
+    (:meth:`stage_ints`, :meth:`stage_floats`); a noisy one also :attr:`noise_name`."""
+
+    kind = None
+    noise_name = None        # the signal whose Generator draws the stage's noise (signal_rng), or None
+
+    def stage_ints(self):
+        """``(every, delay samples, low-pass order)`` of the stage."""
+        return (self.every, 0, 0)
+
+    def stage_floats(self):
+        """The stage's ``FP_*`` parameters (:data:`flightmfsmc.kernels.sensors.N_FP` floats)."""
+        return [0.0] * N_FP
+
+    def _new_state(self, seed=None):
+        every, delay, _ = self.stage_ints()
+        self._ip = np.array([self.stage_ints()], dtype=np.int64)
+        self._fp = np.array([[self.stage_floats()]], dtype=float)
+        self._ist = np.zeros((1, 1, N_IS), dtype=np.int64)
+        self._fst = np.zeros((1, 1, N_FS))
+        self._line = np.zeros((1, 1, delay + 1))
+        self._win = np.zeros((1, 1, max(1, every)))
+        self._nb = np.zeros((1, 1, _BLOCK + 2))
+        self._ni = np.zeros((1, 1), dtype=np.int64)
+        self._fill = 0 if self.noise_name is not None else _BLOCK + 2
+        self._rng = signal_rng(seed, self.noise_name) if self.noise_name is not None else None
+
+    @property
+    def held(self):
+        """The output held since the last sample instant."""
+        return float(self._fst[0, 0, FS_HELD])
+
+    def __call__(self, v):
+        if self._fill - self._ni[0, 0] < 2:         # two draws at most per call: top the buffer up
+            left = self._nb[0, 0, self._ni[0, 0]:self._fill].copy()
+            self._nb[0, 0, :left.size] = left
+            self._nb[0, 0, left.size:] = self._rng.standard_normal(self._nb.shape[2] - left.size)
+            self._ni[0, 0], self._fill = 0, self._nb.shape[2]
+        x, code = stage_call(self.kind, v, self._ip, self._fp, self._ist, self._fst, self._line, self._win,
+                             self._nb, self._ni)
+        if code:
+            raise floor_error(code)
+        return x
+
+
+class Sensor(_Stage):
     """The sensor chain of one signal: bias and noise, quantization, sample-and-hold, delay.
 
     Called once per plant step with the true value; at every ``every``-th call
@@ -161,55 +218,39 @@ class Sensor:
         self.sigma_walk = float(bias_walk_density) * math.sqrt(self.Ts)
         self.quantum = float(quantum)
         self.delay_samples = delay_samples
+        self.kind, self.noise_name = ST_CHAIN, name
         self.reset(0)
+
+    def stage_ints(self):
+        return (self.every, self.delay_samples, 0)
+
+    def stage_floats(self):
+        f = [0.0] * N_FP
+        f[FP_SIGMA], f[FP_WALK], f[FP_QUANTUM], f[FP_TS] = self.sigma, self.sigma_walk, self.quantum, self.Ts
+        return f
+
+    @property
+    def b(self):
+        """The bias now (signal unit)."""
+        return float(self._fst[0, 0, FS_B])
 
     def reset(self, seed=None):
         """Restart: bias back to ``bias``, empty delay line, noise stream of ``(seed, name)``."""
-        self._n = Normals(signal_rng(seed, self.name))
-        self.b = self.bias0
-        self.k = 0
-        self.held = 0.0
-        self.line = None
-
-    def __call__(self, v):
-        k = self.k
-        self.k = k + 1
-        if k % self.every:
-            return self.held
-        x = v + self.b
-        if self.sigma:
-            x += self.sigma * self._n()
-        if self.sigma_walk:
-            self.b += self.sigma_walk * self._n()
-        q = self.quantum
-        if q:
-            x = q * math.floor(x / q + 0.5)
-        if self.delay_samples:
-            line = self.line
-            if line is None:
-                self.line = line = deque([x] * self.delay_samples)
-            line.append(x)
-            x = line.popleft()
-        self.held = x
-        return x
+        self._new_state(seed)
+        self._fst[0, 0, FS_B] = self.bias0
 
 
-class _Sampled:
+class _Sampled(_Stage):
     """Base of the sources that run at the sample instants of their rate signal (every ``every`` plant steps)."""
 
     def __init__(self, dt, every):
         self.every = every
         self.Ts = every * float(dt)
-        self.k = 0
-        self.held = 0.0
 
-    def __call__(self, v):
-        k = self.k
-        self.k = k + 1
-        if k % self.every:
-            return self.held
-        self.held = x = self.sample(v)
-        return x
+    def stage_floats(self):
+        f = [0.0] * N_FP
+        f[FP_TS] = self.Ts
+        return f
 
 
 class Difference(_Sampled):
@@ -220,13 +261,14 @@ class Difference(_Sampled):
     input term is exact and its state terms lag by half a sample.
     """
 
-    def reset(self, seed=None):
-        self.k, self.held, self.prev = 0, 0.0, None
+    kind = ST_DIFF
 
-    def sample(self, r):
-        prev = self.prev
-        self.prev = r
-        return 0.0 if prev is None else (r - prev) / self.Ts
+    def __init__(self, dt, every):
+        super().__init__(dt, every)
+        self.reset()
+
+    def reset(self, seed=None):
+        self._new_state(seed)
 
 
 class LowPass:
@@ -268,37 +310,76 @@ class LowPass:
         Ad, Bd = zoh(A, B, Ts)
         self._Ad = Ad.tolist()
         self._Bd = Bd[:, 0].tolist()
+        # a filter alone is a synchroniser's stage of one plant step per sample, no window, no delay: the
+        # filter's own step (flightmfsmc.kernels.sensors), started at rest
+        self._sync = None
         self.reset()
 
+    def coefficients(self):
+        """Its ``FP_A00 .. FP_B1`` entries: ``Ad`` row-major (zero-padded to 2 x 2) and ``Bd``."""
+        f = [0.0] * N_FP
+        Ad, Bd = self._Ad, self._Bd
+        f[FP_A00], f[FP_B0] = Ad[0][0], Bd[0]
+        if self.order == 2:
+            f[FP_A01], f[FP_A10], f[FP_A11], f[FP_B1] = Ad[0][1], Ad[1][0], Ad[1][1], Bd[1]
+        return f
+
     def reset(self, seed=None):
-        self.s = [0.0] * self.order
+        self._state = np.zeros((1, 1, N_FS))
+
+    @property
+    def s(self):
+        """The filter's state (a list of ``order`` floats)."""
+        return self._state[0, 0, 3:3 + self.order].tolist()
 
     def __call__(self, x):
-        Ad, Bd = self._Ad, self._Bd
-        if self.order == 1:
-            y = Ad[0][0] * self.s[0] + Bd[0] * x
-            self.s[0] = y
-            return y
-        s0, s1 = self.s
-        n0 = Ad[0][0] * s0 + Ad[0][1] * s1 + Bd[0] * x
-        n1 = Ad[1][0] * s0 + Ad[1][1] * s1 + Bd[1] * x
-        self.s = [n0, n1]
-        return n0
+        # the synchroniser's stage with every = 1 and no delay passes x through; its k > 0 skips the start
+        if self._sync is None:
+            self._sync = _Filter(self)
+        return self._sync.step(self._state, x)
+
+
+class _Filter(_Stage):
+    """A :class:`LowPass` run as the filter of a synchronising stage of one sample (no window, no delay)."""
+
+    kind = ST_SYNC
+
+    def __init__(self, lp):
+        self.every, self.order = 1, lp.order
+        self._floats = lp.coefficients()
+        self._new_state()
+        self._ist[0, 0, 0] = 1           # past the first call: no steady-state start
+
+    def stage_ints(self):
+        return (1, 0, self.order)
+
+    def stage_floats(self):
+        return self._floats
+
+    def step(self, state, x):
+        self._fst = state
+        self._ist[0, 0, 0] = 1
+        y, _ = stage_call(self.kind, x, self._ip, self._fp, self._ist, self._fst, self._line, self._win, self._nb,
+                          self._ni)
+        return y
 
 
 class FilteredDifference(Difference):
     """:class:`Difference` followed by a :class:`LowPass` at the same sample period."""
 
+    kind = ST_FDIFF
+
     def __init__(self, dt, every, order, cutoff_hz, zeta):
+        self.filter = LowPass(order, cutoff_hz, zeta, every * float(dt))
         super().__init__(dt, every)
-        self.filter = LowPass(order, cutoff_hz, zeta, self.Ts)
 
-    def reset(self, seed=None):
-        super().reset(seed)
-        self.filter.reset()
+    def stage_ints(self):
+        return (self.every, 0, self.filter.order)
 
-    def sample(self, r):
-        return self.filter(super().sample(r))
+    def stage_floats(self):
+        f = self.filter.coefficients()
+        f[FP_TS] = self.Ts
+        return f
 
 
 class LevantDifferentiator(_Sampled):
@@ -347,28 +428,23 @@ class LevantDifferentiator(_Sampled):
         self._c0 = LEVANT_LAMBDA0 * self.L
         self.reset()
 
+    kind = ST_LEVANT
+
+    def stage_floats(self):
+        f = super().stage_floats()
+        f[FP_C0], f[FP_C1] = self._c0, self._c1
+        return f
+
     @property
     def bound(self):
         """The stated post-convergence bound on ``|z1 - f'|`` (units of the derivative)."""
         return LEVANT_BOUND_FACTOR * self.L * self.Ts
 
     def reset(self, seed=None):
-        self.k, self.held = 0, 0.0
-        self.z0 = self.z1 = None
-
-    def sample(self, f):
-        if self.z0 is None:
-            self.z0, self.z1 = f, 0.0
-            return 0.0
-        e = self.z0 - f
-        sgn = 1.0 if e > 0 else (-1.0 if e < 0 else 0.0)
-        z1 = self.z1
-        self.z0 += self.Ts * (z1 - self._c1 * math.sqrt(abs(e)) * sgn)
-        self.z1 = z1 - self.Ts * self._c0 * sgn
-        return self.z1
+        self._new_state(seed)
 
 
-class Synchronizer:
+class Synchronizer(_Stage):
     """The delay of an acceleration source, applied to an actuator-position measurement.
 
     The backward difference of a rate sampled every ``n`` plant steps is the
@@ -395,42 +471,22 @@ class Synchronizer:
         A fresh copy of the source's filter, or ``None`` for a difference.
     """
 
+    kind = ST_SYNC
+
     def __init__(self, name, dt, every, delay_samples, lowpass=None):
         self.name = name
         self.every, self.delay_samples = every, delay_samples
         self.lowpass = lowpass
         self.reset()
 
-    def reset(self, seed=None):
-        if self.lowpass is not None:
-            self.lowpass.reset()
-        self.k, self.held = 0, 0.0
-        self.window = deque(maxlen=self.every)
-        self.line = None
+    def stage_ints(self):
+        return (self.every, self.delay_samples, self.lowpass.order if self.lowpass is not None else 0)
 
-    def __call__(self, d):
-        win = self.window
-        if not win:   # before t = 0 the position was where it is now
-            win.extend([d] * self.every)
-        win.append(d)
-        k = self.k
-        self.k = k + 1
-        if k % self.every:
-            return self.held
-        x = sum(win) / self.every if self.every > 1 else d
-        if self.delay_samples:
-            line = self.line
-            if line is None:
-                self.line = line = deque([x] * self.delay_samples)
-            line.append(x)
-            x = line.popleft()
-        lp = self.lowpass
-        if lp is not None:
-            if k == 0:   # start at steady state on the first position (the filter starts at rest)
-                lp.s = [x] + ([0.0] if lp.order == 2 else [])
-            x = lp(x)
-        self.held = x
-        return x
+    def stage_floats(self):
+        return self.lowpass.coefficients() if self.lowpass is not None else [0.0] * N_FP
+
+    def reset(self, seed=None):
+        self._new_state(seed)
 
 
 class SensorSuite:
@@ -481,21 +537,76 @@ class SensorSuite:
         self._idx = [names.index(n) for n in self.measured_names]
         self.objects = [s for _, s in self._direct] + [s for _, s, _ in self._derived] + [s for _, s in self._sync]
         self.describe = dict(describe or {})
+        # the stages of flightmfsmc.kernels.sensors in measurement order: the direct chains, the derived
+        # sources, the synchronisers; what each writes and (a derived one) reads
+        self.stage_kinds = np.array([o.kind for o in self.objects], dtype=np.int64)
+        self.stage_targets = np.array([i for i, _ in self._direct] + [i for i, _, _ in self._derived]
+                                      + [i for i, _ in self._sync], dtype=np.int64)
+        self.stage_sources = np.array([i for i, _ in self._direct] + [j for _, _, j in self._derived]
+                                      + [i for i, _ in self._sync], dtype=np.int64)
+        self.stage_ints = np.array([o.stage_ints() for o in self.objects], dtype=np.int64).reshape(-1, 3)
+        self.noise_names = [o.noise_name for o in self.objects]
+        self._n_out = None
+        self.reset()
+
+    def stage_floats(self):
+        """The stages' ``FP_*`` parameters, shape (stages, N_FP)."""
+        return np.array([o.stage_floats() for o in self.objects], dtype=float).reshape(-1, N_FP)
+
+    def new_state(self, seed=None, runs=1, buffer=_BLOCK + 2):
+        """Fresh state arrays for ``runs`` runs of this suite (:func:`flightmfsmc.kernels.sensors.sensors_measure`):
+        ``(ist, fst, line, win, nb, ni)``, the chains' biases at their ``bias``, and the stages' noise
+        Generators (``None`` for a stage without noise) of ``seed``."""
+        S = len(self.objects)
+        ist = np.zeros((runs, S, N_IS), dtype=np.int64)
+        fst = np.zeros((runs, S, N_FS))
+        for s, o in enumerate(self.objects):
+            if o.kind == ST_CHAIN:
+                fst[:, s, FS_B] = o.bias0
+        line = np.zeros((runs, S, 1 + int(self.stage_ints[:, 1].max(initial=0))))
+        win = np.zeros((runs, S, max(1, int(self.stage_ints[:, 0].max(initial=1)))))
+        nb = np.zeros((runs, S, buffer))
+        ni = np.zeros((runs, S), dtype=np.int64)
+        rngs = [signal_rng(seed, n) if n is not None else None for n in self.noise_names]
+        return (ist, fst, line, win, nb, ni), rngs
 
     def reset(self, seed=None):
         for obj in self.objects:
             obj.reset(seed)
+        (self._ist, self._fst, self._line, self._win, self._nb, self._ni), self._rngs = self.new_state(seed)
+        self._fp = self.stage_floats()[None]
+        self._fill = np.where([r is None for r in self._rngs], self._nb.shape[2], 0).astype(np.int64)
+        self._calls_left = 0
+
+    def _top_up(self):
+        """Every noisy stage's buffer refilled from its Generator (the same stream whatever the block size)."""
+        for s, rng in enumerate(self._rngs):
+            if rng is None:
+                continue
+            i, f = int(self._ni[0, s]), int(self._fill[s])
+            left = self._nb[0, s, i:f].copy()
+            self._nb[0, s, :left.size] = left
+            self._nb[0, s, left.size:] = rng.standard_normal(self._nb.shape[2] - left.size)
+            self._ni[0, s], self._fill[s] = 0, self._nb.shape[2]
+        self._calls_left = int((self._fill - self._ni[0]).min(initial=self._nb.shape[2])) // 2
 
     def measure(self, true):
-        """The measured vector (a new list) for the true vector ``true`` of this plant step."""
-        out = list(true)
-        for i, s in self._direct:
-            out[i] = s(true[i])
-        for i, s, j in self._derived:
-            out[i] = s(out[j])
-        for i, s in self._sync:
-            out[i] = s(out[i])
-        return out
+        """The measured vector (a new list) for the true vector ``true`` of this plant step
+        (:func:`flightmfsmc.kernels.sensors.sensors_measure`)."""
+        if self._calls_left <= 0:
+            self._top_up()
+        self._calls_left -= 1
+        n = len(true)
+        if self._n_out is None or self._n_out[0].shape[1] != n:
+            self._n_out = (np.zeros((1, n)), np.zeros((1, 0)), np.zeros((1, n)), np.zeros((1, 0)))
+        Y, Dp, Ym, Dm = self._n_out
+        Y[0] = true
+        code = measure_call(Y, Dp, Ym, Dm, self.stage_kinds, self.stage_targets, self.stage_sources,
+                            self.stage_ints, self._fp, self._ist, self._fst, self._line, self._win, self._nb,
+                            self._ni, 0)
+        if code:
+            raise floor_error(code)
+        return Ym[0].tolist()
 
     def picked(self, measured):
         """The values of :attr:`measured_names` in ``measured``."""
