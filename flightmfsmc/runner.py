@@ -172,7 +172,7 @@ ENGINES = ("compiled", "python")
 
 def _simulate(cfg, path, setup, sink):
     """Run the built scenario on the compiled closed loop when it can (a linear plant, a controller of
-    :data:`flightmfsmc.batched.LAW_KINDS`, faults allowed, no sensors or turbulence; or another plant, stepped through
+    :data:`flightmfsmc.batched.LAW_KINDS`, faults and sensors allowed, no turbulence; or another plant, stepped through
     Python, and the SISO MFSMC laws: :func:`flightmfsmc.batched.unsupported_external`), else on
     :func:`flightmfsmc.simulation.simulate`; ``(RunResult, RunStats, engine name)``.  Both give the same
     log, bit for bit; the metrics are those of :class:`RunStats` either way, gathered from the log's

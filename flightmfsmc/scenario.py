@@ -58,7 +58,7 @@ RUN_SCHEMA = {
     "engine": Field("str", "auto", choices=("auto", "python"), doc="which loop runs it: 'auto' takes the compiled "
                     "closed loop where it applies (a linear plant flown by SISO MFSMC, the coupled MIMO MFSMC law, "
                     "PID, LQR, INDI or the model-based SMC without online identification, "
-                    "faults allowed, no sensors or turbulence; any other plant, JSBSim included, or a linear one under online "
+                    "faults and sensors allowed, no turbulence; any other plant, JSBSim included, or a linear one under online "
                     "identification or zero tuning, flown by SISO MFSMC with no sensors, faults or dither, its "
                     "step called back from the compiled loop), 'python' "
                     "the per-step loop always (the same log, bit for bit; for checking and debugging)"),

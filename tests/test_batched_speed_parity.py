@@ -337,3 +337,30 @@ def test_runs_with_different_faults_in_one_batch_equal_their_single_runs():
         assert_metrics_close(ref.summary, res.summary, (i,), same_names=True)
         rudder.append(res.summary["channels"]["r_radps"]["rate_limited_pct"])
     assert rudder[3] > 0 and rudder[4] is None and rudder[0] is None
+
+
+# ---------------------------------------------------------------- sensors
+def test_runs_with_their_own_seeds_and_sensor_parameters_in_one_batch_equal_their_single_runs():
+    """A batch whose runs differ in their seed, gyro noise density, bias, quantum and filter cut-off (each
+    run's own noise streams and stage parameters, its normal draws topped up between chunks).  Oracle:
+    each run alone on the per-step loop (``run.engine = "python"``, :class:`flightmfsmc.sensors.SensorSuite`);
+    logs bit for bit, metrics to 1e-10 relative (the on-the-fly sums)."""
+    from flightmfsmc.runner import run_scenario
+
+    scenario = SCENARIOS / "robustness/thesis_roll_gyro_noise.toml"
+    base = ["run.t_final_s=1.5", 'sensors.pdot_radps2={source="filtered", synchronize=true, cutoff_hz=%s}']
+    own = [(0, "1.07e-4", "0.0", "0.0", "20.0"), (1, "1.07e-4", "0.0", "0.0", "20.0"),
+           (1, "5e-4", "0.002", "1e-4", "35.0"), (9, "0.0", "-0.001", "0.0", "12.0")]
+    runs = [[base[0], base[1] % cut, f"run.seed={seed}",
+             f"sensors.p_radps={{noise_density={nd}, bias={b}, quantum={qn}}}"] for seed, nd, b, qn, cut in own]
+    specs = [run_spec(*scn.load(scenario, ov)) for ov in runs]
+    assert len({s.signature() for s in specs}) == 1       # one batch
+    got = simulate_batched(specs, keep=range(len(specs)), chunk_steps=256)
+    logs = []
+    for i, (ov, res) in enumerate(zip(runs, got)):
+        ref = run_scenario(scenario, ov + ['run.engine="python"'])
+        assert ref.engine == "python" and ref.summary["status"] == "ok"
+        _same_logs(ref.log, res.log, i)
+        assert_metrics_close(ref.summary, res.summary, (i,), same_names=True)
+        logs.append(res.log["p_radps_meas"].to_numpy())
+    assert not np.array_equal(logs[0], logs[1])     # the seed changes the noise

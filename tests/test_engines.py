@@ -1,7 +1,7 @@
 """The runner's two loops: the compiled closed loop and the per-step loop give the same run.
 
 ``run_scenario`` flies a linear plant with SISO MFSMC, coupled MIMO MFSMC, PID, LQR, INDI (constant B_hat) or
-the model-based SMC, with or without faults and nothing else in the loop, on the compiled closed loop
+the model-based SMC, with or without faults and sensors (no turbulence), on the compiled closed loop
 (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
 Oracle: the per-step loop itself, called directly on the same built scenario: the log must be equal
 bit for bit (every column, the sign of zero included) and the status, reason and stop time equal,
@@ -125,6 +125,31 @@ CASES = [
                                                    'input="dr_rad", t_s=1.0}]']),
     (THESIS / "3_3_6_roll.toml", ["run.t_final_s=1.5", 'faults=[{type="effectiveness", input="da_rad", t_s=0.5, '
                                   'factor=0.4}, {type="stuck", input="dr_rad", t_s=1.0, value=0.01}]']),
+    # sensors (flightmfsmc.sensors) on the compiled loop: the shipped gyro noise (each acceleration source's
+    # default) and sensor chain; Levant's differentiator; a difference synchronised with a 200 Hz gyro with
+    # delay, bias and quantum; a first-order filtered difference synchronised with a 250 Hz gyro; noise with
+    # faults and another seed; INDI with a filtered source; LQR with a quantized 100 Hz position sensor; and
+    # a quantized rate that overflows (the per-step loop's OverflowError stop, row k logged)
+    (SCENARIOS / "robustness/thesis_roll_gyro_noise.toml", ["run.t_final_s=2"]),
+    (SCENARIOS / "robustness/thesis_roll_sensor_chain.toml", ["run.t_final_s=2"]),
+    (SCENARIOS / "robustness/thesis_roll_gyro_noise.toml", ["run.t_final_s=1.5",
+                                                            'sensors.pdot_radps2={source="levant", lipschitz=50.0}']),
+    (SCENARIOS / "robustness/thesis_roll_gyro_noise.toml", ["run.t_final_s=1.5",
+                                                            'sensors.pdot_radps2={source="difference", synchronize=true}',
+                                                            'sensors.p_radps={rate_hz=200.0, delay_samples=2, '
+                                                            'quantum=1e-4, bias=0.01}']),
+    (SCENARIOS / "robustness/thesis_roll_gyro_noise.toml", ["run.t_final_s=1.5", 'sensors.pdot_radps2={source="filtered", '
+                                                            'filter_order=1, synchronize=true}',
+                                                            'sensors.p_radps={rate_hz=250.0, delay_samples=1}']),
+    (SCENARIOS / "robustness/thesis_roll_gyro_noise.toml", ["run.t_final_s=1.5", "run.seed=7",
+                                                            'faults=[{type="stuck", input="dr_rad", t_s=0.5}, '
+                                                            '{type="delay", input="da_rad", t_s=0.2, samples=3}]']),
+    (SCENARIOS / "baselines/3_3_4_roll_indi.toml", ["run.t_final_s=1.5", 'sensors.p_radps={}',
+                                                    'sensors.pdot_radps2={source="filtered", synchronize=true}']),
+    (SCENARIOS / "baselines/3_3_4_roll_lqr.toml", ["run.t_final_s=1.5", 'sensors.p_radps={}',
+                                                   'sensors.da_rad={quantum=0.001, rate_hz=100.0}']),
+    (THESIS / "ablation/3_3_4_roll_command2.toml", ["run.max_abs_output=inf", "run.max_abs_command=inf",
+                                                    "run.t_final_s=6", "sensors.p_radps={quantum=1e-3}"]),
 ]
 
 

@@ -26,6 +26,7 @@ from ..controllers.mfsmc import SisoMfsmcLaw
 from ..controllers import pid as pid_controller
 from ..discretize import zoh
 from ..faults import FaultSet
+from ..sensors import build_suite, floor_error
 from ..identification import NOT_FINITE
 from ..scenario import build_reference
 from ..simulation import column_names, gain_pairs, stop_reason
@@ -44,6 +45,7 @@ from ..kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECON
                                   log_width)
 from ..kernels.external import plant_step_pointer
 from ..kernels.faults import OP_DELAY, OP_STUCK_AT, OP_STUCK_HERE
+from ..kernels.sensors import measure_call
 from ..kernels.linear import affine_terms, linear_output
 from ..kernels.mfsmc import D_B_HAT, N_DIAG, N_PARAMS, N_STATE
 from ..kernels.pid import N_DIAG as PID_N_DIAG, N_PARAMS as PID_N_PARAMS, pid_parameters
@@ -415,6 +417,7 @@ class _Engine:
         self._refs(specs, cdt)
         self._metrics_init(specs)
         self._faults(specs, pairs)
+        self._sensors(specs)
         self.keep = sorted({int(r) for r in keep if 0 <= int(r) < N})
         self.keep_slot = np.full(N, -1, dtype=np.int64)
         for i, r in enumerate(self.keep):
@@ -439,13 +442,21 @@ class _Engine:
         self.n_logged_diag = int(self.ndiag.sum()) + self.n_id_diag
         self.lref = np.array([3 if ch.yddot else 2 for ch in chans], dtype=np.int64)    # references logged
         self.width = width = log_width(q, m, int(self.lref.sum()), len(pairs), self.n_logged_diag,
-                                       faults=self.flt is not None)
+                                       faults=self.flt is not None, n_meas=len(self.measured_names))
         if chunk_steps is None:
             # bounded buffers: at most ~32 MiB of kept rows and of command samples per chunk
-            per_step = 8 * (len(self.keep) * width + (N * C * 3 / every if self.vector_refs else 0)) + 1
+            # (and of the sensors' normal draws: two per sample of each noisy stage at most)
+            per_step = 8 * (len(self.keep) * width + (N * C * 3 / every if self.vector_refs else 0)
+                            + N * self.n_noisy * 2) + 1
             chunk_steps = int(max(every, min(self.n_steps + 1, 2 ** 25 / per_step)))
         self.chunk_steps = max(every, (int(chunk_steps) // every) * every)
         self.logbuf = self._new_logbuf()
+        if self.sen is not None:        # the measurement at t = 0, after the plants' reset
+            self._top_up_normals(1)
+            for r in range(N):
+                code = measure_call(self.Y, self.Dp, *self.sen[:13], r)
+                if code:
+                    raise floor_error(code)
         self._diag_names = None
         if self.plants is not None:
             self.kernel = closed_loop_chunk       # serial: the plant's step holds the GIL
@@ -609,6 +620,58 @@ class _Engine:
                     np.zeros((N, m, cap)), np.zeros((N, m), dtype=np.int64), np.zeros((N, m), dtype=np.int64),
                     evk, np.zeros(N, dtype=np.int64), olo, okind, oin, osmp, oval, pg, pms, ppl, plg, pthr, pmat,
                     *terms)
+
+    def _sensors(self, specs):
+        """The arrays of the runs' sensors (:attr:`sen`; ``None`` without sensors, the loop's sensor block then
+        compiled out): each run's :class:`~flightmfsmc.sensors.SensorSuite` as the single run builds it (its
+        stages, parameters, state and the noise Generators of the run's seed)."""
+        self.sen = None
+        self.measured_names = []
+        self.n_noisy = 0
+        if not specs[0].sensors:
+            return
+        N, q, m = self.N, self.q, self.m
+        names = self.out_names + self.in_names
+        suites = [build_suite(s.sensors, names, s.channels, self.dt, None, s.file) for s in specs]
+        su = suites[0]
+        self.measured_names = list(su.measured_names)
+        states, self._rngs = [], []
+        for s, suite in zip(specs, suites):
+            st, rngs = suite.new_state(s.seed, runs=1, buffer=0)
+            states.append(st)
+            self._rngs.append(rngs)
+        ist, fst, line, win = (np.concatenate([st[i] for st in states]) for i in range(4))
+        fp = np.stack([suite.stage_floats() for suite in suites])
+        self.n_noisy = sum(r is not None for r in self._rngs[0])
+        midx = np.array([names.index(n) for n in self.measured_names], dtype=np.int64)
+        self._nb_fill = np.zeros((N, len(su.objects)), dtype=np.int64)
+        self.sen = (np.zeros((N, q)), np.zeros((N, m)), su.stage_kinds, su.stage_targets, su.stage_sources,
+                    su.stage_ints, fp, ist, fst, line, win, np.zeros((N, len(su.objects), 0)),
+                    np.zeros((N, len(su.objects)), dtype=np.int64), midx)
+
+    def _top_up_normals(self, steps):
+        """Enough standard normal draws in each noisy stage's buffer for ``steps`` more measurements (two per
+        sample at most), drawn from its Generator after those left (the same stream as the single run's)."""
+        sen = list(self.sen)
+        nb, ni, ip = sen[11], sen[12], sen[5]
+        need = max([2 * (steps // int(ip[s, 0]) + 2) for s in range(ip.shape[0])] + [0])
+        if nb.shape[2] < need:
+            grown = np.zeros(nb.shape[:2] + (need,))
+            grown[:, :, :nb.shape[2]] = nb
+            nb = sen[11] = grown
+            self.sen = tuple(sen)
+        W = nb.shape[2]
+        for r, rngs in enumerate(self._rngs):
+            for s, rng in enumerate(rngs):
+                if rng is None:
+                    continue
+                i, f = int(ni[r, s]), int(self._nb_fill[r, s])
+                n_left = f - i
+                if n_left >= need:
+                    continue
+                nb[r, s, :n_left] = nb[r, s, i:f].copy()
+                nb[r, s, n_left:] = rng.standard_normal(W - n_left)
+                ni[r, s], self._nb_fill[r, s] = 0, W
 
     def _fault_limits_seen(self):
         """``m_rate_on``, ``m_pos_on`` of runs with faults: a limit counts when it is finite at some logged
@@ -832,6 +895,8 @@ class _Engine:
             else:
                 sig = self.sig
             self.kfrom[:] = k0
+            if self.sen is not None:
+                self._top_up_normals(k1 - k0)
             self._chunk(k0, k1, kc0, sig)
             while np.any(self.status == PAUSED):      # zero tuning engages: in Python, then on from that row
                 paused = np.flatnonzero(self.status == PAUSED)
@@ -869,12 +934,15 @@ class _Engine:
                 self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo, self.lqr, self.indi,
                 self.smc,
                 self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R, self.coord,
-                self.ident, self.flt, self.kfrom, self.resume,
+                self.ident, self.flt, self.sen, self.kfrom, self.resume,
                 self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.lref, self.lgain,
                 self.history_every, self.dec,
                 self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
         if self.plants is None:
             self.kernel(None, *args)
+            for r in np.flatnonzero(self.status == STOPPED_RAISED):
+                if r not in self.errors:        # a sensor's quantized value that is not finite (math.floor's error)
+                    self.errors[r] = floor_error(int(self.bad_which[r]))
         else:
             self.kernel(self._step_pointer, *args)
             self._raise_errors()
@@ -1213,6 +1281,6 @@ def log_columns(engine):
     (:func:`flightmfsmc.simulation.column_names`) but the step index ``k`` -- ``t_s``, outputs, applied
     positions, commands, references, the effectiveness values, the controller's diagnostics."""
     names = column_names(engine.out_names, engine.in_names, engine.specs[0].channels, engine._diagnostic_names(),
-                         faults=engine.flt is not None)
+                         measured_names=engine.measured_names, faults=engine.flt is not None)
     return [names[0]] + names[2:]
 

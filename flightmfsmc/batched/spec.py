@@ -25,6 +25,7 @@ from ..controllers import (indi as indi_controller, lqr as lqr_controller, mfsmc
                           smc as smc_controller)
 from ..errors import ScenarioError
 from ..faults import FaultSet
+from ..sensors import build_suite
 from ..scenario import build_reference
 from ..plants.linear import LinearPlant, load_linear_model, output_derivative_rows, scale_input_matrices
 from ..kernels.closed_loop import (LAW_INDI, LAW_LQR, LAW_MFSMC, LAW_MIMO, LAW_PID, LAW_SMC)
@@ -155,7 +156,7 @@ def unsupported(cfg):
         return f"controller.adaptive = {ctrl['adaptive']!r} (online identification is not batched)"
     if ctrl.get("zero_tuning", {}).get("enabled"):
         return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not batched)"
-    return _unknown_key(cfg, ("run", "plant", "actuator"), TOP_KEYS + ("faults",))
+    return _unknown_key(cfg, ("run", "plant", "actuator"), TOP_KEYS + ("faults", "sensors"))
 
 
 def unsupported_external(cfg, plant, controller=None):
@@ -331,6 +332,9 @@ class RunSpec:
         the excitation ends.
     faults : tuple of dict
         The run's validated ``[[faults]]`` entries (:class:`flightmfsmc.faults.FaultSet`), empty for none.
+    sensors : dict
+        The run's validated ``[sensors.<signal>]`` tables (:func:`flightmfsmc.sensors.build_suite`, noise
+        seeded by ``seed``), empty for none.
     """
 
     dt_s: float
@@ -355,6 +359,7 @@ class RunSpec:
     seed: int | None = None
     controller: object = None
     faults: tuple = ()
+    sensors: dict = field(default_factory=dict)
 
     def with_B(self, B, D=None):
         """A copy with another continuous input matrix ``B`` (and ``D``; by default :func:`scale_input_matrices`'s
@@ -392,7 +397,18 @@ class RunSpec:
             coord = None if ch.coordination is None else id(ch.coordination)
             chans.append((ch.name, ch.input, ch.y, ch.ydot, ch.yddot) + shape + (_command_shape(ch.command), coord))
         return (self.dt_s, self.t_final_s, self.controller_every, self.transient_s, self.state_names,
-                self.input_names, self.output_names, tuple(chans), self.plant is not None, bool(self.faults))
+                self.input_names, self.output_names, tuple(chans), self.plant is not None, bool(self.faults),
+                _sensor_shape(self.sensors))
+
+
+# the sensor keys whose values each run of a batch may have its own (the stages' float parameters)
+_SENSOR_VALUES = {"noise_density", "bias", "bias_walk_density", "quantum", "cutoff_hz", "zeta", "lipschitz"}
+
+
+def _sensor_shape(tables):
+    """The sensors' structure, in table order (the order of the stages): sources, rates, delays, filters."""
+    return tuple((name, tuple(sorted((k, exact_key(v)) for k, v in t.items() if k not in _SENSOR_VALUES)))
+                 for name, t in tables.items())
 
 
 def _command_shape(cmd):
@@ -526,8 +542,14 @@ def run_spec(cfg, file=None, B_scale=None, controller=None):
         if controller is not None and B_scale is None:
             spec.meta["whole_controller"] = (_whole_key(spec, cdt), spec.channels[0].law["table"], controller)
         whole_controller(spec, cdt)     # the single-run builder's checks and messages
+    spec.seed = run["seed"]
+    if cfg.get("sensors"):
+        # after the controller, as scenario.build: the sensor suite's checks and messages
+        spec.sensors = {k: dict(v) for k, v in cfg["sensors"].items()}
+        build_suite(spec.sensors, list(spec.output_names) + list(spec.input_names), spec.channels, spec.dt_s,
+                    None, file)
     if cfg.get("faults"):
-        # after the controller, as scenario.build: the fault set's checks and messages, on the run's own plant
+        # then the fault set's checks and messages, on the run's own plant
         spec.faults = tuple(dict(f) for f in cfg["faults"])
         plant = LinearPlant(spec.A, spec.B, spec.C, spec.D, spec.dt_s, spec.state_names, spec.input_names,
                             spec.output_names, x0=spec.x0)

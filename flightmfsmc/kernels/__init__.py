@@ -3,7 +3,7 @@
 Plain functions over float arrays and scalars, compiled with ``numba.njit(cache=True)``
 (:mod:`.jit`); with ``NUMBA_DISABLE_JIT=1`` the same code runs as plain Python.  The classes users
 see (``SisoMfsmcLaw``, ``MimoMfsmcLaw``, ``PidLaw``, ``SmcLaw``, the LQR and INDI controllers,
-``Actuator``, ``LinearPlant``, the command filters) are thin wrappers over them, and the batched
+``Actuator``, ``LinearPlant``, the command filters, the sensors, ``FaultSet``) are thin wrappers over them, and the batched
 engine's closed loop (:mod:`.closed_loop`) is built from the same functions, so a single run and a
 batch of runs do the same float operations.  This package imports nothing from the rest of
 ``flightmfsmc``.
@@ -12,8 +12,10 @@ Modules: :mod:`.mfsmc` (the SISO MFSMC law step, thesis 3.148-3.153, 3.228-3.237
 (the coupled-B MIMO MFSMC law step, thesis 3.205-3.210), :mod:`.pid`, :mod:`.smc`, :mod:`.lqr` and
 :mod:`.indi` (the baselines' steps: PID, model-based SMC, LQR servo, INDI), :mod:`.actuator`
 (first-order lag with rate and position limits), :mod:`.linear` (ZOH linear plant step),
-:mod:`.filters` (first- and second-order command filters, thesis 3.3.3/3.3.4), :mod:`.closed_loop`
-(N runs of plant, actuators, filters, turn coordination and every law with on-the-fly metrics) and
+:mod:`.filters` (first- and second-order command filters, thesis 3.3.3/3.3.4), :mod:`.sensors` (the
+sensor chain, the acceleration sources and the synchroniser), :mod:`.faults` (the input faults' step and
+start), :mod:`.closed_loop` (N runs of plant, actuators, faults, sensors, filters, turn coordination and
+every law with on-the-fly metrics) and
 :mod:`.external` (the C call back through which the closed loop steps a plant written in Python).
 """
 from __future__ import annotations

@@ -20,7 +20,8 @@ step functions of this package in the order of ``flightmfsmc.simulation.simulate
    ``k`` kept), the first offender recorded (commands first, then outputs);
 4. the faults starting at this step (:func:`~.faults.fault_start` and the changes worked out by the
    caller), the actuators (:func:`~.actuator.actuator_step`), the fault path between them and the plant
-   (:func:`~.faults.fault_transform`) and the plant (:func:`~.linear.linear_step`).
+   (:func:`~.faults.fault_transform`), the plant (:func:`~.linear.linear_step`) and the sensors, which
+   form the measured outputs and positions the laws read at the next step (:func:`~.sensors.sensors_measure`).
 
 A yaw-rate channel may add a turn-coordination term to its references from the row's measurements
 (:func:`coordination_term`).  The SISO MFSMC laws may take their ``b_hat`` from an online
@@ -46,6 +47,7 @@ from .faults import fault_start, fault_transform
 from .filters import first_order_step, second_order_step
 from .jit import inline_kernel, kernel, parallel_kernel, prange
 from .linear import linear_step
+from .sensors import sensors_measure
 from .mfsmc import D_INSIDE, D_OK, D_PHI, P_C_B, S_G_HAT, STEP_OK, siso_mfsmc_step
 from .rls import RLS_NOT_FINITE, RLS_UPDATED, S_LAM, S_UPDATED, rls_update
 from .mimo import (D_INSIDE as MIMO_D_INSIDE, D_OK as MIMO_D_OK, D_PHI as MIMO_D_PHI, I_D, I_Y, I_YD, I_YDDOT,
@@ -106,11 +108,12 @@ N_CI = 8
 G_MPS2 = 9.80665
 
 
-def log_width(q, m, n_refs, n_gains, n_diag, faults=False):
+def log_width(q, m, n_refs, n_gains, n_diag, faults=False, n_meas=0):
     """Values per row of the log buffer, the float columns of the log in its order: the time, outputs,
-    positions, commands, with ``faults`` the plant's inputs, the channels' references (``n_refs`` in
-    all), the logged effectiveness values (``n_gains``) and the laws' diagnostics (``n_diag``)."""
-    return 1 + q + (3 if faults else 2) * m + int(n_refs) + int(n_gains) + int(n_diag)
+    positions, commands, the ``n_meas`` measured signals of sensors, with ``faults`` the plant's inputs,
+    the channels' references (``n_refs`` in all), the logged effectiveness values (``n_gains``) and the
+    laws' diagnostics (``n_diag``)."""
+    return 1 + q + (3 if faults else 2) * m + int(n_meas) + int(n_refs) + int(n_gains) + int(n_diag)
 
 
 @inline_kernel
@@ -257,7 +260,7 @@ def _copy_terms(pc, ps, pf, cnt, src, coef, r, e):
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, kfrom, resume,
+               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, kfrom, resume,
                MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
@@ -270,6 +273,9 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
     resume[r] = 0
     phase = ks % every
     kc = ks // every
+    # what the laws read: the measured outputs and positions (with sensors), else the true ones
+    Yl = Y if sen is None else sen[0]
+    Dl = Dp if sen is None else sen[1]
     for k in range(ks, k1):
         new_ctrl = phase == 0
         if new_ctrl and not (skip and k == ks):
@@ -307,7 +313,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 for c in range(C):
                     if ckind[c] != COORD_NONE:      # added to the sampled references, and logged with them
                         ta, tb = coordination_term(ckind[c], coord[1][c], coord[2][c], coord[3][c], coord[4][c],
-                                                   coord[5][c], Y, Dp, r, q)
+                                                   coord[5][c], Yl, Dl, r, q)
                         R[r, c, 0] = R[r, c, 0] + ta
                         R[r, c, 1] = R[r, c, 1] + tb
             failed = False
@@ -317,10 +323,10 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 # one coupled law over all channels: its inputs in channel order, its commands to their inputs
                 mpar, mch, mmat, mst, minp, mwork, mu, mdiag = mimo
                 for c in range(C):
-                    minp[r, I_Y, c] = Y[r, iy[c]]
-                    minp[r, I_YDOT, c] = Y[r, iyd[c]]
-                    minp[r, I_YDDOT, c] = Y[r, iydd[c]]
-                    minp[r, I_D, c] = Dp[r, in_idx[c]]
+                    minp[r, I_Y, c] = Yl[r, iy[c]]
+                    minp[r, I_YDOT, c] = Yl[r, iyd[c]]
+                    minp[r, I_YDDOT, c] = Yl[r, iydd[c]]
+                    minp[r, I_D, c] = Dl[r, in_idx[c]]
                     minp[r, I_YD, c] = R[r, c, 0]
                     minp[r, I_YDOTD, c] = R[r, c, 1]
                     minp[r, I_YDDOTD, c] = R[r, c, 2]
@@ -334,9 +340,9 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 # the LQR servo law: the fed-back states z from the measurements (outputs, then positions)
                 F, Kz, Ki, bd, ldt, iz, xi, z, yv, ydv, lu, ldg = lqr
                 for i in range(iz.shape[0]):
-                    z[r, i] = Y[r, iz[i]] if iz[i] < q else Dp[r, iz[i] - q]
+                    z[r, i] = Yl[r, iz[i]] if iz[i] < q else Dl[r, iz[i] - q]
                 for c in range(C):
-                    yv[r, c] = Y[r, iy[c]]
+                    yv[r, c] = Yl[r, iy[c]]
                     ydv[r, c] = R[r, c, 0]
                 lqr_step(F[r], Kz[r], Ki[r], bd[r], ldt[r], xi[r], z[r], yv[r], ydv[r], lu[r], ldg[r])
                 for c in range(C):
@@ -344,11 +350,11 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             if indi is not None:
                 K, Bm, Binv, ldt, e_int, iinp, lu, ldg = indi
                 for c in range(C):
-                    iinp[r, INDI_I_Y, c] = Y[r, iy[c]]
+                    iinp[r, INDI_I_Y, c] = Yl[r, iy[c]]
                     iinp[r, INDI_I_YD, c] = R[r, c, 0]
                     iinp[r, INDI_I_YDOTD, c] = R[r, c, 1]
-                    iinp[r, INDI_I_YDOT, c] = Y[r, iyd[c]]
-                    iinp[r, INDI_I_D, c] = Dp[r, in_idx[c]]
+                    iinp[r, INDI_I_YDOT, c] = Yl[r, iyd[c]]
+                    iinp[r, INDI_I_D, c] = Dl[r, in_idx[c]]
                 indi_step(K[r], Bm[r], Binv[r], ldt[r], e_int[r], iinp[r], lu[r], ldg[r, :INDI_N_DIAG * C])
                 for c in range(C):
                     U[r, in_idx[c]] = lu[r, c]
@@ -361,11 +367,11 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     known = 0.0
                     for t in range(snd[c]):
                         i = sdi[c, t]
-                        known = known + sdb[r, c, t] * (Y[r, i] if i < q else Dp[r, i - q])
+                        known = known + sdb[r, c, t] * (Yl[r, i] if i < q else Dl[r, i - q])
                     for t in range(snx[c]):
                         i = six[c, t]
-                        sx[r, c, t] = Y[r, i] if i < q else Dp[r, i - q]
-                    wv = smc_step(sp[r], smf[r], sst[r], dg2, c, Y[r, iy[c]], Y[r, iyd[c]], sx[r, c, :snx[c]],
+                        sx[r, c, t] = Yl[r, i] if i < q else Dl[r, i - q]
+                    wv = smc_step(sp[r], smf[r], sst[r], dg2, c, Yl[r, iy[c]], Yl[r, iyd[c]], sx[r, c, :snx[c]],
                                   R[r, c, 0], R[r, c, 1], known)
                     sw[r, c] = wv - known
                 for c in range(C):
@@ -398,7 +404,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                                 elif jj < 2 * third:
                                     v = -amp[r, c]
                             U[r, in_idx[c]] = v
-                        if _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg,
+                        if _identify(r, Yl, Dl, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg,
                                      BL, iflags[1], 0.0) == RLS_NOT_FINITE:
                             status[r] = STOPPED_ID_NOT_FINITE
                             stop_k[r] = k
@@ -420,7 +426,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     else:
                         exc[r] = 0.0
                         if iflags[0] == ID_ONLINE or iflags[2] != 0:
-                            if _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax,
+                            if _identify(r, Yl, Dl, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax,
                                          isg, BL, iflags[1], ipar[r, 3]) == RLS_NOT_FINITE:
                                 status[r] = STOPPED_ID_NOT_FINITE
                                 stop_k[r] = k
@@ -431,13 +437,13 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             for c in range(C if lkind[0] < LAW_MIMO and not exciting else 0):
                 j = in_idx[c]
                 if lkind[c] == LAW_MFSMC:
-                    u, st = siso_mfsmc_step(lpar, lst, ldiag, r * C + c, Y[r, iy[c]], Y[r, iyd[c]],
-                                            Y[r, iydd[c]], Dp[r, j], R[r, c, 0], R[r, c, 1], R[r, c, 2])
+                    u, st = siso_mfsmc_step(lpar, lst, ldiag, r * C + c, Yl[r, iy[c]], Yl[r, iyd[c]],
+                                            Yl[r, iydd[c]], Dl[r, j], R[r, c, 0], R[r, c, 1], R[r, c, 2])
                     if st != STEP_OK:
                         failed = True
                         break
                 else:
-                    u = pid_step(lpar, lst, ldiag, r * C + c, Y[r, iy[c]], R[r, c, 0], R[r, c, 1])
+                    u = pid_step(lpar, lst, ldiag, r * C + c, Yl[r, iy[c]], R[r, c, 0], R[r, c, 1])
                 U[r, j] = u
             if failed:
                 status[r] = STOPPED_ZERO_DIVISION
@@ -568,6 +574,12 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             for i in range(m):
                 logbuf[slot, p, kk] = U[r, i]
                 p += 1
+            if sen is not None:         # with sensors: the measured signals they change (<signal>_meas)
+                midx = sen[13]
+                for i in range(midx.shape[0]):
+                    j = midx[i]
+                    logbuf[slot, p, kk] = sen[0][r, j] if j < q else sen[1][r, j - q]
+                    p += 1
             if flt is not None:         # with faults: what the plant received (its <input>_plant columns)
                 for i in range(m):
                     logbuf[slot, p, kk] = flt[1][r, i]
@@ -700,6 +712,15 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 rows[r] = k + 1     # row k is logged: the plant failed while advancing from it
                 bad_which[r] = code
                 return
+        if sen is not None:     # the sensors measure the new outputs and (sensed) positions
+            code = sensors_measure(Y, Dp, sen[0], sen[1], sen[2], sen[3], sen[4], sen[5], sen[6], sen[7], sen[8],
+                                   sen[9], sen[10], sen[11], sen[12], r)
+            if code != 0:       # a quantized value that is not finite: the per-step loop's stop, row k logged
+                status[r] = STOPPED_RAISED
+                stop_k[r] = k
+                rows[r] = k + 1
+                bad_which[r] = code
+                return
         phase += 1
         if phase == every:
             phase = 0
@@ -714,7 +735,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                   in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, kfrom, resume,
+                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, kfrom, resume,
                   MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                   bad_which, bad_value):
     for r in range(X.shape[0]):
@@ -722,7 +743,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                        bad_which, bad_value)
 
@@ -730,7 +751,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
 def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                     in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, kfrom, resume,
+                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, kfrom, resume,
                     MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                     bad_which, bad_value):
     for i in prange(X.shape[0]):
@@ -739,7 +760,7 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                        bad_which, bad_value)
 
@@ -840,6 +861,15 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         thresholds of each channel (N, E, C, 2), whether the plant changed (N, E) int64: 1, or -1 when
         the faults of that step raised (the run stops as ``STOPPED_RAISED``, row ``k`` logged), and its
         :func:`~.linear.affine_terms` of ``(Ad, Bd)`` and ``(C, D)`` (N, E, rows[, n + m]).
+    sen : tuple of arrays or None
+        The runs' sensors (``None``: none, the block compiled out; :mod:`.sensors`): the measured outputs
+        and positions the laws read (N, q), (N, m), each stage's kind, measurement written and read (S,)
+        int64, its integer parameters (S, N_IP) int64, its float parameters (N, S, N_FP), the state
+        (N, S, N_IS) int64 and (N, S, N_FS), delay lines (N, S, cap), windows (N, S, every), standard normal
+        draws (N, S, n) and the next one's place (N, S) int64 (the caller fills them from each stage's own
+        generator between calls), and the measurements logged as ``<signal>_meas`` (n_meas,) int64.  The
+        measured vector is formed after each plant step; a quantized value that is not finite stops the run as
+        ``STOPPED_RAISED`` (``bad_which`` = :data:`~.sensors.SENSOR_FLOOR_INF` or ``_NAN``), row ``k`` logged.
     kfrom, resume : (N,) int64
         The step each run takes up in this call (``k0``, or a paused run's step) and whether that
         step's references and controller already ran (a resumed engagement: 1, cleared on entry).
@@ -850,8 +880,8 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         of row ``k`` at ``logbuf[slot, p, k - k0]`` (column-major, so each log column is contiguous).
         A row is the log's float columns in its order (:func:`log_width`): ``t = k dt``, outputs,
         positions, commands, the first ``lref[c]`` references of each channel (``lref`` (C,) int64: 3,
-        or 2 without ``yddot``) -- with faults the plant's inputs ``Dpl`` between the commands and
-        the references --, the run's logged effectiveness values ``lgain[r]`` (N, n_gains), then
+        or 2 without ``yddot``) -- with sensors the measured signals, with faults the plant's inputs ``Dpl``,
+        between the commands and the references --, the run's logged effectiveness values ``lgain[r]`` (N, n_gains), then
         the diagnostics; so the block of a run is the log's frame as it is (no copy).
     history_every : int
         > 0: ``dec[3c + (0, 1, 2), k // history_every, r]`` = y, y_ref, command of channel c.
