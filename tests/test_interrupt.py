@@ -16,13 +16,15 @@ import pytest
 from conftest import SCENARIOS, THESIS
 
 GYRO_NOISE = SCENARIOS / "robustness" / "thesis_roll_gyro_noise.toml"
+# the per-step loop asked for (a scenario with sensors flies compiled otherwise): minutes for 400 s
+PER_STEP = 'run.engine="python"'
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_the_run_and_keeps_its_log(tmp_path, sig):
     out = tmp_path / "r"
-    # a scenario with sensors runs on the per-step loop (minutes for 400 s): the signal lands in the loop
-    p = subprocess.Popen([sys.executable, "-m", "flightmfsmc", "run", str(GYRO_NOISE), "--set",
+    # on the per-step loop (minutes for 400 s): the signal lands in the loop
+    p = subprocess.Popen([sys.executable, "-m", "flightmfsmc", "run", str(GYRO_NOISE), "--set", PER_STEP, "--set",
                           "run.t_final_s=400", "--set", "run.max_abs_output=1e12",
                           "--set", "run.max_abs_command=1e12", "--no-figures", "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -89,7 +91,7 @@ def test_a_loop_of_runs_stops_after_the_interrupted_one(tmp_path):
     try:
         with pytest.raises(KeyboardInterrupt):
             for i in range(3):
-                out = run_scenario(GYRO_NOISE, ["run.t_final_s=200", "run.max_abs_command=1e12"],
+                out = run_scenario(GYRO_NOISE, ["run.t_final_s=200", "run.max_abs_command=1e12", PER_STEP],
                                    out_dir=tmp_path / f"r{i}", figures=False)
                 done.append(out.summary["status"])
     finally:
@@ -131,7 +133,7 @@ def test_a_signal_the_loop_did_not_take_is_raised_when_the_block_ends():
 @pytest.mark.parametrize("scenario", [THESIS / "3_3_4_roll.toml", GYRO_NOISE])
 def test_the_compiled_and_the_per_step_loop_take_an_interrupt_alike(tmp_path, monkeypatch, scenario):
     """An interrupt seen at the second poll: the compiled loop (3.3.4 roll) polls between chunks of the
-    log, the per-step loop (sensors) every 1024 steps; both end "interrupted" with a log whose rows are
+    log, the per-step loop (asked for, on the gyro-noise case) every 1024 steps; both end "interrupted" with a log whose rows are
     complete and end one step before t_stop_s (oracle: the row count and the times themselves)."""
     from flightmfsmc import runner, simulation
     from flightmfsmc.runner import run_scenario
@@ -145,7 +147,7 @@ def test_the_compiled_and_the_per_step_loop_take_an_interrupt_alike(tmp_path, mo
     monkeypatch.setattr(runner, "take_interrupt", second_poll)
     monkeypatch.setattr(simulation, "take_interrupt", second_poll)
     monkeypatch.setattr(simulation, "CHUNK_STEPS", 1500)
-    out = run_scenario(scenario, ["run.t_final_s=8"])
+    out = run_scenario(scenario, ["run.t_final_s=8"] + ([PER_STEP] if scenario == GYRO_NOISE else []))
     s = out.summary
     assert out.engine == ("compiled" if scenario.name == "3_3_4_roll.toml" else "python")
     assert s["status"] == "interrupted" and "interrupted" in s["reason"]
