@@ -11,7 +11,10 @@ per-step loop), interleaved over the repeats so that machine-speed drift hits bo
    per wall second of the difference (target: 100x);
 3. row 1 for every controller the compiled loop flies (the 3.3.4 and 3.3.6 roll steps and the
    baselines of ``scenarios/baselines/3_3_4_roll_*.toml``; the baselines' design -- an LQR's
-   Riccati equation, for one -- is inside, as in every run).
+   Riccati equation, for one -- is inside, as in every run);
+4. row 1 for the degraded runs of ``scenarios/robustness/thesis_roll_*.toml`` the compiled loop flies
+   (sensors: gyro noise with each acceleration source's default, a whole sensor chain; faults: an
+   aileron loss, a transport delay, limits cut and a stuck rudder, a B entry changed), 8 s each.
 
 The first in-process call (numba's kernels loaded from the on-disk cache, or compiled) is timed
 apart. Usage: ``python benchmarks/bench_run.py [--repeats 5]``.
@@ -33,6 +36,11 @@ ENGINES = ("auto", "python")
 CONTROLLERS = {"SISO MFSMC": SCENARIO, "coupled MIMO MFSMC": ROOT / "scenarios" / "thesis" / "3_3_6_roll.toml",
                **{name: ROOT / "scenarios" / "baselines" / f"3_3_4_roll_{key}.toml"
                   for name, key in (("PID", "pid"), ("LQR", "lqr"), ("INDI", "indi"), ("SMC", "smc"))}}
+# the degraded runs of the robustness study the compiled loop flies (their own t_final_s, 8 s)
+DEGRADED = {name: ROOT / "scenarios" / "robustness" / f"thesis_roll_{key}.toml"
+            for name, key in (("gyro noise", "gyro_noise"), ("sensor chain", "sensor_chain"),
+                              ("aileron loss", "aileron_loss"), ("20 ms delay", "delay_20ms"),
+                              ("limits cut, stuck", "actuator_faults"), ("B entry changed", "plant_change"))}
 
 
 def in_process(engine, t_final_s=10.0, scenario=SCENARIO):
@@ -53,6 +61,22 @@ def cli(engine, t_final_s):
         if r.returncode != 0:
             raise SystemExit(f"{' '.join(cmd)} failed: {r.stderr.strip()}")
         return wall
+
+
+def _rows(scenarios, t_final_s, repeats):
+    for name, scen in scenarios.items():
+        for e in ENGINES:
+            in_process(e, 0.1, scen)                 # its kernels loaded, its first call paid
+        t = {e: [] for e in ENGINES}
+        engine = None
+        for _ in range(repeats):
+            for e in ENGINES:
+                wall, ran = in_process(e, t_final_s, scen)
+                t[e].append(wall)
+                engine = ran if e == "auto" else engine
+        a, p = statistics.median(t["auto"]), statistics.median(t["python"])
+        print(f"  {name:20s} {engine:8s} {a * 1e3:7.1f} ms ({t_final_s / a:6.0f}x real time), per-step "
+              f"{p * 1e3:7.1f} ms ({t_final_s / p:5.0f}x): {p / a:5.1f}x faster")
 
 
 def main():
@@ -80,16 +104,9 @@ def main():
     r = statistics.median(inproc["python"]) / statistics.median(inproc["auto"])
     print(f"  compiled / per-step speed-up: {r:.1f}x")
     print(f"every controller of the compiled loop, in-process run_scenario, 10 s simulated, median of {args.repeats}:")
-    for name, scen in CONTROLLERS.items():
-        for e in ENGINES:
-            in_process(e, 0.1, scen)                 # its kernels loaded, its first call paid
-        t = {e: [] for e in ENGINES}
-        for _ in range(args.repeats):
-            for e in ENGINES:
-                t[e].append(in_process(e, 10.0, scen)[0])
-        a, p = statistics.median(t["auto"]), statistics.median(t["python"])
-        print(f"  {name:20s} compiled {a * 1e3:7.1f} ms ({10.0 / a:6.0f}x real time), per-step {p * 1e3:7.1f} ms "
-              f"({10.0 / p:5.0f}x): {p / a:5.1f}x faster")
+    _rows(CONTROLLERS, 10.0, args.repeats)
+    print(f"degraded runs (sensors, faults), in-process run_scenario, 8 s simulated, median of {args.repeats}:")
+    _rows(DEGRADED, 8.0, args.repeats)
     print(f"command line with log and figures, 110 s minus 10 s, median of {len(diff['auto'])}:")
     for e in ENGINES:
         m = statistics.median(diff[e])

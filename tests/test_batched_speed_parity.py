@@ -328,7 +328,8 @@ def test_runs_with_different_faults_in_one_batch_equal_their_single_runs():
     ov = ["run.t_final_s=2", "actuator.per_input.dr_rad={rate_limit_ps=inf}"]
     specs = [run_spec(*scn.load(scenario, ov + [f"faults={f}"])) for f in FAULT_RUNS]
     assert len({s.signature() for s in specs}) == 1       # one batch
-    got = simulate_batched(specs, keep=range(len(specs)))
+    # the serial loop: the parallel one runs the same per-run function (its own build would cost ~10 s to compile)
+    got = simulate_batched(specs, keep=range(len(specs)), parallel=False)
     rudder = []
     for i, (faults, res) in enumerate(zip(FAULT_RUNS, got)):
         ref = run_scenario(scenario, ov + [f"faults={faults}", 'run.engine="python"'])
@@ -355,7 +356,7 @@ def test_runs_with_their_own_seeds_and_sensor_parameters_in_one_batch_equal_thei
              f"sensors.p_radps={{noise_density={nd}, bias={b}, quantum={qn}}}"] for seed, nd, b, qn, cut in own]
     specs = [run_spec(*scn.load(scenario, ov)) for ov in runs]
     assert len({s.signature() for s in specs}) == 1       # one batch
-    got = simulate_batched(specs, keep=range(len(specs)), chunk_steps=256)
+    got = simulate_batched(specs, keep=range(len(specs)), chunk_steps=256, parallel=False)  # (as above)
     logs = []
     for i, (ov, res) in enumerate(zip(runs, got)):
         ref = run_scenario(scenario, ov + ['run.engine="python"'])

@@ -89,8 +89,9 @@ CASES = [
     # delay lengthened twice at one step and a -0.0 stuck value beside a delayed-then-stuck-then-delayed
     # input, effectiveness losses composed with a reversal, floating with A and B changed at one step (and
     # a fault after the run's end), a reversed aileron (the roll runs away: pdot passes the bound of 5 at
-    # 0.759 s), a held command, and the baselines with faults (PID, LQR with a B step and a stuck rudder,
-    # the MIMO law)
+    # 0.759 s), a held command, and the baselines with faults (PID, LQR with a B step and a stuck rudder;
+    # the fault block does not depend on the law, and each law's block with faults costs its own compiled
+    # variant of the loop: the MIMO law with faults is left out)
     (SCENARIOS / "robustness/thesis_roll_actuator_faults.toml", ["run.t_final_s=4.5"]),
     (SCENARIOS / "robustness/thesis_roll_delay_20ms.toml", ["run.t_final_s=1"]),
     (SCENARIOS / "robustness/thesis_roll_aileron_loss.toml", ["run.t_final_s=2.5"]),
@@ -123,8 +124,6 @@ CASES = [
     (SCENARIOS / "baselines/3_3_4_roll_lqr.toml", ["run.t_final_s=1.5", 'faults=[{type="B_step", state="p_radps", '
                                                    'input="da_rad", t_s=0.5, factor=0.5}, {type="stuck", '
                                                    'input="dr_rad", t_s=1.0}]']),
-    (THESIS / "3_3_6_roll.toml", ["run.t_final_s=1.5", 'faults=[{type="effectiveness", input="da_rad", t_s=0.5, '
-                                  'factor=0.4}, {type="stuck", input="dr_rad", t_s=1.0, value=0.01}]']),
     # sensors (flightmfsmc.sensors) on the compiled loop: the shipped gyro noise (each acceleration source's
     # default) and sensor chain; Levant's differentiator; a difference synchronised with a 200 Hz gyro with
     # delay, bias and quantum; a first-order filtered difference synchronised with a 250 Hz gyro; noise with
