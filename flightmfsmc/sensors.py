@@ -556,7 +556,7 @@ class SensorSuite:
     def new_state(self, seed=None, runs=1, buffer=_BLOCK + 2):
         """Fresh state arrays for ``runs`` runs of this suite (:func:`flightmfsmc.kernels.sensors.sensors_measure`):
         ``(ist, fst, line, win, nb, ni)``, the chains' biases at their ``bias``, and the stages' noise
-        Generators (``None`` for a stage without noise) of ``seed``."""
+        Generators of ``seed`` (``None`` for a stage that draws nothing: no noise, no bias walk)."""
         S = len(self.objects)
         ist = np.zeros((runs, S, N_IS), dtype=np.int64)
         fst = np.zeros((runs, S, N_FS))
@@ -567,7 +567,9 @@ class SensorSuite:
         win = np.zeros((runs, S, max(1, int(self.stage_ints[:, 0].max(initial=1)))))
         nb = np.zeros((runs, S, buffer))
         ni = np.zeros((runs, S), dtype=np.int64)
-        rngs = [signal_rng(seed, n) if n is not None else None for n in self.noise_names]
+        # a Generator for each stage that draws (noise or a bias walk): the others read no draws
+        rngs = [signal_rng(seed, n) if n is not None and (o.sigma or o.sigma_walk) else None
+                for n, o in zip(self.noise_names, self.objects)]
         return (ist, fst, line, win, nb, ni), rngs
 
     def reset(self, seed=None):

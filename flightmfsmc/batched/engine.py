@@ -632,7 +632,12 @@ class _Engine:
             return
         N, q, m = self.N, self.q, self.m
         names = self.out_names + self.in_names
-        suites = [build_suite(s.sensors, names, s.channels, self.dt, None, s.file) for s in specs]
+        cache, suites = {}, []
+        for s in specs:         # one suite per distinct set of tables (its stages' parameters); seeds per run
+            key = exact_key(s.sensors)
+            if key not in cache:
+                cache[key] = build_suite(s.sensors, names, s.channels, self.dt, None, s.file)
+            suites.append(cache[key])
         su = suites[0]
         self.measured_names = list(su.measured_names)
         states, self._rngs = [], []
