@@ -41,7 +41,7 @@ from ..kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECON
                                   LAW_LQR, LAW_MFSMC, LAW_MIMO,
                                   LAW_PID, LAW_SMC, SMC_LOGGED, COORD_LINEAR, COORD_NONLINEAR, CI_BETA,
                                   CI_BETADOT, CI_P, CI_PHI, CI_Q, CI_R, CI_THETA, CI_VT, closed_loop_chunk,
-                                  closed_loop_chunk_parallel, closed_loop_one, filter_max_abs,
+                                  closed_loop_chunk_parallel, filter_max_abs,
                                   log_width)
 from ..kernels.external import plant_step_pointer
 from ..kernels.faults import OP_DELAY, OP_STUCK_AT, OP_STUCK_HERE
@@ -459,12 +459,10 @@ class _Engine:
                     raise floor_error(code)
         self._diag_names = None
         if self.plants is not None:
-            # serial: the plant's step holds the GIL (a single run: the per-run function called from Python)
-            self.kernel = closed_loop_one if N == 1 else closed_loop_chunk
+            self.kernel = closed_loop_chunk       # serial: the plant's step holds the GIL
             self._step_pointer = plant_step_pointer(self._plant_step)    # alive as long as the engine
         else:
-            self.kernel = (closed_loop_one if N == 1 else closed_loop_chunk_parallel if _use_parallel(N, parallel)
-                           else closed_loop_chunk)
+            self.kernel = closed_loop_chunk_parallel if _use_parallel(N, parallel) else closed_loop_chunk
 
     def _plant_step(self, r):
         """Advance run ``r``'s plant stepped through Python from ``Dp[r]`` into ``Y[r]``: 0, or 1 with what it
@@ -548,7 +546,7 @@ class _Engine:
         self.flt = None
         if not specs[0].faults:
             return
-        N, m, C, q, n, dt = self.N, self.m, self.C, self.q, self.n, self.dt
+        N, m, C, dt = self.N, self.m, self.C, self.dt
         runs = []
         for s in specs:
             plant = LinearPlant(s.A, s.B, s.C, s.D, dt, s.state_names, s.input_names, s.output_names, x0=s.x0)
