@@ -20,6 +20,18 @@ GYRO_NOISE = SCENARIOS / "robustness" / "thesis_roll_gyro_noise.toml"
 PER_STEP = 'run.engine="python"'
 
 
+@pytest.fixture(autouse=True)
+def _ctrl_c_handled():
+    """These tests are about a process whose Ctrl-C is handled: a pytest started as a background job of a
+    non-interactive shell inherits SIGINT ignored, where deferred_interrupts does nothing by design (a
+    sweep's worker) and the signals these tests send would be lost or end the session."""
+    before = signal.getsignal(signal.SIGINT)
+    if before is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_the_run_and_keeps_its_log(tmp_path, sig):
     out = tmp_path / "r"
