@@ -41,7 +41,7 @@ from ..kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECON
                                   LAW_LQR, LAW_MFSMC, LAW_MIMO,
                                   LAW_PID, LAW_SMC, SMC_LOGGED, COORD_LINEAR, COORD_NONLINEAR, CI_BETA,
                                   CI_BETADOT, CI_P, CI_PHI, CI_Q, CI_R, CI_THETA, CI_VT, closed_loop_chunk,
-                                  closed_loop_chunk_parallel, filter_max_abs,
+                                  closed_loop_chunk_parallel, closed_loop_one, filter_max_abs,
                                   log_width)
 from ..kernels.external import plant_step_pointer
 from ..kernels.faults import OP_DELAY, OP_STUCK_AT, OP_STUCK_HERE
@@ -459,10 +459,12 @@ class _Engine:
                     raise floor_error(code)
         self._diag_names = None
         if self.plants is not None:
-            self.kernel = closed_loop_chunk       # serial: the plant's step holds the GIL
+            # serial: the plant's step holds the GIL (a single run: the per-run function called from Python)
+            self.kernel = closed_loop_one if N == 1 else closed_loop_chunk
             self._step_pointer = plant_step_pointer(self._plant_step)    # alive as long as the engine
         else:
-            self.kernel = closed_loop_chunk_parallel if _use_parallel(N, parallel) else closed_loop_chunk
+            self.kernel = (closed_loop_one if N == 1 else closed_loop_chunk_parallel if _use_parallel(N, parallel)
+                           else closed_loop_chunk)
 
     def _plant_step(self, r):
         """Advance run ``r``'s plant stepped through Python from ``Dp[r]`` into ``Y[r]``: 0, or 1 with what it

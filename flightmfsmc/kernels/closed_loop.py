@@ -38,6 +38,7 @@ between chunks).  Units: the model's (SI, radians), seconds.  Imports nothing of
 """
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
@@ -69,7 +70,7 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION", "STOPPED
            "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "LAW_LQR", "LAW_INDI", "LAW_SMC", "SMC_LOGGED",
            "COORD_NONE", "COORD_LINEAR", "COORD_NONLINEAR", "CI_PHI", "CI_P", "CI_VT", "CI_THETA", "CI_Q", "CI_R",
            "CI_BETA", "CI_BETADOT", "N_CI", "G_MPS2", "coordination_term", "log_width",
-           "closed_loop_chunk", "closed_loop_chunk_parallel", "filter_max_abs"]
+           "closed_loop_chunk", "closed_loop_chunk_parallel", "closed_loop_one", "filter_max_abs"]
 
 # status of a run
 RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION, STOPPED_RAISED, STOPPED_ID_NOT_FINITE, PAUSED = 0, 1, 2, 3, 4, 5, 6
@@ -895,6 +896,20 @@ closed_loop_chunk = kernel(_chunk_serial)
 closed_loop_chunk.__doc__ = _DOC
 closed_loop_chunk_parallel = parallel_kernel(_chunk_parallel)
 closed_loop_chunk_parallel.__doc__ = _DOC
+# the place of coord in the loops' arguments after plant_step, which they take first and the per-run function
+# right after coord
+_I_COORD = list(inspect.signature(_chunk_serial).parameters).index("coord") - 1
+
+
+def closed_loop_one(plant_step, *args):
+    """:func:`closed_loop_chunk` of a batch of one run (its arguments), calling the compiled per-run function
+    from Python: no compiled loop over the runs to build for it (about 2 s a variant of the loop, which a
+    fresh install pays once per variant), for the cost of one call from Python per chunk."""
+    status = args[-5]
+    if status[0] == RUNNING:
+        _run_chunk(0, *args[:_I_COORD + 1], plant_step, *args[_I_COORD + 1:])
+
+
 @kernel
 def filter_max_abs(kind, fpar, u, udot, fst, out):
     """Largest ``|y_d|`` of each run's filtered command: ``u, udot`` (N, n) samples, ``fst`` (N, 2)
