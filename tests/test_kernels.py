@@ -539,3 +539,57 @@ def test_every_kernel_is_compiled_without_reference_counting():
                 found += 1
                 with_nrt += obj.targetoptions.get("_nrt", True) is not False
     assert found > 20 and with_nrt == 0, (found, with_nrt)
+
+
+@pytest.mark.skipif(bool(os.environ.get("NUMBA_DISABLE_JIT")), reason="no dispatchers without the JIT")
+def test_one_build_of_the_loop_serves_every_law_fault_and_sensor():
+    """numba compiles a function once per distinct argument types (about 20 s for the closed loop); the
+    loop's optional blocks are therefore always arrays (absent ones empty), so the SISO law, PID, the MIMO
+    law, LQR, INDI, SMC, faults, sensors, zero tuning and their combinations on linear plants all call one
+    build of the per-run loop.  Oracle: the dispatcher's own list of builds, counted over the runs of this
+    test (a block passed as ``None`` again, or a builder making an array of another dtype, number of
+    dimensions or layout, adds a build; :func:`check_block` refuses the second before it gets there)."""
+    import inspect
+
+    from flightmfsmc.kernels import closed_loop as cl
+    from flightmfsmc.runner import run_scenario
+
+    sc = ROOT / "scenarios"
+    cases = [(sc / "thesis/3_3_4_roll.toml", []), (sc / "thesis/3_3_6_roll.toml", []),
+             (sc / "baselines/3_3_4_roll_pid.toml", []), (sc / "baselines/3_3_4_roll_lqr.toml", []),
+             (sc / "baselines/3_3_4_roll_indi.toml", []), (sc / "baselines/3_3_4_roll_smc.toml", []),
+             (sc / "robustness/thesis_roll_aileron_loss.toml", []),
+             (sc / "robustness/thesis_roll_gyro_noise.toml", []),
+             (sc / "baselines/3_3_4_roll_lqr.toml", ['faults=[{type="stuck", input="dr_rad", t_s=0.1}]',
+                                                     "sensors.p_radps={quantum=1e-3}"]),
+             (sc / "thesis/ablation/3_3_4_roll_zero_tuning.toml", [])]
+    i_ptr = list(inspect.signature(cl._run_chunk.py_func).parameters).index("plant_step")
+    builds = set()
+    for path, ov in cases:
+        out = run_scenario(path, ["run.t_final_s=0.3", *ov])
+        assert out.engine == "compiled", (path.name, out.engine)
+        builds |= {sig for sig in cl._run_chunk.signatures if str(sig[i_ptr]) == "none"}
+    assert len(builds) == 1, [str(b) for b in builds]
+
+
+def test_check_block_passes_the_declared_layouts_and_names_what_differs():
+    """:func:`check_block` against :data:`BLOCK_LAYOUTS` (the oracle: the declared kinds and dimensions):
+    an absent block is what it returns for ``None`` and passes; one array of another dtype, dimension count
+    or memory layout, or a block of another length, is a TypeError naming the block and the array."""
+    from flightmfsmc.kernels.closed_loop import BLOCK_LAYOUTS, absent_block, check_block
+
+    for name, layout in BLOCK_LAYOUTS.items():
+        empty = check_block(name, None)
+        assert empty is absent_block(name) and len(empty) == len(layout.split())
+        assert all(a.size == 0 for a in empty)
+        assert check_block(name, empty) is empty
+    good = tuple(np.zeros((2,) * int(t[1]), dtype=np.int64 if t[0] == "i" else float)
+                 for t in BLOCK_LAYOUTS["lqr"].split())
+    assert check_block("lqr", good) is good
+    for i, bad in [(0, np.zeros((2, 2, 2), dtype=np.float32)), (5, np.zeros(2)), (1, np.zeros((2, 2))),
+                   (0, np.zeros((2, 2, 2))[:, ::-1])]:
+        wrong = good[:i] + (bad,) + good[i + 1:]
+        with pytest.raises(TypeError, match=rf"array {i} of the loop's block 'lqr'"):
+            check_block("lqr", wrong)
+    with pytest.raises(TypeError, match="'lqr' has 11 arrays, expected 12"):
+        check_block("lqr", good[:-1])

@@ -41,7 +41,7 @@ from ..kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECON
                                   LAW_LQR, LAW_MFSMC, LAW_MIMO,
                                   LAW_PID, LAW_SMC, SMC_LOGGED, COORD_LINEAR, COORD_NONLINEAR, CI_BETA,
                                   CI_BETADOT, CI_P, CI_PHI, CI_Q, CI_R, CI_THETA, CI_VT, closed_loop_chunk,
-                                  closed_loop_chunk_parallel, closed_loop_one, filter_max_abs,
+                                  closed_loop_chunk_parallel, closed_loop_one, check_block, filter_max_abs,
                                   log_width)
 from ..kernels.external import plant_step_pointer
 from ..kernels.faults import OP_DELAY, OP_STUCK_AT, OP_STUCK_HERE
@@ -309,7 +309,7 @@ def coordination_arrays(chans, q):
     when no channel is coordinated."""
     coords = [ch.coordination for ch in chans]
     if all(c is None for c in coords):
-        return None         # the loop is compiled without the coordination block
+        return None         # (the loop is passed an absent block)
     width = max([1] + [max(len(c.phidot_row), len(c.betadot_row)) for c in coords if c is not None])
     kind, ix, cp = np.zeros(len(chans), dtype=np.int64), np.full((len(chans), len(_COORD_INDEX)), -1, np.int64), \
         np.zeros((len(chans), 2))
@@ -535,8 +535,8 @@ class _Engine:
         self.channel_names = [ch.name for ch in chans]
 
     def _faults(self, specs, pairs):
-        """The arrays of the runs' faults (:attr:`flt`; ``None`` without faults, the loop's fault blocks then
-        compiled out).  What a fault step leaves of the gains, actuator limits, the logged effectiveness and
+        """The arrays of the runs' faults (:attr:`flt`; ``None`` without faults, the loop then passed an
+        absent block).  What a fault step leaves of the gains, actuator limits, the logged effectiveness and
         the plant's matrices does not depend on the trajectory: it is read from the single run's own
         :class:`~flightmfsmc.faults.FaultSet`, fired step by step on a copy of the run's plant and
         actuators; the stuck and delay faults, which read where the surface is, start in the loop
@@ -624,8 +624,8 @@ class _Engine:
                     *terms)
 
     def _sensors(self, specs):
-        """The arrays of the runs' sensors (:attr:`sen`; ``None`` without sensors, the loop's sensor block then
-        compiled out): each run's :class:`~flightmfsmc.sensors.SensorSuite` as the single run builds it (its
+        """The arrays of the runs' sensors (:attr:`sen`; ``None`` without sensors, the loop then passed an
+        absent block): each run's :class:`~flightmfsmc.sensors.SensorSuite` as the single run builds it (its
         stages, parameters, state and the noise Generators of the run's seed)."""
         self.sen = None
         self.measured_names = []
@@ -699,7 +699,7 @@ class _Engine:
         self.n_id_diag = 0
         self._id_names = None
         if ctrls[0] is None:
-            self.ident = None       # the loop is compiled without the identification blocks
+            self.ident = None       # (the loop is passed an absent block)
             return
         for ctrl, s in zip(ctrls, specs):
             ctrl.reset(s.seed)
@@ -758,7 +758,7 @@ class _Engine:
         N, C = self.N, self.C
         M, L, I = mimo_kernel, lqr_kernel, indi_kernel
         kind = self.lkind[0]
-        self.mimo = self.lqr = self.indi = self.smc = None     # (the kernel's blocks of the others compiled out)
+        self.mimo = self.lqr = self.indi = self.smc = None     # (the loop is passed absent blocks for the others)
         self._whole_names = None
         if kind < LAW_MIMO:
             return
@@ -938,10 +938,11 @@ class _Engine:
                 self.Dp, self.U, self.alpha, self.max_step, self.pos_lim, self.max_out, self.max_cmd,
                 self.in_idx, self.iy, self.iyd, self.iydd, self.lkind, self.ndiag,
                 self.lpar.reshape(-1, N_PARAMS),
-                self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), self.mimo, self.lqr, self.indi,
-                self.smc,
-                self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R, self.coord,
-                self.ident, self.flt, self.sen, self.kfrom, self.resume,
+                self.lst.reshape(-1, N_STATE), self.ldiag.reshape(-1, N_DIAG), check_block("mimo", self.mimo),
+                check_block("lqr", self.lqr), check_block("indi", self.indi), check_block("smc", self.smc),
+                self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
+                check_block("coord", self.coord), check_block("ident", self.ident), check_block("flt", self.flt),
+                check_block("sen", self.sen), self.kfrom, self.resume,
                 self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.lref, self.lgain,
                 self.history_every, self.dec,
                 self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)

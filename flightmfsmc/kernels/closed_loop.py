@@ -32,12 +32,20 @@ not a compiled linear one (a JSBSim aircraft, any plant written in Python) is st
 :func:`closed_loop_chunk` given a ``plant_step``: the same loop, the plant advanced at each step by a Python call
 back (:mod:`.external`) in place of the linear plant step.
 
+The optional blocks of arguments (a law over all channels, coordination, identification, faults, sensors)
+are always arrays, with no element for a block not flown (:func:`absent_block`): one build of the loop
+serves every linear-plant scenario and one every plant stepped in Python.  The steps of the sensors, the
+start of a fault, the coordination term and the identification are compiled functions called from the
+loop, not inlined into it (inlined, they added about 14 s to that build; the actuators, the fault path,
+the filters, the SISO law and the plant step stay inlined, being on every step of the common runs).
+
 Everything a run carries from one step to the next lives in the arrays passed in, so a call
 resumes exactly where the previous one stopped (a caller streams the log and polls interrupts
 between chunks).  Units: the model's (SI, radians), seconds.  Imports nothing of the package.
 """
 from __future__ import annotations
 
+import functools
 import inspect
 import math
 
@@ -70,7 +78,8 @@ __all__ = ["RUNNING", "DONE", "STOPPED_BOUND", "STOPPED_ZERO_DIVISION", "STOPPED
            "FILTER_SECOND", "LAW_MFSMC", "LAW_PID", "LAW_MIMO", "LAW_LQR", "LAW_INDI", "LAW_SMC", "SMC_LOGGED",
            "COORD_NONE", "COORD_LINEAR", "COORD_NONLINEAR", "CI_PHI", "CI_P", "CI_VT", "CI_THETA", "CI_Q", "CI_R",
            "CI_BETA", "CI_BETADOT", "N_CI", "G_MPS2", "coordination_term", "log_width",
-           "closed_loop_chunk", "closed_loop_chunk_parallel", "closed_loop_one", "filter_max_abs"]
+           "closed_loop_chunk", "closed_loop_chunk_parallel", "closed_loop_one", "filter_max_abs", "BLOCK_LAYOUTS",
+           "absent_block", "check_block"]
 
 # status of a run
 RUNNING, DONE, STOPPED_BOUND, STOPPED_ZERO_DIVISION, STOPPED_RAISED, STOPPED_ID_NOT_FINITE, PAUSED = 0, 1, 2, 3, 4, 5, 6
@@ -107,6 +116,50 @@ CI_PHI, CI_P, CI_VT, CI_THETA, CI_Q, CI_R, CI_BETA, CI_BETADOT = range(8)
 N_CI = 8
 #: standard gravity (m/s^2), as flightmfsmc.coordination.G_MPS2
 G_MPS2 = 9.80665
+
+# The arrays of each optional block of the loop's arguments: a kind ("f" float64, "i" int64) and a number of
+# dimensions per array, every array C-contiguous.  A block not flown is passed as absent_block(name), arrays of
+# these kinds with no element, so that every scenario calls one build of the loop (per kind of plant step):
+# numba compiles a function once per distinct argument types, about 10 s each, and None for a missing block
+# made one build per combination of blocks (16 in the test suite).  The loop reads a block only when it is
+# flown: a law's when every channel's kind is that law (LAW_*), the others when their first array is not
+# empty (coordination: per channel of its kinds; identification: a first flag not ID_NONE).
+BLOCK_LAYOUTS = {
+    "mimo": "f2 f3 f4 f3 f3 f3 f2 f2",
+    "lqr": "f3 f3 f3 f2 f1 i1 f2 f2 f2 f2 f2 f2",
+    "indi": "f3 f3 f3 f1 f2 f3 f2 f2",
+    "smc": "f3 f3 f3 f3 i2 i1 i2 f3 i1 i1 f3 f2 f2 f2",
+    "coord": "i1 i2 f2 i3 f3 i2",
+    "ident": "i1 i1 f2 f3 f3 f2 f2 f2 f2 f2 f2 f2 f3 f3 f3 f2 i1 f3 i1 f1",
+    "flt": "f2 f2 f2 i2 f2 f3 i2 i2 i2 i1 i2 i2 i2 i2 f2 f3 f3 f3 f3 f4 i2 i3 i4 f4 i3 i4 f4",
+    "sen": "f2 f2 i1 i1 i1 i2 f3 i3 f3 f3 f3 f3 i2 i1",
+}
+_KINDS = {"f": np.float64, "i": np.int64}
+
+
+@functools.lru_cache(maxsize=None)
+def absent_block(name):
+    """The arrays of block ``name`` (:data:`BLOCK_LAYOUTS`) when it is not flown: each of its kind and number
+    of dimensions, with no element (one tuple per name: there is nothing in it to write)."""
+    return tuple(np.zeros((0,) * int(t[1]), dtype=_KINDS[t[0]]) for t in BLOCK_LAYOUTS[name].split())
+
+
+def check_block(name, arrays):
+    """``arrays`` as the loop takes block ``name``: the ``None`` of a block not flown as :func:`absent_block`,
+    else the arrays themselves after checking them against :data:`BLOCK_LAYOUTS` (a ``TypeError`` naming the
+    block and the array that differs: another layout would build another loop)."""
+    if arrays is None:
+        return absent_block(name)
+    want = BLOCK_LAYOUTS[name].split()
+    if len(arrays) != len(want):
+        raise TypeError(f"the loop's block {name!r} has {len(arrays)} arrays, expected {len(want)}")
+    for i, (a, t) in enumerate(zip(arrays, want)):
+        if not (isinstance(a, np.ndarray) and a.dtype == _KINDS[t[0]] and a.ndim == int(t[1])
+                and a.flags.c_contiguous):
+            got = f"{a.dtype} {a.ndim}-d" if isinstance(a, np.ndarray) else type(a).__name__
+            raise TypeError(f"array {i} of the loop's block {name!r} is {got}, expected a C-contiguous "
+                            f"{_KINDS[t[0]].__name__} array of {t[1]} dimensions")
+    return arrays
 
 
 def log_width(q, m, n_refs, n_gains, n_diag, faults=False, n_meas=0):
@@ -160,7 +213,7 @@ def _meas(Y, Dp, r, i, q):
     return Y[r, i] if i < q else Dp[r, i - q]
 
 
-@inline_kernel
+@kernel
 def coordination_term(kind, ix, cp, ri, rw, rn, Y, Dp, r, q):
     """``(term, d term/dt)`` of a coordinated yaw-rate reference from run ``r``'s measurements (rad/s, rad/s^2).
 
@@ -226,7 +279,7 @@ def _cond_ok(th, m_in, cond_max):
     return c <= cond_max
 
 
-@inline_kernel
+@kernel
 def _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg, BL, square,
               min_exc):
     """One sample of run ``r``'s online identification (``IncrementalRLS.update``): the measurements ``iidx``
@@ -246,7 +299,7 @@ def _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, i
     return st
 
 
-@inline_kernel
+@kernel
 def _copy_terms(pc, ps, pf, cnt, src, coef, r, e):
     """Phase ``e``'s affine terms of run ``r`` (``pc[r, e]`` ..., shapes (R, E, rows) and (R, E, rows, n + m))
     into its plant's (``cnt[r]`` ...)."""
@@ -275,8 +328,11 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
     phase = ks % every
     kc = ks // every
     # what the laws read: the measured outputs and positions (with sensors), else the true ones
-    Yl = Y if sen is None else sen[0]
-    Dl = Dp if sen is None else sen[1]
+    has_sen = sen[0].shape[0] != 0
+    has_flt = flt[0].shape[0] != 0
+    has_ident = ident[0].shape[0] != 0 and ident[0][0] != ID_NONE
+    Yl = sen[0] if has_sen else Y
+    Dl = sen[1] if has_sen else Dp
     for k in range(ks, k1):
         new_ctrl = phase == 0
         if new_ctrl and not (skip and k == ks):
@@ -309,18 +365,16 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                         R[r, c, 2] = r2
                         fst[r, c, 0] = y_next
                         fst[r, c, 1] = yd_next
-            if coord is not None:       # (None: compiled without this block)
-                ckind = coord[0]
-                for c in range(C):
-                    if ckind[c] != COORD_NONE:      # added to the sampled references, and logged with them
-                        ta, tb = coordination_term(ckind[c], coord[1][c], coord[2][c], coord[3][c], coord[4][c],
-                                                   coord[5][c], Yl, Dl, r, q)
-                        R[r, c, 0] = R[r, c, 0] + ta
-                        R[r, c, 1] = R[r, c, 1] + tb
+            ckind = coord[0]
+            for c in range(ckind.shape[0]):     # (an absent block: no channel)
+                if ckind[c] != COORD_NONE:      # added to the sampled references, and logged with them
+                    ta, tb = coordination_term(ckind[c], coord[1][c], coord[2][c], coord[3][c], coord[4][c],
+                                               coord[5][c], Yl, Dl, r, q)
+                    R[r, c, 0] = R[r, c, 0] + ta
+                    R[r, c, 1] = R[r, c, 1] + tb
             failed = False
-            # a law over all channels: its arrays are passed for the law flown, None for the others (their
-            # blocks compiled out)
-            if mimo is not None:
+            # a law over all channels: its arrays are passed for the law flown, absent blocks for the others
+            if lkind[0] == LAW_MIMO:
                 # one coupled law over all channels: its inputs in channel order, its commands to their inputs
                 mpar, mch, mmat, mst, minp, mwork, mu, mdiag = mimo
                 for c in range(C):
@@ -337,7 +391,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 else:
                     for c in range(C):
                         U[r, in_idx[c]] = mu[r, c]
-            if lqr is not None:
+            if lkind[0] == LAW_LQR:
                 # the LQR servo law: the fed-back states z from the measurements (outputs, then positions)
                 F, Kz, Ki, bd, ldt, iz, xi, z, yv, ydv, lu, ldg = lqr
                 for i in range(iz.shape[0]):
@@ -348,7 +402,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 lqr_step(F[r], Kz[r], Ki[r], bd[r], ldt[r], xi[r], z[r], yv[r], ydv[r], lu[r], ldg[r])
                 for c in range(C):
                     U[r, in_idx[c]] = lu[r, c]
-            if indi is not None:
+            if lkind[0] == LAW_INDI:
                 K, Bm, Binv, ldt, e_int, iinp, lu, ldg = indi
                 for c in range(C):
                     iinp[r, INDI_I_Y, c] = Yl[r, iy[c]]
@@ -359,7 +413,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 indi_step(K[r], Bm[r], Binv[r], ldt[r], e_int[r], iinp[r], lu[r], ldg[r, :INDI_N_DIAG * C])
                 for c in range(C):
                     U[r, in_idx[c]] = lu[r, c]
-            if smc is not None:
+            if lkind[0] == LAW_SMC:
                 # the model-based SMC: per channel w = v - K sat(s/phi) less the known coupling of the other
                 # inputs' measured positions, then u = B_cc^-1 w (inverse coupling) or w / b_ii
                 sp, smf, sst, sx, six, snx, sdi, sdb, snd, sinv, sbinv, sbown, sw, sdg = smc
@@ -384,7 +438,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     else:
                         U[r, in_idx[c]] = sw[r, c] / sbown[r, c]
             exciting = False
-            if ident is not None and ident[0][0] != ID_NONE:    # (None: compiled without this block)
+            if has_ident:
                 if lkind[0] == LAW_MFSMC:
                     # the online identification of the SISO laws' b_hat, and zero tuning's excitation before it
                     # engages (flightmfsmc.controllers.mfsmc.MfsmcSiso.update)
@@ -512,12 +566,12 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 ok = ldiag[r * C + c, D_OK] != 0.0
                 inside = ldiag[r * C + c, D_INSIDE] != 0.0
                 phi = ldiag[r * C + c, D_PHI]
-            if mimo is not None:
+            if lkind[0] == LAW_MIMO:
                 sliding = True
                 ok = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_OK] != 0.0
                 inside = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_INSIDE] != 0.0
                 phi = mimo[7][r, MIMO_N_DIAG * c + MIMO_D_PHI]
-            if smc is not None:
+            if lkind[0] == LAW_SMC:
                 sliding = True
                 ok = smc[13][r, SMC_LOGGED * c + SMC_D_OK] != 0.0
                 inside = smc[13][r, SMC_LOGGED * c + SMC_D_INSIDE] != 0.0
@@ -575,13 +629,13 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             for i in range(m):
                 logbuf[slot, p, kk] = U[r, i]
                 p += 1
-            if sen is not None:         # with sensors: the measured signals they change (<signal>_meas)
+            if has_sen:                 # with sensors: the measured signals they change (<signal>_meas)
                 midx = sen[13]
                 for i in range(midx.shape[0]):
                     j = midx[i]
                     logbuf[slot, p, kk] = sen[0][r, j] if j < q else sen[1][r, j - q]
                     p += 1
-            if flt is not None:         # with faults: what the plant received (its <input>_plant columns)
+            if has_flt:                 # with faults: what the plant received (its <input>_plant columns)
                 for i in range(m):
                     logbuf[slot, p, kk] = flt[1][r, i]
                     p += 1
@@ -593,20 +647,20 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 logbuf[slot, p, kk] = lgain[r, i]
                 p += 1
             if lkind[0] >= LAW_MIMO:       # a law over all channels: its diagnostics (then B_hat, if logged)
-                if mimo is not None:
+                if lkind[0] == LAW_MIMO:
                     p = _log_values(mimo[7], r, logbuf, slot, p, kk)
-                if lqr is not None:
+                if lkind[0] == LAW_LQR:
                     p = _log_values(lqr[11], r, logbuf, slot, p, kk)
-                if indi is not None:
+                if lkind[0] == LAW_INDI:
                     p = _log_values(indi[7], r, logbuf, slot, p, kk)
-                if smc is not None:
+                if lkind[0] == LAW_SMC:
                     p = _log_values(smc[13], r, logbuf, slot, p, kk)
             else:
                 for c in range(C):
                     for i in range(ndiag[c]):
                         logbuf[slot, p, kk] = ldiag[r * C + c, i]
                         p += 1
-                if ident is not None and ident[0][0] != ID_NONE:
+                if has_ident:
                     # IncrementalRLS.diagnostics: B_hat row by row, tr P, lambda, errors, update flag; zero
                     # tuning's excitation flag
                     BL, Pm, isc, ierr = ident[14], ident[4], ident[7], ident[8]
@@ -660,7 +714,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
         # ---- the faults starting at step k (flightmfsmc.faults.FaultSet.fire): the stuck and delay faults
         # from the run's state, then what the faults of step k leave of the gains, actuator limits, logged
         # effectiveness, limit thresholds of the metrics and the plant's matrices (worked out by the caller)
-        if flt is not None:
+        if has_flt:
             evk, evn = flt[8], flt[9]
             e = evn[r]
             if e < evk.shape[1] and evk[r, e] == k:
@@ -688,7 +742,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     _copy_terms(flt[24], flt[25], flt[26], oc, os_, of, r, e)
                 evn[r] = e + 1
         # ---- actuators d[k+1] from d[k] and u[k], then the plant over [t_k, t_k+1]
-        if flt is None:
+        if not has_flt:
             for i in range(m):
                 Dp[r, i] = actuator_step(Dp[r, i], U[r, i], alpha[r, i], max_step[r, i], pos_lim[r, i])
             Din = Dp
@@ -713,7 +767,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 rows[r] = k + 1     # row k is logged: the plant failed while advancing from it
                 bad_which[r] = code
                 return
-        if sen is not None:     # the sensors measure the new outputs and (sensed) positions
+        if has_sen:             # the sensors measure the new outputs and (sensed) positions
             code = sensors_measure(Y, Dp, sen[0], sen[1], sen[2], sen[3], sen[4], sen[5], sen[6], sen[7], sen[8],
                                    sen[9], sen[10], sen[11], sen[12], r)
             if code != 0:       # a quantized value that is not finite: the per-step loop's stop, row k logged
@@ -805,24 +859,24 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         The laws' constants, states and diagnostics in the layouts of their step functions (a PID row
         uses the first columns), channel ``c`` of run ``r`` in row ``r C + c``.
     mimo : tuple of arrays
-        The coupled law of each run when ``lkind[0] == LAW_MIMO``, else ``None`` (as ``lqr``, ``indi``
-        and ``smc``: each block is compiled for the law flown only): ``p`` (N, mimo.N_PARAMS), ``ch``
+        The coupled law of each run when ``lkind[0] == LAW_MIMO``, else :func:`absent_block` (as ``lqr``,
+        ``indi`` and ``smc``: the loop reads the block of the law flown only): ``p`` (N, mimo.N_PARAMS), ``ch``
         (N, N_CH, C), ``mat`` (N, N_MAT, C, C), ``st`` (N, N_STATE, C), ``inp`` (N, N_INPUT, C),
         ``work`` (N, N_WORK, C), ``u`` (N, C) and the logged diagnostics (N, MIMO_N_DIAG C + C^2): the
         law's, then ``B_hat`` row by row.
     lqr : tuple of arrays
-        The LQR servo law of each run (``lkind[0] == LAW_LQR``, else ``None``): ``F`` (N, C, C), ``K_z``
+        The LQR servo law of each run (``lkind[0] == LAW_LQR``, else absent): ``F`` (N, C, C), ``K_z``
         (N, C, n_z), ``K_i`` (N, C, C), ``b_design`` (N, C), its step ``dt`` (N,), ``iz`` (n_z,)
         int64 (each fed-back state's measurement: an output ``< q``, else ``q`` + an input), the
         integrators (N, C), scratch ``z`` (N, n_z), ``y``, ``y_d``, ``u`` (N, C) and the logged
         diagnostics (N, lqr.N_DIAG C).
     indi : tuple of arrays
-        INDI of each run (``lkind[0] == LAW_INDI``, else ``None``): ``K`` (N, 2, C), ``B_hat`` and its
+        INDI of each run (``lkind[0] == LAW_INDI``, else absent): ``K`` (N, 2, C), ``B_hat`` and its
         inverse (N, C, C), ``dt`` (N,), the integrators (N, C), scratch inputs (N, indi.N_INPUT,
         C), ``u`` (N, C) and the logged diagnostics (N, indi.N_DIAG C + C^2): the law's, then
         ``B_hat`` row by row.
     smc : tuple of arrays
-        The model-based SMC of each run (``lkind[0] == LAW_SMC``, else ``None``): per channel the law's
+        The model-based SMC of each run (``lkind[0] == LAW_SMC``, else absent): per channel the law's
         constants (N, C, smc.N_PARAMS), model rows ``f`` (N, C, n_f), error integrals (N, C, 1),
         scratch states (N, C, n_f), their measurements ``ix`` (C, n_f) int64 and counts (C,), the
         other inputs' measurements (C, n_d) int64, their coefficients (N, C, n_d) and counts (C,),
@@ -835,13 +889,13 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         ``fkind[c]`` with constants ``fpar[c]`` (C, 9) and state ``fst[r, c]`` (N, C, 2).
     R : (N, C, 3)
         The references of the last controller step.
-    coord : tuple of arrays or None
-        Each channel's turn coordination (``None``: no channel coordinated, the block compiled out): its
+    coord : tuple of arrays
+        Each channel's turn coordination (absent: no channel coordinated): its
         kind (``COORD_*``), the measurements it reads (C, N_CI), ``(g_over_v, k_beta)`` (C, 2) and its
         phidot and betadot rows (measurements (C, 2, n_row), weights (C, 2, n_row), lengths (C, 2)); the term of
         :func:`coordination_term` is added to ``y_ref`` and ``ydot_ref`` at each controller step.
-    ident : tuple of arrays or None
-        The SISO laws' online identification (``None``: none, the blocks compiled out): flags ``(ID_*, square
+    ident : tuple of arrays
+        The SISO laws' online identification (absent: none): flags ``(ID_*, square
         B, adapt after zero tuning, excitation steps)`` (4,) int64; the measurements of a sample
         ``iidx`` (the identified derivatives, the channels' positions, the regressor states); per run
         ``(dt, lam_min, trace_max, min_excitation, cond_max, min_abs)`` (N, 6); the RLS arrays of
@@ -849,8 +903,8 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         leading run axis); the bounds and signs (N, m, m_in); ``B_law`` (N, m, m_in); zero tuning's
         excitation amplitudes (N, C), excitation step (N,) int64, the samples taken (N, steps, m + n)
         and their count (N,) int64, and the logged excitation flag (N,).
-    flt : tuple of arrays or None
-        The runs' input and plant faults (``None``: none, the blocks compiled out), E fault steps and O
+    flt : tuple of arrays
+        The runs' input and plant faults (absent: none), E fault steps and O
         stuck or delay faults per run at most: the actuators' own positions ``Da`` (N, m) (``Dp`` is then
         what the position sensors read), what the plant receives ``Dpl`` (N, m), the state of
         :func:`~.faults.fault_transform` (gains (N, m), stuck flags (N, m) int64 and values (N, m), delay
@@ -862,8 +916,8 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         thresholds of each channel (N, E, C, 2), whether the plant changed (N, E) int64: 1, or -1 when
         the faults of that step raised (the run stops as ``STOPPED_RAISED``, row ``k`` logged), and its
         :func:`~.linear.affine_terms` of ``(Ad, Bd)`` and ``(C, D)`` (N, E, rows[, n + m]).
-    sen : tuple of arrays or None
-        The runs' sensors (``None``: none, the block compiled out; :mod:`.sensors`): the measured outputs
+    sen : tuple of arrays
+        The runs' sensors (absent: none; :mod:`.sensors`): the measured outputs
         and positions the laws read (N, q), (N, m), each stage's kind, measurement written and read (S,)
         int64, its integer parameters (S, N_IP) int64, its float parameters (N, S, N_FP), the state
         (N, S, N_IS) int64 and (N, S, N_FS), delay lines (N, S, cap), windows (N, S, every), standard normal

@@ -14,7 +14,7 @@ nothing of the package.
 """
 from __future__ import annotations
 
-from .jit import inline_kernel
+from .jit import inline_kernel, kernel
 
 __all__ = ["OP_STUCK_AT", "OP_STUCK_HERE", "OP_DELAY", "fault_transform", "fault_start"]
 
@@ -58,7 +58,7 @@ def fault_transform(Da, Dp, Dpl, gain, stk, stv, dbuf, dhead, dlen, r):
         Dp[r, i] = Da[r, i]
 
 
-@inline_kernel
+@kernel
 def fault_start(kind, i, samples, value, Da, stk, stv, dbuf, dhead, dlen, r):
     """Start one stuck or delay fault on input ``i`` of run ``r`` (``FaultSet.fire``).
 
