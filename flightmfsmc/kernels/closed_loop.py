@@ -34,10 +34,11 @@ back (:mod:`.external`) in place of the linear plant step.
 
 The optional blocks of arguments (a law over all channels, coordination, identification, faults, sensors)
 are always arrays, with no element for a block not flown (:func:`absent_block`): one build of the loop
-serves every linear-plant scenario and one every plant stepped in Python.  The steps of the sensors, the
-start of a fault, the coordination term and the identification are compiled functions called from the
-loop, not inlined into it (inlined, they added about 14 s to that build; the actuators, the fault path,
-the filters, the SISO law and the plant step stay inlined, being on every step of the common runs).
+serves every linear-plant scenario and one every plant stepped in Python.  The start of a fault, the
+coordination term and the identification are compiled functions called from the loop, not inlined into it
+(inlined, they added about 9 s to that build); what runs at every step of the common runs stays inlined
+(the actuators, the fault path, the sensors, the filters, the SISO law, the plant step: the sensors as a
+call made a sensor-noise batch about 30 % slower).
 
 Everything a run carries from one step to the next lives in the arrays passed in, so a call
 resumes exactly where the previous one stopped (a caller streams the log and polls interrupts

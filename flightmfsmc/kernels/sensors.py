@@ -181,7 +181,7 @@ def stage_step(kind, v, ip, fp, ist, fst, line, win, nb, ni, r, s):
     return x, code
 
 
-@kernel
+@inline_kernel
 def sensors_measure(Y, Dp, Ym, Dm, sk, sti, ssrc, ip, fp, ist, fst, line, win, nb, ni, r):
     """Run ``r``'s measured outputs ``Ym[r]`` and positions ``Dm[r]`` from its true ones ``Y[r]``, ``Dp[r]``
     through its stages in order (``flightmfsmc.sensors.SensorSuite.measure``); ``SENSOR_*``.
