@@ -6,7 +6,6 @@ with the figures) whose peak resident set size it prints itself (``ru_maxrss``).
 ``python benchmarks/bench_memory.py [--long-s 1000]``.
 """
 import argparse
-import resource
 import subprocess
 import sys
 import tempfile

@@ -11,6 +11,9 @@ single-run loop and on the batched engine at N = 1000):
 2. the batched engine (:func:`flightmfsmc.batched.simulate_batched`, metrics on the fly, no
    histories) at N = 1, 100, 1000, 10000 runs of 10 s (``--horizon-10k`` shortens N = 10000's),
    the same unit, set-up (per-run ZOH, laws, references) and summaries included;
+2d. degraded cases of the robustness study on the batched engine, 1000 runs of 8 s with B scaled as
+   above: the noise-free case, an aileron effectiveness loss and a 20 ms delay (faults), and a Monte
+   Carlo of the gyro-noise case over 1000 seeds (sensors; the engine's sensor set-up timed with it);
 3. the batched engine at N = 10000 split over 2 worker processes (what ``flightmfsmc sweep
    --backend processes --workers 2`` does with a batched sweep);
 4. the peak memory (RSS, in a fresh process) of the shipped B sweep grown to 10,000 runs of 10 s
@@ -86,6 +89,31 @@ def batched_rate(n, t_final, parallel=None, scenario=ROLL):
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     ok = sum(o.summary["status"] == "ok" for o in out)
     return n * t_final / wall, wall, ok, n * t_final / cpu
+
+
+ROBUST = ROOT / "scenarios" / "robustness"
+DEGRADED = (("noise-free robustness case", ROBUST / "thesis_roll.toml"),
+            ("aileron loss (faults)", ROBUST / "thesis_roll_aileron_loss.toml"),
+            ("20 ms delay (faults)", ROBUST / "thesis_roll_delay_20ms.toml"))
+NOISY = ROBUST / "thesis_roll_gyro_noise.toml"
+
+
+def degraded_rate(n, t_final, scenario):
+    """Runs of a degraded case with B scaled per run (:func:`specs_for`); the specs are made before the clock."""
+    return batched_rate(n, t_final, scenario=scenario)
+
+
+def seeds_rate(n, t_final, scenario=NOISY):
+    """A Monte Carlo of a noisy case over ``n`` seeds (each run's sensors draw from its own seed); the specs
+    are made before the clock, the sensor suites and Generators inside it (the engine makes them)."""
+    specs = []
+    for seed in range(n):
+        cfg, path = scn.load(scenario, [f"run.t_final_s={t_final!r}", f"run.seed={seed}"])
+        specs.append(run_spec(cfg, path))
+    t0 = time.perf_counter()
+    out = simulate_batched(specs)
+    wall = time.perf_counter() - t0
+    return n * t_final / wall, wall, sum(o.summary["status"] == "ok" for o in out)
 
 
 def _run_part(n, t_final, seed):
@@ -190,6 +218,13 @@ def main(argv=None):
         (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(1000, 10.0, scenario=scen), rep)
         print(f"{label}, same case: single-run loop {rate_p:.0f}, batched engine N = 1000 {r:.0f} run-s per "
               f"wall-s ({w:.2f} s wall, {ok}/1000 ok; {lo:.0f}..{hi:.0f} over {rep} repeats)")
+    for label, scen in DEGRADED:
+        (r, w, ok, rc), lo, hi = repeated(lambda: degraded_rate(1000, 8.0, scen), rep)
+        print(f"{label}, N = 1000 8 s runs: {r:.0f} run-s per wall-s ({w:.2f} s wall, {ok}/1000 ok; "
+              f"{lo:.0f}..{hi:.0f} over {rep} repeats)")
+    (r, w, ok), lo, hi = repeated(lambda: seeds_rate(1000, 8.0), rep)
+    print(f"gyro-noise Monte Carlo, 1000 seeds of 8 s: {r:.0f} run-s per wall-s ({w:.2f} s wall, {ok}/1000 ok; "
+          f"{lo:.0f}..{hi:.0f} over {rep} repeats)")
     (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(10000, args.horizon_10k, parallel=False), rep)
     print(f"batched engine N = 10000 on one thread:      {r:9.0f} run-s per wall-s  ({w:.2f} s wall, "
           f"{ok}/10000 ok; {lo:.0f}..{hi:.0f} over {rep} repeats)")

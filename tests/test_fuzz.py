@@ -29,7 +29,7 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from conftest import AIRCRAFT, SCENARIOS  # noqa: E402
+from conftest import SCENARIOS  # noqa: E402
 from flightmfsmc import scenario as scn  # noqa: E402
 from flightmfsmc.cli import main  # noqa: E402
 from flightmfsmc.errors import ScenarioError  # noqa: E402

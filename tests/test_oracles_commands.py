@@ -8,7 +8,6 @@ sign error cannot pass both); and, for a sine, the central difference of the
 filter's own ``ydot``, whose truncation error ``dt^2/6 max|y'''|`` is stated
 with each tolerance.
 """
-import math
 
 import numpy as np
 

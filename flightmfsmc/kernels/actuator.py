@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from .jit import inline_kernel, kernel
+from .jit import inline_kernel
 
 __all__ = ["actuator_alpha", "actuator_step"]
 

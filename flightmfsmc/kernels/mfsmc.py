@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .jit import inline_kernel, kernel
+from .jit import inline_kernel
 
 __all__ = ["P_LAM", "P_DT", "P_BETA", "P_C_B", "P_C_EPS", "P_C_BETA1", "P_BETA_ETA", "P_ETA", "P_ORDER1",
            "P_USE_ACT", "P_DOUBLE", "P_VARYING", "P_USE_SIGN", "P_ESTIMATE", "P_EST_SIGN", "P_INSIDE_MODE",
