@@ -150,6 +150,11 @@ class FaultSet:
                              for i in range(self.n_in)] + [0])
         self.reset()
 
+    @property
+    def delay_capacity(self):
+        """Length of each input's delay line (samples): the most delay any input's faults add, plus one."""
+        return self._cap
+
     def reset(self):
         """Back to the healthy plant: nominal A, B and actuator limits, no fault active."""
         m = self.n_in

@@ -50,7 +50,7 @@ from .kernels.sensors import (FP_A00, FP_A01, FP_A10, FP_A11, FP_B0, FP_B1, FP_C
                               ST_LEVANT, ST_SYNC, measure_call, stage_call)
 from .units import unit_suffix
 
-__all__ = ["Normals", "DEG", "TACTICAL_GYRO", "SOURCES", "LEVANT_LAMBDA1", "LEVANT_LAMBDA0", "LEVANT_BOUND_FACTOR",
+__all__ = ["Normals", "refill_normals", "DEG", "TACTICAL_GYRO", "SOURCES", "LEVANT_LAMBDA1", "LEVANT_LAMBDA0", "LEVANT_BOUND_FACTOR",
            "signal_rng", "Sensor", "Difference", "LowPass", "FilteredDifference", "LevantDifferentiator",
            "Synchronizer", "SensorSuite", "SENSOR_SCHEMA", "build_suite", "floor_error"]
 
@@ -116,6 +116,17 @@ def floor_error(code):
     return ValueError("cannot convert float NaN to integer")
 
 
+def refill_normals(buf, i, fill, rng):
+    """One noisy stage's buffer of standard normal draws refilled from its Generator: the draws not used yet
+    (``buf[i:fill]``) moved to the front, the rest drawn after them, so the stream is the Generator's own
+    whatever the buffer's size.  ``buf`` is a 1-d view written in place; returns the new fill
+    (``buf.size``), the next draw being then at 0."""
+    left = buf[i:fill].copy()
+    buf[:left.size] = left
+    buf[left.size:] = rng.standard_normal(buf.size - left.size)
+    return buf.size
+
+
 class _Stage:
     """One stage of :mod:`flightmfsmc.kernels.sensors` with its own state arrays (a run, a stage): what each
     sensor class's call runs.  A subclass sets :attr:`kind`, :attr:`every` and its parameters
@@ -152,10 +163,8 @@ class _Stage:
 
     def __call__(self, v):
         if self._fill - self._ni[0, 0] < 2:         # two draws at most per call: top the buffer up
-            left = self._nb[0, 0, self._ni[0, 0]:self._fill].copy()
-            self._nb[0, 0, :left.size] = left
-            self._nb[0, 0, left.size:] = self._rng.standard_normal(self._nb.shape[2] - left.size)
-            self._ni[0, 0], self._fill = 0, self._nb.shape[2]
+            self._fill = refill_normals(self._nb[0, 0], int(self._ni[0, 0]), self._fill, self._rng)
+            self._ni[0, 0] = 0
         x, code = stage_call(self.kind, v, self._ip, self._fp, self._ist, self._fst, self._line, self._win,
                              self._nb, self._ni)
         if code:
@@ -585,11 +594,8 @@ class SensorSuite:
         for s, rng in enumerate(self._rngs):
             if rng is None:
                 continue
-            i, f = int(self._ni[0, s]), int(self._fill[s])
-            left = self._nb[0, s, i:f].copy()
-            self._nb[0, s, :left.size] = left
-            self._nb[0, s, left.size:] = rng.standard_normal(self._nb.shape[2] - left.size)
-            self._ni[0, s], self._fill[s] = 0, self._nb.shape[2]
+            self._fill[s] = refill_normals(self._nb[0, s], int(self._ni[0, s]), int(self._fill[s]), rng)
+            self._ni[0, s] = 0
         self._calls_left = int((self._fill - self._ni[0]).min(initial=self._nb.shape[2])) // 2
 
     def measure(self, true):

@@ -469,11 +469,14 @@ def test_law_tests_pass_without_jit():
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
 
 
-def test_a_changed_kernel_source_drops_the_whole_cache(tmp_path):
+def test_a_changed_kernel_source_drops_the_whole_cache(tmp_path, monkeypatch):
     """numba's cache notices edits to a function's own file only; the closed loop inlines the others.
     Oracle: the files on disk: an edit of any source removes every cache file, no edit removes none."""
+    import numba
+
     from flightmfsmc.kernels.jit import SOURCES_STAMP, drop_stale_cache
 
+    monkeypatch.setattr(numba.config, "CACHE_DIR", "")      # numba then caches in the sources' __pycache__
     (tmp_path / "a.py").write_text("x = 1\n")
     (tmp_path / "b.py").write_text("y = 2\n")
     cache = tmp_path / "__pycache__"
@@ -485,6 +488,33 @@ def test_a_changed_kernel_source_drops_the_whole_cache(tmp_path):
     assert drop_stale_cache(tmp_path) == 0 and (cache / "b.g-1.py311.nbi").exists()   # sources unchanged
     (tmp_path / "a.py").write_text("x = 3\n")                                          # an edit of another file
     assert drop_stale_cache(tmp_path) == 1 and not list(cache.glob("*.nb?"))
+
+
+def test_the_cache_dropped_is_where_numba_caches(tmp_path, monkeypatch):
+    """With ``NUMBA_CACHE_DIR`` set numba caches a directory's functions in ``<dir name>_<sha1 of its absolute
+    path>`` under it, not in ``__pycache__`` (numba's documented rule, computed here with hashlib): a changed
+    source drops the files there (before, only ``__pycache__`` was looked at and an edit of an inlined
+    kernel left the closed loop's old build in use).  Oracle: the files on disk."""
+    import hashlib
+
+    import numba
+
+    from flightmfsmc.kernels.jit import SOURCES_STAMP, drop_stale_cache, numba_cache_dir
+
+    src, root = tmp_path / "kernels", tmp_path / "numba_cache"
+    src.mkdir()
+    (src / "a.py").write_text("x = 1\n")
+    monkeypatch.setattr(numba.config, "CACHE_DIR", str(root))
+    where = root / f"kernels_{hashlib.sha1(str(src.resolve()).encode()).hexdigest()}"
+    assert numba_cache_dir(src) == where
+    drop_stale_cache(src)
+    (where / "a.f-1.py311.1.nbc").write_bytes(b"code")
+    (src / "__pycache__").mkdir()
+    (src / "__pycache__" / "a.f-1.py311.1.nbc").write_bytes(b"other")
+    assert drop_stale_cache(src) == 0 and (where / SOURCES_STAMP).is_file()
+    (src / "a.py").write_text("x = 2\n")
+    assert drop_stale_cache(src) == 1 and not list(where.glob("*.nb?"))
+    assert (src / "__pycache__" / "a.f-1.py311.1.nbc").exists()      # not numba's cache here: left alone
 
 
 @pytest.mark.skipif(bool(os.environ.get("NUMBA_DISABLE_JIT")), reason="no dispatchers without the JIT")

@@ -26,7 +26,7 @@ from ..controllers.mfsmc import SisoMfsmcLaw
 from ..controllers import pid as pid_controller
 from ..discretize import zoh
 from ..faults import FaultSet
-from ..sensors import build_suite, floor_error
+from ..sensors import build_suite, floor_error, refill_normals
 from ..identification import NOT_FINITE
 from ..scenario import build_reference
 from ..simulation import column_names, gain_pairs, stop_reason
@@ -583,12 +583,10 @@ class _Engine:
                     terms = (affine_terms(plant.Ad[None], plant.Bd[None]), affine_terms(plant.C[None], plant.D[None]))
                 steps.append((k, ops, list(fs.gain), [a.max_step for a in acts], [a.position_limit for a in acts],
                               [plant.input_gain(o, i, k * dt) * fs.input_factor(i) for o, i in pairs], thr, terms))
-            delay = [sum(f["samples"] for f in s.faults if f["type"] == "delay" and f["input"] == name)
-                     for name in s.input_names]
-            runs.append((steps, changes, max(delay)))
+            runs.append((steps, changes, fs.delay_capacity))
         E = max(1, max(len(st) for st, _, _ in runs))
         O = max(1, max(sum(len(x[1]) for x in st) for st, _, _ in runs))
-        cap = max(d for _, _, d in runs) + 1
+        cap = max(c for _, _, c in runs)
         evk = np.full((N, E), -1, dtype=np.int64)
         olo = np.zeros((N, E + 1), dtype=np.int64)
         okind, oin, osmp = (np.zeros((N, O), dtype=np.int64) for _ in range(3))
@@ -667,18 +665,15 @@ class _Engine:
             grown[:, :, :nb.shape[2]] = nb
             nb = sen[11] = grown
             self.sen = tuple(sen)
-        W = nb.shape[2]
         for r, rngs in enumerate(self._rngs):
             for s, rng in enumerate(rngs):
                 if rng is None:
                     continue
                 i, f = int(ni[r, s]), int(self._nb_fill[r, s])
-                n_left = f - i
-                if n_left >= need:
+                if f - i >= need:
                     continue
-                nb[r, s, :n_left] = nb[r, s, i:f].copy()
-                nb[r, s, n_left:] = rng.standard_normal(W - n_left)
-                ni[r, s], self._nb_fill[r, s] = 0, W
+                self._nb_fill[r, s] = refill_normals(nb[r, s], i, f, rng)
+                ni[r, s] = 0
 
     def _fault_limits_seen(self):
         """``m_rate_on``, ``m_pos_on`` of runs with faults: a limit counts when it is finite at some logged

@@ -3,8 +3,8 @@
 What :class:`flightmfsmc.faults.FaultSet` does at each plant step (``transform``) and at a fault's
 start (``fire``) to the actuator positions, for the compiled closed loop: each input ``i`` of run
 ``r`` has an effectiveness ``gain`` (the product of its factors, ``-1`` reversed, ``0`` floating),
-a stuck flag and value, and a transport-delay line (a ring buffer of ``dlen`` values from ``dhead``;
-``dlen = 0``: none).  :func:`fault_transform` gives the plant ``gain * delayed(d)`` (the held value
+a stuck flag and value, and a transport-delay line (:func:`~.ring.ring_push_pop`: ``dlen`` values from
+``dhead``; ``dlen = 0``: none).  :func:`fault_transform` gives the plant ``gain * delayed(d)`` (the held value
 when stuck) and the position sensor ``d`` (the held value when stuck), the float operations of
 ``FaultSet.transform`` in its order; :func:`fault_start` starts one stuck or delay fault the way
 ``FaultSet.fire`` does.  What the faults change that does not depend on the run's trajectory (the
@@ -15,6 +15,7 @@ nothing of the package.
 from __future__ import annotations
 
 from .jit import inline_kernel, kernel
+from .ring import ring_push_pop
 
 __all__ = ["OP_STUCK_AT", "OP_STUCK_HERE", "OP_DELAY", "fault_transform", "fault_start"]
 
@@ -41,7 +42,6 @@ def fault_transform(Da, Dp, Dpl, gain, stk, stv, dbuf, dhead, dlen, r):
         is appended and the oldest taken (``deque.append`` then ``popleft``).
     r : int
     """
-    cap = dbuf.shape[2]
     for i in range(Da.shape[1]):
         if stk[r, i] != 0:
             Dpl[r, i] = stv[r, i]
@@ -50,10 +50,7 @@ def fault_transform(Da, Dp, Dpl, gain, stk, stv, dbuf, dhead, dlen, r):
         v = Da[r, i]
         n = dlen[r, i]
         if n > 0:
-            h = dhead[r, i]
-            dbuf[r, i, (h + n) % cap] = v
-            v = dbuf[r, i, h]
-            dhead[r, i] = (h + 1) % cap
+            v, dhead[r, i] = ring_push_pop(dbuf[r, i], dhead[r, i], n, v)
         Dpl[r, i] = gain[r, i] * v
         Dp[r, i] = Da[r, i]
 

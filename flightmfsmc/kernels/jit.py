@@ -12,7 +12,8 @@ not remove (measured: the SISO law step 49 ns with them, 12 ns without).
 
 numba's on-disk cache of a function notices edits to its own file only, and the closed loop
 inlines the step functions of the other kernel files; :func:`drop_stale_cache` (run at import)
-therefore removes the whole package's cached machine code when any kernel source has changed.
+therefore removes the whole package's cached machine code, wherever numba keeps it, when any kernel
+source has changed.
 """
 from __future__ import annotations
 
@@ -21,23 +22,49 @@ from pathlib import Path
 
 import numba
 
-__all__ = ["JIT_DISABLED", "SOURCES_STAMP", "drop_stale_cache", "kernel", "inline_kernel", "parallel_kernel",
-           "prange"]
+__all__ = ["JIT_DISABLED", "SOURCES_STAMP", "drop_stale_cache", "numba_cache_dir", "kernel", "inline_kernel",
+           "parallel_kernel", "prange"]
 
 SOURCES_STAMP = "flightmfsmc-kernel-sources.sha256"
 
 
-def drop_stale_cache(package_dir=Path(__file__).resolve().parent):
-    """Remove numba's cached code (``__pycache__/*.nbi``, ``*.nbc``) of ``package_dir`` when its sources changed.
+def _probe():
+    """A function for numba's cache locators to place (they read its first line number only)."""
 
-    The SHA-256 of every ``*.py`` file of the directory is kept in ``__pycache__/`` beside the cache;
-    a different digest (or none) drops every cache file and records the new digest.  A directory
-    that cannot be written is left alone (numba then caches elsewhere or not at all).
+
+def numba_cache_dir(package_dir):
+    """Where numba caches the compiled functions of the sources in ``package_dir``: the first of its cache
+    locators that applies, in numba's order -- ``NUMBA_CACHE_DIR``'s subdirectory for that directory, the
+    directory's own ``__pycache__`` when it can be written, else the user-wide cache.  Falls back to
+    ``__pycache__`` if numba's locators cannot be asked (their list is not public API)."""
+    package_dir = Path(package_dir)
+    sources = sorted(package_dir.glob("*.py"))
+    try:
+        from numba.core.caching import CacheImpl
+
+        for cls in CacheImpl._locator_classes:
+            loc = cls.from_function(_probe, str(sources[0]))
+            if loc is not None:
+                return Path(loc.get_cache_path())
+    except Exception:       # pragma: no cover (another numba)
+        pass
+    return package_dir / "__pycache__"
+
+
+def drop_stale_cache(package_dir=Path(__file__).resolve().parent, cache=None):
+    """Remove numba's cached code (``*.nbi``, ``*.nbc``) of ``package_dir`` when its sources changed.
+
+    The SHA-256 of every ``*.py`` file of the directory is kept beside the cache; a different digest (or
+    none) drops every cache file and records the new digest.  A directory that cannot be written is left
+    alone (numba then caches elsewhere or not at all).
 
     Parameters
     ----------
     package_dir : pathlib.Path
         The kernels' source directory.
+    cache : pathlib.Path, optional
+        The cache directory; by default where numba puts it (:func:`numba_cache_dir`: with
+        ``NUMBA_CACHE_DIR`` set, or a package directory that cannot be written, it is not ``__pycache__``).
 
     Returns
     -------
@@ -48,7 +75,7 @@ def drop_stale_cache(package_dir=Path(__file__).resolve().parent):
     for f in sorted(Path(package_dir).glob("*.py")):
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     digest = h.hexdigest()
-    cache = Path(package_dir) / "__pycache__"
+    cache = Path(cache) if cache is not None else numba_cache_dir(package_dir)
     stamp = cache / SOURCES_STAMP
     try:
         if stamp.is_file() and stamp.read_text().strip() == digest:

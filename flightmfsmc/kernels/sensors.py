@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 
 from .jit import inline_kernel, kernel
+from .ring import ring_push_pop
 
 __all__ = ["ST_CHAIN", "ST_DIFF", "ST_FDIFF", "ST_LEVANT", "ST_SYNC", "IP_EVERY", "IP_DELAY", "IP_ORDER", "N_IP",
            "FP_SIGMA", "FP_WALK", "FP_QUANTUM", "FP_TS", "FP_C0", "FP_C1", "FP_A00", "FP_A01", "FP_A10", "FP_A11",
@@ -48,17 +49,14 @@ SENSOR_OK, SENSOR_FLOOR_INF, SENSOR_FLOOR_NAN = 0, 1, 2
 
 @inline_kernel
 def _delay(x, n, line, ist, r, s):
-    """``x`` through stage ``s``'s delay line of ``n`` samples (filled with the first sample it sees)."""
-    cap = line.shape[2]
+    """``x`` through stage ``s``'s delay line of ``n`` samples (:func:`~.ring.ring_push_pop`, filled with the
+    first sample it sees)."""
     if ist[r, s, IS_STARTED] == 0:
         for t in range(n):
             line[r, s, t] = x
         ist[r, s, IS_HEAD] = 0
         ist[r, s, IS_STARTED] = 1
-    h = ist[r, s, IS_HEAD]
-    line[r, s, (h + n) % cap] = x
-    out = line[r, s, h]
-    ist[r, s, IS_HEAD] = (h + 1) % cap
+    out, ist[r, s, IS_HEAD] = ring_push_pop(line[r, s], ist[r, s, IS_HEAD], n, x)
     return out
 
 
