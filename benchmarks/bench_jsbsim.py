@@ -27,6 +27,8 @@ Runs, side by side and interleaved (so machine-speed drift hits all alike):
 6. the same run on the per-step Python loop (``simulate``, the loop a scenario
    with sensors, faults, online identification or zero tuning flies), for
    comparison;
+7. each baseline of the comparison study (PID, LQR, INDI, SMC) on the same run,
+   through ``run_scenario``, on the compiled loop and on the per-step loop;
 
 and prints the CPU time of each (``time.process_time``, with one BLAS thread), the ratios of 5 to 1
 and to 2 (and of 4 and 6 to 2), the split of the extra time into the plant layer
@@ -212,6 +214,39 @@ def main(argv=None):
     print(f"  ratio plant layer alone / bare same manoeuvre: {mp / mr:.2f} (the floor of any controller around it)")
     print(f"  target <= 1.2 (same manoeuvre): {'met' if ratio <= 1.2 else 'MISSED'}; "
           f"against hands-off stepping: {'met' if mt / mb <= 1.2 else 'MISSED'}")
+    controllers(args.repeats)
+
+
+# the comparison study's baselines on this aircraft (scenarios/compare/controllers_global5000_roll.toml)
+CONTROLLERS = (
+    ("PID", 'controller={type="pid", model_scale=1.0, aileron={crossover_radps=12.5, N_i=4.0, T_d_s=0.04, '
+            'feedforward=true}, rudder={crossover_radps=12.5, N_i=4.0, T_d_s=0.04, feedforward=true}}'),
+    ("LQR", 'controller={type="lqr", states=["beta_rad", "p_radps", "r_radps"], Q_states=[1.0], '
+            'Q_actuators=[0.0], Q_integrators=[1e4], R=[1.0], model_scale=1.0}'),
+    ("INDI", 'controller={type="indi", K_p=[8.8], K_i=[29.0], model_scale=1.0}'),
+    ("SMC", 'controller={type="smc", model_scale=1.0, aileron={lambda=5.0, eta=0.17, b_uncertainty=0.2, '
+            'phi=0.043}, rudder={lambda=5.0, eta=0.17, b_uncertainty=0.2, phi=0.043}}'),
+)
+
+
+def controllers(repeats):
+    """7. Every baseline of the comparison study on the same run, compiled loop against per-step loop (each
+    run's build, trim and linearization included: ``run_scenario`` with no output), interleaved."""
+    from flightmfsmc.runner import run_scenario
+
+    print(f"every baseline on the same run, in-process run_scenario (build, trim, linearization included), "
+          f"median of {repeats} interleaved, wall time:")
+    for label, table in CONTROLLERS:
+        times = {"auto": [], "python": []}
+        engines = {}
+        for _ in range(repeats):
+            for engine in times:
+                t0 = time.perf_counter()
+                out = run_scenario(SCENARIO, [table, f'run.engine="{engine}"'])
+                times[engine].append(time.perf_counter() - t0)
+                engines[engine] = out.engine
+        a, py = statistics.median(times["auto"]), statistics.median(times["python"])
+        print(f"  {label:5s} {engines['auto']:8s} {1e3 * a:7.1f} ms, per-step {1e3 * py:7.1f} ms: {py / a:4.2f}x faster")
 
 
 if __name__ == "__main__":

@@ -26,6 +26,18 @@ G5 = SCENARIOS / "jsbsim/global5000_roll_step.toml"
 ANY = SCENARIOS / "any"
 ANY_ROLL = ANY / "roll_step.toml"
 BANK_LIMIT = ['channels.aileron.command.signals=[{type="pulse", amplitude=0.6, t_start_s=0.0, width_s=8.0}]']
+# the comparison study's baselines on the Global 5000 (scenarios/compare/controllers_global5000_roll.toml)
+PID = ('controller={type="pid", model_scale=1.0, aileron={crossover_radps=12.5, N_i=4.0, T_d_s=0.04, '
+       'feedforward=true}, rudder={crossover_radps=12.5, N_i=4.0, T_d_s=0.04, feedforward=true}}')
+LQR = ('controller={type="lqr", states=["beta_rad", "p_radps", "r_radps"], Q_states=[1.0], Q_actuators=[0.0], '
+       'Q_integrators=[1e4], R=[1.0], model_scale=1.0}')
+LQR_THESIS = LQR      # the thesis-model baseline's own design (scenarios/baselines/3_3_4_roll_lqr.toml)
+INDI = 'controller={type="indi", K_p=[8.8], K_i=[29.0], model_scale=1.0}'
+MIMO = ('controller={type="mfsmc_mimo", order=1, lambda=[15.0], eta=[4.0], sigma_u=0.2, '
+        'B_upp=[[43.78908, 9.7308], [0.58992, 3.39288]], B_low=[[29.19272, 6.4872], [0.39328, 2.26192]], '
+        'memory="actuator1", boundary_layer="varying"}')
+SMC = ('controller={type="smc", model_scale=1.0, aileron={lambda=5.0, eta=0.17, b_uncertainty=0.2, phi=0.043}, '
+       'rudder={lambda=5.0, eta=0.17, b_uncertainty=0.2, phi=0.043}}')
 CASES = [
     (G5, []),                                       # coordination "turn" (nonlinear form) on the rudder
     (SCENARIOS / "jsbsim/global5000_yaw_step.toml", []),
@@ -57,6 +69,16 @@ CASES = [
     # plant object whose step draws from its own generator)
     (THESIS / "ablation/3_3_4_roll_zero_tuning.toml", ["run.t_final_s=4"]),
     (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=3"]),
+    # the baselines and the coupled MIMO law on JSBSim, with the constants built on its linearization
+    # (the comparison study's controllers), and on the example plant written in Python
+    (G5, ["run.t_final_s=2", PID]),
+    (G5, ["run.t_final_s=2", LQR]),
+    (G5, ["run.t_final_s=2", INDI]),
+    (G5, ["run.t_final_s=2", SMC]),
+    (G5, ["run.t_final_s=2", "controller.model_scale=2.0", INDI]),
+    (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=2", MIMO]),
+    (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=2", PID]),
+    (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=2", LQR_THESIS]),
 ]
 
 
@@ -383,20 +405,19 @@ def test_jsbsim_turbulence_with_a_non_default_seed_is_the_per_step_loops(monkeyp
     _assert_same_as_per_step(run_scenario(s, ov), ref)
 
 
-# ---- M22, M29: what the compiled loop does not fly on a Python plant keeps the per-step loop (a PID here;
-# the SISO laws' identification flies compiled, CASES)
-PID = ('controller={type="pid", model_scale=1.0, aileron={crossover_radps=12.5, N_i=4.0, T_d_s=0.04, '
-       'feedforward=true}, rudder={crossover_radps=12.5, N_i=4.0, T_d_s=0.04, feedforward=true}}')
-
-
-def test_another_law_on_a_python_plant_keeps_the_per_step_loop():
-    ov = ["run.t_final_s=1", PID]
+# ---- M22, M29: what the compiled loop does not fly on a Python plant keeps the per-step loop (INDI's online
+# identification of B_hat here; every law with its built constants flies compiled, CASES)
+def test_another_law_identifying_online_on_a_python_plant_keeps_the_per_step_loop():
+    ov = ["run.t_final_s=1", INDI.replace("model_scale=1.0}", 'model_scale=1.0, adaptive="rls"}')]
     cfg, path, setup = _built(G5, ov)
     reason = batched.unsupported_external(cfg, setup.plant, setup.controller)
-    assert reason is not None and "controller type 'pid'" in reason
+    assert reason is not None and "controller.adaptive = 'rls'" in reason
     with pytest.raises(Exception, match="compiled loop can fly"):
         batched.external_spec(cfg, setup, path)
     assert run_scenario(G5, ov).engine == "python"
+    cfg, path, setup = _built(G5, ["run.t_final_s=1", PID])
+    assert batched.unsupported_external(cfg, setup.plant, None) is not None      # constants read from the built one
+    assert run_scenario(G5, ["run.t_final_s=1", PID]).engine == "compiled"
 
 
 # ---- M24, M25: a plant that carries its own sensors or faults (no [sensors]/[faults] table to refuse)

@@ -520,6 +520,9 @@ class _Engine:
         for c in range(C):
             if self.lkind[c] == LAW_PID:
                 for r, s in enumerate(specs):
+                    if s.plant is not None:     # the law built on the plant stepped through Python (its b)
+                        self.lpar[r, c], self.ldiag[r, c] = _pid_arrays(s.controller.laws[c])
+                        continue
                     # the gains follow the run's own effectiveness (b = 0 in the table: D[ydot, input])
                     key = (id(s.channels[c].law), s.D.tobytes(), s.actuators)
                     hit = pid_cache.get(key)
@@ -693,7 +696,7 @@ class _Engine:
         ctrls = [s.controller for s in specs]
         self.n_id_diag = 0
         self._id_names = None
-        if ctrls[0] is None:
+        if getattr(ctrls[0], "identifier", None) is None:      # (a built baseline's: no identification)
             self.ident = None       # (the loop is passed an absent block)
             return
         for ctrl, s in zip(ctrls, specs):
@@ -757,7 +760,8 @@ class _Engine:
         self._whole_names = None
         if kind < LAW_MIMO:
             return
-        ctrls = [whole_controller(s, cdt) for s in specs]
+        # a plant stepped through Python: the controller built on its own model (external_spec)
+        ctrls = [s.controller if s.plant is not None else whole_controller(s, cdt) for s in specs]
         self._whole_names = list(ctrls[0].diagnostic_names)
         if kind == LAW_MIMO:
             mpar, mch = np.zeros((N, M.N_PARAMS)), np.zeros((N, M.N_CH, C))

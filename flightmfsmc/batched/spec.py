@@ -164,7 +164,8 @@ def unsupported_external(cfg, plant, controller=None):
     Python (:func:`external_spec`: any plant object, a JSBSim aircraft for one), or ``None``.
 
     It flies the SISO MFSMC laws (estimator on or off, or online identification of their b_hat, or
-    zero tuning; no dither), turn coordination included, on a plant whose input gains do not vary in
+    zero tuning; no dither) and the PID, coupled MIMO MFSMC, LQR, INDI and SMC controllers with their
+    built constants (no online identification), turn coordination included, on a plant whose input gains do not vary in
     time and that has no sensors or faults between it and the laws (turbulence a plant models inside
     its own step, as JSBSim does, is the plant's).  Any plant object qualifies, a linear one too
     (what the linear loop of :func:`unsupported` refuses, zero tuning for one, it flies this way).
@@ -186,11 +187,19 @@ def unsupported_external(cfg, plant, controller=None):
     ctrl = cfg.get("controller", {})
     if cfg.get("run", {}).get("engine", "auto") == "python":
         return "run.engine = 'python' (the per-step loop asked for)"
-    if ctrl.get("type") != "mfsmc_siso":
-        return (f"controller type {ctrl.get('type')!r} on a {cfg.get('plant', {}).get('type')!r} plant (the compiled "
-                "loop flies the SISO MFSMC laws on plants that are not linear)")
+    if ctrl.get("type") not in LAW_KINDS:
+        return f"controller type {ctrl.get('type')!r} (the compiled loop flies {' and '.join(LAW_KINDS)})"
     online = ctrl.get("identification", {}).get("enabled") or ctrl.get("zero_tuning", {}).get("enabled")
-    if online:
+    if ctrl.get("type") != "mfsmc_siso":
+        # the laws over all channels and the PID baseline fly with the constants they were built with
+        if online:
+            return (f"controller.identification or zero_tuning enabled with controller type {ctrl.get('type')!r} "
+                    "(online identification of that law is not compiled)")
+        if ctrl.get("type") == "indi" and ctrl.get("adaptive", "none") != "none":
+            return f"controller.adaptive = {ctrl['adaptive']!r} (online identification is not compiled)"
+        if getattr(controller, "diagnostic_names", None) is None:
+            return "the built controller is needed (its constants are read from it)"
+    elif online:
         idt = getattr(controller, "identifier", None)
         if idt is None:
             return "online identification or zero tuning without the built controller (its state is read from it)"
@@ -326,10 +335,11 @@ class RunSpec:
         is its ``input_gain``.
     seed : int or None
         Passed to that plant's ``reset``.
-    controller : flightmfsmc.controllers.mfsmc.MfsmcSiso or None
-        The built SISO MFSMC controller of a run with online identification or zero tuning
-        (:func:`external_spec`): the loop starts from its reset state and calls its ``engage`` when
-        the excitation ends.
+    controller : object or None
+        For a plant stepped through Python (:func:`external_spec`): the built SISO MFSMC controller of a
+        run with online identification or zero tuning (the loop starts from its reset state and calls
+        its ``engage`` when the excitation ends), or the built PID, MIMO MFSMC, LQR, INDI or SMC
+        controller, whose constants the loop reads (designed on the plant's own model).
     faults : tuple of dict
         The run's validated ``[[faults]]`` entries (:class:`flightmfsmc.faults.FaultSet`), empty for none.
     sensors : dict
@@ -590,9 +600,16 @@ def external_spec(cfg, setup, file=None):
     run = cfg["run"]
     outputs, inputs = tuple(plant.output_names), tuple(plant.input_names)
     q, m = len(outputs), len(inputs)
+    kind = cfg["controller"]["type"]
+    if kind == "mfsmc_siso":
+        laws = [dict(params) for params in setup.controller.params]
+    elif kind == "pid":         # the built laws' constants (b from the plant's own input gain) are read from them
+        laws = [{"type": "pid", "table": cfg["controller"].get(ch.name)} for ch in setup.channels]
+    else:
+        laws = [{"type": WHOLE_CONTROLLERS[kind], "table": cfg["controller"]}] * len(setup.channels)
     chans = tuple(ChannelSpec(ch.name, ch.input, ch.y, ch.ydot, ch.yddot, cfg["channels"][ch.name]["command"],
-                              dict(params), ch.coordination)
-                  for ch, params in zip(setup.channels, setup.controller.params))
+                              law, ch.coordination)
+                  for ch, law in zip(setup.channels, laws))
     acts = tuple((a.tau_s, a.rate_limit_ps, a.position_limit) for a in setup.actuators)
     return RunSpec(dt_s=float(plant.dt), t_final_s=float(run["t_final_s"]),
                    controller_every=int(run["controller_every"]), transient_s=float(run["transient_s"]),
@@ -600,8 +617,8 @@ def external_spec(cfg, setup, file=None):
                    state_names=(), input_names=inputs, output_names=outputs, A=np.zeros((0, 0)),
                    B=np.zeros((0, m)), C=np.zeros((q, 0)), D=np.zeros((q, m)), x0=np.zeros(0), actuators=acts,
                    channels=chans, file=Path(file) if file else None, plant=plant, seed=run["seed"],
-                   controller=setup.controller if getattr(setup.controller, "identifier", None) is not None
-                   else None)
+                   controller=setup.controller if kind != "mfsmc_siso"
+                   or getattr(setup.controller, "identifier", None) is not None else None)
 
 
 def pid_law(ch, D, output_names, input_names, actuators, cdt, file=None):
