@@ -25,6 +25,7 @@ from flightmfsmc.simulation import Instrumentation
 G5 = SCENARIOS / "jsbsim/global5000_roll_step.toml"
 ANY = SCENARIOS / "any"
 ANY_ROLL = ANY / "roll_step.toml"
+ROB = SCENARIOS / "robustness"
 BANK_LIMIT = ['channels.aileron.command.signals=[{type="pulse", amplitude=0.6, t_start_s=0.0, width_s=8.0}]']
 # the comparison study's baselines on the Global 5000 (scenarios/compare/controllers_global5000_roll.toml)
 PID = ('controller={type="pid", model_scale=1.0, aileron={crossover_radps=12.5, N_i=4.0, T_d_s=0.04, '
@@ -77,6 +78,18 @@ CASES = [
     (G5, ["run.t_final_s=2", SMC]),
     (G5, ["run.t_final_s=2", "controller.model_scale=2.0", INDI]),
     (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=2", MIMO]),
+    # the robustness study's degraded JSBSim runs: sensors and input faults from the scenario's tables
+    (ROB / "global5000_roll_aileron_loss.toml", ["run.t_final_s=3"]),
+    (ROB / "global5000_roll_delay_20ms.toml", ["run.t_final_s=2"]),
+    (ROB / "global5000_roll_gyro_noise.toml", ["run.t_final_s=2"]),
+    (ROB / "global5000_roll_gyro_noise_jsbsim_pdot.toml", ["run.t_final_s=2"]),
+    (G5, ["run.t_final_s=2", 'faults=[{type="stuck", input="dr_nd", t_s=0.5}, {type="delay", input="da_nd", '
+          't_s=0.2, samples=3}, {type="rate_limit", input="da_nd", t_s=1.0, rate_limit_ps=0.5}]']),
+    (G5, ["run.t_final_s=2", 'sensors.p_radps={noise_density=1e-4, rate_hz=100.0, quantum=1e-4}', LQR]),
+    # with the seeded Dryden turbulence of the linear plant, and with zero tuning reading measured signals
+    (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=2",
+                                                                     'sensors.p_radps={noise_density=1e-3}']),
+    (ANY_ROLL, ["run.t_final_s=4", 'sensors.p_radps={noise_density=1e-4, rate_hz=50.0}']),
     (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=2", PID]),
     (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=2", LQR_THESIS]),
 ]
@@ -155,12 +168,14 @@ def _per_step_built(cfg, setup):
 @pytest.mark.parametrize("scenario, overrides, why", [
     (THESIS / "3_3_4_roll.toml", ["controller.identification.enabled=true",
                                   "controller.identification.dither_amplitude=0.01"], "dither"),
-    (G5, ['sensors.p_radps.bias=0.001'], "sensors"),
+    (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml",
+     ['faults=[{type="A_step", state="p_radps", of="p_radps", t_s=0.5, factor=2.0}]'], "A_step or B_step"),
     (G5, ['run.engine="python"'], "run.engine"),
 ])
 def test_what_the_compiled_loop_does_not_fly_on_a_python_plant_goes_to_the_per_step_loop(scenario, overrides, why):
-    """The identification's dither, sensors and an explicit ``run.engine = "python"`` keep the per-step loop, with
-    the reason :func:`flightmfsmc.batched.unsupported_external` gives naming the key."""
+    """The identification's dither, a matrix fault on the plant's own model and an explicit ``run.engine =
+    "python"`` keep the per-step loop, with the reason :func:`flightmfsmc.batched.unsupported_external` gives
+    naming the key (sensors and input faults fly compiled: CASES)."""
     try:
         cfg, path, setup = _built(scenario, overrides)
     except Exception as exc:          # an override the scenario refuses is a broken case, not a pass
@@ -418,6 +433,17 @@ def test_another_law_identifying_online_on_a_python_plant_keeps_the_per_step_loo
     cfg, path, setup = _built(G5, ["run.t_final_s=1", PID])
     assert batched.unsupported_external(cfg, setup.plant, None) is not None      # constants read from the built one
     assert run_scenario(G5, ["run.t_final_s=1", PID]).engine == "compiled"
+
+
+def test_a_matrix_fault_on_a_python_plant_keeps_the_per_step_loop():
+    """A B_step on the turbulent linear plant changes that plant's own matrices (its set_matrices, called at the
+    fault's step), which the compiled loop does not reach: refused, and flown by the per-step loop."""
+    ov = ["run.t_final_s=1", 'faults=[{type="B_step", state="p_radps", input="da_rad", t_s=0.5, factor=0.5}]']
+    s = SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml"
+    cfg, path, setup = _built(s, ov)
+    reason = batched.unsupported_external(cfg, setup.plant, setup.controller)
+    assert reason is not None and "B_step fault on a plant stepped in Python" in reason
+    assert run_scenario(s, ov).engine == "python"
 
 
 # ---- M24, M25: a plant that carries its own sensors or faults (no [sensors]/[faults] table to refuse)

@@ -417,6 +417,7 @@ class _Engine:
         self._refs(specs, cdt)
         self._metrics_init(specs)
         self._faults(specs, pairs)
+        self._plant_in = self.flt[1] if self.flt is not None else self.Dp     # what the plant receives
         self._sensors(specs)
         self.keep = sorted({int(r) for r in keep if 0 <= int(r) < N})
         self.keep_slot = np.full(N, -1, dtype=np.int64)
@@ -467,11 +468,12 @@ class _Engine:
                            else closed_loop_chunk)
 
     def _plant_step(self, r):
-        """Advance run ``r``'s plant stepped through Python from ``Dp[r]`` into ``Y[r]``: 0, or 1 with what it
+        """Advance run ``r``'s plant stepped through Python from its input (``Dp[r]``, with faults what they leave
+        of it) into ``Y[r]``: 0, or 1 with what it
         raised kept in :attr:`errors` (called by the compiled loop).  Outputs that are not ``q`` numbers are
         a broken plant, not a diverged run: a TypeError (re-raised, as the per-step loop raises on them)."""
         try:
-            y = self.plants[r].step(self.Dp[r].tolist())
+            y = self.plants[r].step(self._plant_in[r].tolist())
         except BaseException as exc:    # carried past the compiled code, judged by run()
             self.errors[r] = exc
             return 1
@@ -554,7 +556,10 @@ class _Engine:
         N, m, C, dt = self.N, self.m, self.C, self.dt
         runs = []
         for s in specs:
-            plant = LinearPlant(s.A, s.B, s.C, s.D, dt, s.state_names, s.input_names, s.output_names, x0=s.x0)
+            # a plant stepped through Python is the run's own (its input faults do not touch it; no matrix
+            # fault reaches here, unsupported_external): its input gains are the logged effectiveness
+            plant = s.plant if s.plant is not None else LinearPlant(s.A, s.B, s.C, s.D, dt, s.state_names,
+                                                                    s.input_names, s.output_names, x0=s.x0)
             acts = [Actuator(dt, *a) for a in s.actuators]
             fs = FaultSet(s.faults, plant, acts, dt, s.file)
             changes = [sorted((f["t_s"], f["type"], f["rate_limit_ps" if f["type"] == "rate_limit" else
@@ -639,7 +644,7 @@ class _Engine:
         for s in specs:         # one suite per distinct set of tables (its stages' parameters); seeds per run
             key = exact_key(s.sensors)
             if key not in cache:
-                cache[key] = build_suite(s.sensors, names, s.channels, self.dt, None, s.file)
+                cache[key] = build_suite(s.sensors, names, s.channels, self.dt, s.plant, s.file)   # (plant: checks)
             suites.append(cache[key])
         su = suites[0]
         self.measured_names = list(su.measured_names)

@@ -166,8 +166,9 @@ def unsupported_external(cfg, plant, controller=None):
     It flies the SISO MFSMC laws (estimator on or off, or online identification of their b_hat, or
     zero tuning; no dither) and the PID, coupled MIMO MFSMC, LQR, INDI and SMC controllers with their
     built constants (no online identification), turn coordination included, on a plant whose input gains do not vary in
-    time and that has no sensors or faults between it and the laws (turbulence a plant models inside
-    its own step, as JSBSim does, is the plant's).  Any plant object qualifies, a linear one too
+    time, with the scenario's sensors and input faults (no A_step or B_step: the plant's own matrices are
+    not the loop's) and no other instrumentation between it and the laws (turbulence a plant models
+    inside its own step, as JSBSim does, is the plant's).  Any plant object qualifies, a linear one too
     (what the linear loop of :func:`unsupported` refuses, zero tuning for one, it flies this way).
 
     Parameters
@@ -211,15 +212,20 @@ def unsupported_external(cfg, plant, controller=None):
             return (f"online identification with {idt.n_par} regressors (its logged tr P is summed pairwise by "
                     "numpy from 8 on, in another order than the compiled loop's)")
     inst = getattr(plant, "instrumentation", None)
-    if inst is not None and (inst.sensors is not None or inst.faults is not None):
-        return "sensors or faults between the plant and the laws (not compiled)"
+    # the scenario's own [sensors] and [[faults]] tables fly compiled (the loop builds them again from the
+    # tables); instrumentation the plant carries by itself does not
+    if inst is not None and ((inst.sensors is not None and not cfg.get("sensors"))
+                             or (inst.faults is not None and not cfg.get("faults"))):
+        return "sensors or faults between the plant and the laws that no [sensors] or [[faults]] table made"
+    if getattr(inst, "faults", None) is not None and inst.faults.matrix:
+        return "an A_step or B_step fault on a plant stepped in Python (its set_matrices is not compiled)"
     if getattr(plant, "gains_time_varying", True):
         return "a plant whose input gains vary in time (their log column is read at every step)"
     dt = cfg.get("run", {}).get("dt_s")
     if getattr(plant, "dt", None) != dt:
         return (f"a plant whose step dt = {getattr(plant, 'dt', None)!r} s is not run.dt_s = {dt!r} s (its actuators, "
                 "filters and laws were built at run.dt_s)")
-    return _unknown_key(cfg, ("run",), TOP_KEYS + ("turbulence",), external=True)
+    return _unknown_key(cfg, ("run",), TOP_KEYS + ("turbulence", "faults", "sensors"), external=True)
 
 
 def _unknown_key(cfg, tables, top_keys, external=False):
@@ -618,7 +624,9 @@ def external_spec(cfg, setup, file=None):
                    B=np.zeros((0, m)), C=np.zeros((q, 0)), D=np.zeros((q, m)), x0=np.zeros(0), actuators=acts,
                    channels=chans, file=Path(file) if file else None, plant=plant, seed=run["seed"],
                    controller=setup.controller if kind != "mfsmc_siso"
-                   or getattr(setup.controller, "identifier", None) is not None else None)
+                   or getattr(setup.controller, "identifier", None) is not None else None,
+                   faults=tuple(dict(f) for f in cfg.get("faults") or ()),
+                   sensors={k: dict(v) for k, v in (cfg.get("sensors") or {}).items()})
 
 
 def pid_law(ch, D, output_names, input_names, actuators, cdt, file=None):
