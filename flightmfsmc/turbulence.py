@@ -178,6 +178,7 @@ class DrydenGust:
         self._Cv = [k, k * math.sqrt(3.0) * T]
         Phi, Lq, Lp = _discretize_noise(A, B, self.dt)
         self._Phi_v, self._Lq_v, self._Lp_v = Phi.tolist(), Lq.tolist(), Lp.tolist()
+        self._phi_p = self._lq_p = self._lp_p = 0.0
         self.roll = self.b > 0 and self.sigma_w > 0
         if self.roll:
             if not self.L_w > 0:
@@ -197,30 +198,53 @@ class DrydenGust:
         return self.sigma_w * math.sqrt(0.8 * (math.pi * self.L_w / (4.0 * self.b)) ** (1.0 / 3.0)
                                         * math.pi ** 2 / (8.0 * self.b * self.L_w))
 
-    def reset(self, seed=None):
-        from .sensors import Normals, signal_rng
+    def parameters(self):
+        """The filters' constants in the layout of :mod:`flightmfsmc.kernels.gust` (``GP_*``), a list."""
+        P, Q, S = self._Phi_v, self._Lq_v, self._Lp_v
+        return [self._Cv[0], self._Cv[1], P[0][0], P[0][1], P[1][0], P[1][1], Q[0][0], Q[1][0], Q[1][1],
+                S[0][0], S[1][0], S[1][1], self._phi_p, self._lq_p, self._lp_p, 1.0 if self.roll else 0.0]
 
-        self._n = n = Normals(signal_rng(seed, "turbulence"))
-        L = self._Lp_v
-        n0, n1 = n(), n()
-        self.xv = [L[0][0] * n0, L[1][0] * n0 + L[1][1] * n1]
-        self.xp = self._lp_p * n() if self.roll else 0.0
+    def reset(self, seed=None):
+        """The filters drawn from their stationary distribution by the Generator of ``(seed, "turbulence")``
+        (:func:`flightmfsmc.kernels.gust.dryden_reset`)."""
+        from .kernels.gust import N_GS, dryden_reset
+        from .sensors import signal_rng
+
+        self._rng = signal_rng(seed, "turbulence")
+        self._gs = np.zeros((1, N_GS))
+        self._gp = np.array([self.parameters()], dtype=float)
+        self._nb = np.zeros((1, 4096))
+        self._ni = np.zeros(1, dtype=np.int64)
+        self._fill = 0
+        self._top_up()
+        dryden_reset(self._gs, self._gp, self._nb, self._ni, 0)
+
+    def _top_up(self):
+        from .kernels.gust import DRAWS_PER_STEP
+        from .sensors import refill_normals
+
+        if self._fill - int(self._ni[0]) < DRAWS_PER_STEP:
+            self._fill = refill_normals(self._nb[0], int(self._ni[0]), self._fill, self._rng)
+            self._ni[0] = 0
 
     def next(self):
-        """``[v_g (m/s), p_g (rad/s)]`` for this step; advances the filters."""
-        x0, x1 = self.xv
-        C = self._Cv
-        vg = C[0] * x0 + C[1] * x1
-        n = self._n
-        P, L = self._Phi_v, self._Lq_v
-        n0, n1 = n(), n()
-        self.xv = [P[0][0] * x0 + P[0][1] * x1 + L[0][0] * n0,
-                   P[1][0] * x0 + P[1][1] * x1 + L[1][0] * n0 + L[1][1] * n1]
-        pg = 0.0
-        if self.roll:
-            pg = self.xp
-            self.xp = self._phi_p * pg + self._lq_p * n()
+        """``[v_g (m/s), p_g (rad/s)]`` for this step; advances the filters
+        (:func:`flightmfsmc.kernels.gust.dryden_next`)."""
+        from .kernels.gust import dryden_next_call
+
+        self._top_up()
+        vg, pg = dryden_next_call(self._gs, self._gp, self._nb, self._ni)
         return [vg, pg]
+
+    @property
+    def xv(self):
+        """The lateral filter's two states, a list."""
+        return self._gs[0, :2].tolist()
+
+    @property
+    def xp(self):
+        """The roll filter's state."""
+        return float(self._gs[0, 2])
 
 
 class TurbulentLinearPlant:
