@@ -341,6 +341,29 @@ def test_runs_with_different_faults_in_one_batch_equal_their_single_runs():
 
 
 # ---------------------------------------------------------------- sensors
+def test_turbulent_runs_of_their_own_seeds_and_B_in_one_batch_equal_their_single_runs():
+    """A batch of Dryden-turbulence runs on the linear plant with their own seeds (each run's gust drawn from
+    its own ``(seed, "turbulence")`` Generator, topped up between chunks) and B scaled per run.  Oracle: each
+    run alone on the per-step loop (:class:`flightmfsmc.turbulence.TurbulentLinearPlant`); logs bit for bit,
+    metrics to 1e-10 relative (the on-the-fly sums)."""
+    from flightmfsmc.runner import run_scenario
+
+    scenario = SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml"
+    runs = [["run.t_final_s=1.5", f"run.seed={seed}", f"plant.B_scale={scale}"]
+            for seed, scale in ((0, 1.0), (1, 1.0), (1, 0.7), (4, 1.6))]
+    specs = [run_spec(*scn.load(scenario, ov)) for ov in runs]
+    assert len({s.signature() for s in specs}) == 1       # one batch
+    got = simulate_batched(specs, keep=range(len(specs)), chunk_steps=256, parallel=False)
+    gusts = []
+    for i, (ov, res) in enumerate(zip(runs, got)):
+        ref = run_scenario(scenario, ov + ['run.engine="python"'])
+        assert ref.engine == "python" and ref.summary["status"] == "ok"
+        _same_logs(ref.log, res.log, i)
+        assert_metrics_close(ref.summary, res.summary, (i,), same_names=True)
+        gusts.append(res.log["vgust_mps"].to_numpy())
+    assert not np.array_equal(gusts[0], gusts[1]) and np.array_equal(gusts[1], gusts[2])   # the seed's gust
+
+
 def test_runs_with_their_own_seeds_and_sensor_parameters_in_one_batch_equal_their_single_runs():
     """A batch whose runs differ in their seed, gyro noise density, bias, quantum and filter cut-off (each
     run's own noise streams and stage parameters, its normal draws topped up between chunks).  Oracle:

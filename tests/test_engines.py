@@ -19,6 +19,7 @@ from flightmfsmc import scenario as scn
 from flightmfsmc.runner import run_scenario
 from flightmfsmc.simulation import simulate
 
+TURB = SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml"
 CASES = [
     (THESIS / "3_3_4_roll.toml", ["run.t_final_s=3"]),
     (THESIS / "3_3_4_yaw.toml", ["run.t_final_s=3"]),
@@ -149,6 +150,16 @@ CASES = [
                                                    'sensors.da_rad={quantum=0.001, rate_hz=100.0}']),
     (THESIS / "ablation/3_3_4_roll_command2.toml", ["run.max_abs_output=inf", "run.max_abs_command=inf",
                                                     "run.t_final_s=6", "sensors.p_radps={quantum=1e-3}"]),
+    # Dryden turbulence on the linear plant (the gust filters and their draws in the loop): moderate, severe
+    # with another seed and a held command, no roll gust, with input faults, with a noisy gyro, under LQR
+    (TURB, ["run.t_final_s=3"]),
+    (TURB, ["run.t_final_s=2", 'turbulence.severity="severe"', "run.seed=5", "run.controller_every=2"]),
+    (TURB, ["run.t_final_s=2", "turbulence.wingspan_m=0.0"]),
+    (TURB, ["run.t_final_s=2", 'faults=[{type="effectiveness", input="da_rad", t_s=0.5, factor=0.5}, '
+            '{type="delay", input="dr_rad", t_s=0.3, samples=2}]']),
+    (TURB, ["run.t_final_s=2", "sensors.p_radps={noise_density=1e-3}"]),
+    (TURB, ["run.t_final_s=2", 'controller={type="lqr", states=["beta_rad", "p_radps", "r_radps"], '
+            'Q_states=[1.0], Q_actuators=[0.0], Q_integrators=[1e4], R=[1.0], model_scale=1.0}']),
 ]
 
 

@@ -436,14 +436,18 @@ def test_another_law_identifying_online_on_a_python_plant_keeps_the_per_step_loo
 
 
 def test_a_matrix_fault_on_a_python_plant_keeps_the_per_step_loop():
-    """A B_step on the turbulent linear plant changes that plant's own matrices (its set_matrices, called at the
-    fault's step), which the compiled loop does not reach: refused, and flown by the per-step loop."""
+    """A B_step on the turbulent linear plant changes that plant's own matrices and gust columns (its
+    set_matrices, called at the fault's step), which neither compiled loop reproduces: refused by both, and flown
+    by the per-step loop (the same plant without the fault flies the linear loop)."""
     ov = ["run.t_final_s=1", 'faults=[{type="B_step", state="p_radps", input="da_rad", t_s=0.5, factor=0.5}]']
     s = SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml"
     cfg, path, setup = _built(s, ov)
     reason = batched.unsupported_external(cfg, setup.plant, setup.controller)
     assert reason is not None and "B_step fault on a plant stepped in Python" in reason
+    reason = batched.unsupported(cfg)           # nor the linear loop, which flies the gust without matrix faults
+    assert reason is not None and "B_step fault with [turbulence]" in reason
     assert run_scenario(s, ov).engine == "python"
+    assert batched.unsupported(_built(s, ["run.t_final_s=1"])[0]) is None
 
 
 # ---- M24, M25: a plant that carries its own sensors or faults (no [sensors]/[faults] table to refuse)

@@ -575,7 +575,8 @@ def test_every_kernel_is_compiled_without_reference_counting():
 def test_one_build_of_the_loop_serves_every_law_fault_and_sensor():
     """numba compiles a function once per distinct argument types (about 20 s for the closed loop); the
     loop's optional blocks are therefore always arrays (absent ones empty), so the SISO law, PID, the MIMO
-    law, LQR, INDI, SMC, faults, sensors, zero tuning and their combinations on linear plants all call one
+    law, LQR, INDI, SMC, faults, sensors, Dryden turbulence, zero tuning and their combinations on linear
+    plants all call one
     build of the per-run loop.  Oracle: the dispatcher's own list of builds, counted over the runs of this
     test (a block passed as ``None`` again, or a builder making an array of another dtype, number of
     dimensions or layout, adds a build; :func:`check_block` refuses the second before it gets there)."""
@@ -592,7 +593,8 @@ def test_one_build_of_the_loop_serves_every_law_fault_and_sensor():
              (sc / "robustness/thesis_roll_gyro_noise.toml", []),
              (sc / "baselines/3_3_4_roll_lqr.toml", ['faults=[{type="stuck", input="dr_rad", t_s=0.1}]',
                                                      "sensors.p_radps={quantum=1e-3}"]),
-             (sc / "thesis/ablation/3_3_4_roll_zero_tuning.toml", [])]
+             (sc / "thesis/ablation/3_3_4_roll_zero_tuning.toml", []),
+             (sc / "robustness/thesis_roll_turbulence_moderate.toml", [])]
     i_ptr = list(inspect.signature(cl._run_chunk.py_func).parameters).index("plant_step")
     builds = set()
     for path, ov in cases:

@@ -26,7 +26,7 @@ from ..controllers.mfsmc import SisoMfsmcLaw
 from ..controllers import pid as pid_controller
 from ..discretize import zoh
 from ..faults import FaultSet
-from ..sensors import build_suite, floor_error, refill_normals
+from ..sensors import build_suite, floor_error, refill_normals, signal_rng
 from ..identification import NOT_FINITE
 from ..scenario import build_reference
 from ..simulation import column_names, gain_pairs, stop_reason
@@ -44,6 +44,7 @@ from ..kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECON
                                   closed_loop_chunk_parallel, closed_loop_one, check_block, filter_max_abs,
                                   log_width)
 from ..kernels.external import plant_step_pointer
+from ..kernels.gust import DRAWS_PER_STEP, N_GS, dryden_next, dryden_reset
 from ..kernels.faults import OP_DELAY, OP_STUCK_AT, OP_STUCK_HERE
 from ..kernels.sensors import measure_call
 from ..kernels.linear import affine_terms, linear_output
@@ -353,28 +354,33 @@ class _Engine:
         # a plant stepped through Python (external_spec), one per run, or the linear plants' matrices
         self.plants = [s.plant for s in specs] if s0.plant is not None else None
         self.errors = {}
+        # with Dryden turbulence the plant's input is the positions and the two gusts, held over each step
+        # (flightmfsmc.turbulence.TurbulentLinearPlant: B and D widened by the gust columns E and F)
+        Bs = [np.hstack([s.B, s.gust[0]]) if s.gust is not None else s.B for s in specs]
+        Ds = [np.hstack([s.D, s.gust[1]]) if s.gust is not None else s.D for s in specs]
+        m_in = Bs[0].shape[1]
         self.Ad = np.empty((N, n, n))
-        self.Bd = np.empty((N, n, m))
+        self.Bd = np.empty((N, n, m_in))
         if self.plants is None:
             # exact ZOH per distinct (A, B)
-            keys = [(s.A.tobytes(), s.B.tobytes()) for s in specs]
+            keys = [(s.A.tobytes(), B.tobytes()) for s, B in zip(specs, Bs)]
             first = {}
             for r, key in enumerate(keys):
                 first.setdefault(key, r)
             cache = dict(zip(first, _zoh_many([specs[r].A for r in first.values()],
-                                              [specs[r].B for r in first.values()], dt)))
+                                              [Bs[r] for r in first.values()], dt)))
             for r, key in enumerate(keys):
                 self.Ad[r], self.Bd[r] = cache[key]
         self.Cm = np.ascontiguousarray(np.stack([s.C for s in specs]), dtype=float)
         self.Dm = np.ascontiguousarray(np.stack([s.D for s in specs]), dtype=float)
         self.step_terms = affine_terms(self.Ad, self.Bd)
-        self.out_terms = affine_terms(self.Cm, self.Dm)
+        self.out_terms = affine_terms(self.Cm, np.ascontiguousarray(np.stack(Ds), dtype=float))
         self.X = np.ascontiguousarray(np.stack([s.x0 for s in specs]), dtype=float)
         self.Xn = np.empty_like(self.X)
         self.Dp = np.zeros((N, m))
         self.U = np.zeros((N, m))
         self.Y = np.empty((N, q))
-        zero = np.zeros((N, m))
+        zero = np.zeros((N, m_in))
         for r in range(N):                      # reset(): outputs with zero input
             if self.plants is None:
                 linear_output(*self.out_terms, self.X, zero, self.Y, r)
@@ -418,6 +424,7 @@ class _Engine:
         self._metrics_init(specs)
         self._faults(specs, pairs)
         self._plant_in = self.flt[1] if self.flt is not None else self.Dp     # what the plant receives
+        self._gust(specs, m_in)
         self._sensors(specs)
         self.keep = sorted({int(r) for r in keep if 0 <= int(r) < N})
         self.keep_slot = np.full(N, -1, dtype=np.int64)
@@ -448,7 +455,7 @@ class _Engine:
             # bounded buffers: at most ~32 MiB of kept rows and of command samples per chunk
             # (and of the sensors' normal draws: two per sample of each noisy stage at most)
             per_step = 8 * (len(self.keep) * width + (N * C * 3 / every if self.vector_refs else 0)
-                            + N * self.n_noisy * 2) + 1
+                            + N * self.n_noisy * 2 + (N * DRAWS_PER_STEP if self.gust is not None else 0)) + 1
             chunk_steps = int(max(every, min(self.n_steps + 1, 2 ** 25 / per_step)))
         self.chunk_steps = max(every, (int(chunk_steps) // every) * every)
         self.logbuf = self._new_logbuf()
@@ -628,6 +635,47 @@ class _Engine:
                     np.zeros((N, m, cap)), np.zeros((N, m), dtype=np.int64), np.zeros((N, m), dtype=np.int64),
                     evk, np.zeros(N, dtype=np.int64), olo, okind, oin, osmp, oval, pg, pms, ppl, plg, pthr, pmat,
                     *terms)
+
+    def _gust(self, specs, m_in):
+        """The arrays of the runs' Dryden turbulence (:attr:`gust`; ``None`` in calm air): the plant's input
+        (positions, then the gusts held over the step), each run's filters reset from its own
+        ``(seed, "turbulence")`` Generator and their first gusts (the turbulent plant's reset) put in the
+        outputs and the held input, and the buffer of draws (:func:`flightmfsmc.kernels.gust.dryden_next`)."""
+        self.gust = None
+        if specs[0].gust is None:
+            return
+        N, m, q = self.N, self.m, self.q
+        gp = np.stack([s.gust[2] for s in specs])
+        self._gust_rngs = [signal_rng(s.seed, "turbulence") for s in specs]
+        self._gust_fill = np.zeros(N, dtype=np.int64)
+        gin = np.zeros((N, m_in))
+        self.gust = (gin, np.zeros((N, N_GS)), gp, np.zeros((N, 0)), np.zeros(N, dtype=np.int64),
+                     np.array([q - 2, q - 1], dtype=np.int64))
+        self._top_up_gust(1)
+        gin_, gs, gp, nb, ni, gout = self.gust
+        for r in range(N):
+            dryden_reset(gs, gp, nb, ni, r)
+            vg, pg = dryden_next(gs, gp, nb, ni, r)
+            self.Y[r, gout[0]], self.Y[r, gout[1]] = vg, pg
+            gin[r, m], gin[r, m + 1] = vg, pg
+
+    def _top_up_gust(self, steps):
+        """Enough standard normal draws in each run's gust buffer for ``steps`` more steps (and a reset), drawn
+        from its Generator after those left (:func:`flightmfsmc.sensors.refill_normals`)."""
+        g = list(self.gust)
+        nb, ni = g[3], g[4]
+        need = DRAWS_PER_STEP * (steps + 2)
+        if nb.shape[1] < need:
+            grown = np.zeros((nb.shape[0], need))
+            grown[:, :nb.shape[1]] = nb
+            nb = g[3] = grown
+            self.gust = tuple(g)
+        for r, rng in enumerate(self._gust_rngs):
+            i, f = int(ni[r]), int(self._gust_fill[r])
+            if f - i >= need:
+                continue
+            self._gust_fill[r] = refill_normals(nb[r], i, f, rng)
+            ni[r] = 0
 
     def _sensors(self, specs):
         """The arrays of the runs' sensors (:attr:`sen`; ``None`` without sensors, the loop then passed an
@@ -908,6 +956,8 @@ class _Engine:
             self.kfrom[:] = k0
             if self.sen is not None:
                 self._top_up_normals(k1 - k0)
+            if self.gust is not None:
+                self._top_up_gust(k1 - k0)
             self._chunk(k0, k1, kc0, sig)
             while np.any(self.status == PAUSED):      # zero tuning engages: in Python, then on from that row
                 paused = np.flatnonzero(self.status == PAUSED)
@@ -946,7 +996,7 @@ class _Engine:
                 check_block("lqr", self.lqr), check_block("indi", self.indi), check_block("smc", self.smc),
                 self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
                 check_block("coord", self.coord), check_block("ident", self.ident), check_block("flt", self.flt),
-                check_block("sen", self.sen), self.kfrom, self.resume,
+                check_block("sen", self.sen), check_block("gust", self.gust), self.kfrom, self.resume,
                 self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.lref, self.lgain,
                 self.history_every, self.dec,
                 self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)

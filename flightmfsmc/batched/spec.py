@@ -156,7 +156,12 @@ def unsupported(cfg):
         return f"controller.adaptive = {ctrl['adaptive']!r} (online identification is not batched)"
     if ctrl.get("zero_tuning", {}).get("enabled"):
         return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not batched)"
-    return _unknown_key(cfg, ("run", "plant", "actuator"), TOP_KEYS + ("faults", "sensors"))
+    if not _inactive("turbulence", cfg.get("turbulence")):
+        for f in cfg.get("faults") or ():
+            if f.get("type") in ("A_step", "B_step"):
+                return (f"an {f['type']} fault with [turbulence] (the gust columns follow the changed model in "
+                        "the turbulent plant's own set_matrices, which the batched engine does not reproduce)")
+    return _unknown_key(cfg, ("run", "plant", "actuator"), TOP_KEYS + ("faults", "sensors", "turbulence"))
 
 
 def unsupported_external(cfg, plant, controller=None):
@@ -351,6 +356,12 @@ class RunSpec:
     sensors : dict
         The run's validated ``[sensors.<signal>]`` tables (:func:`flightmfsmc.sensors.build_suite`, noise
         seeded by ``seed``), empty for none.
+    gust : tuple of ndarray or None
+        The Dryden turbulence of a linear plant (:class:`flightmfsmc.turbulence.TurbulentLinearPlant`):
+        its gust columns ``E`` (n, 2) of the state equation and ``F`` (q, 2) of the outputs (zero rows for
+        the two gust outputs, the last two of ``output_names``), and the filters' constants
+        (:meth:`flightmfsmc.turbulence.DrydenGust.parameters`); the gusts are drawn from the run's
+        ``(seed, "turbulence")`` Generator.  ``None``: calm air.
     """
 
     dt_s: float
@@ -376,6 +387,7 @@ class RunSpec:
     controller: object = None
     faults: tuple = ()
     sensors: dict = field(default_factory=dict)
+    gust: tuple = None
 
     def with_B(self, B, D=None):
         """A copy with another continuous input matrix ``B`` (and ``D``; by default :func:`scale_input_matrices`'s
@@ -414,7 +426,7 @@ class RunSpec:
             chans.append((ch.name, ch.input, ch.y, ch.ydot, ch.yddot) + shape + (_command_shape(ch.command), coord))
         return (self.dt_s, self.t_final_s, self.controller_every, self.transient_s, self.state_names,
                 self.input_names, self.output_names, tuple(chans), self.plant is not None, bool(self.faults),
-                _sensor_shape(self.sensors))
+                _sensor_shape(self.sensors), self.gust is not None)
 
 
 # the sensor keys whose values each run of a batch may have its own (the stages' float parameters)
@@ -495,6 +507,17 @@ def run_spec(cfg, file=None, B_scale=None, controller=None):
     if len(set(outputs)) != len(outputs):
         raise ScenarioError(file, "plant", f"output_names must be unique, got {outputs}")
     inputs = list(model["inputs"])
+    gust = None
+    if not _inactive("turbulence", cfg.get("turbulence")):
+        # the Dryden gust as scenario.build applies it (its checks and messages): the turbulent plant's gust
+        # columns E of the state equation and F of the outputs, the gust outputs appended (C, D rows of zero)
+        from ..turbulence import apply as apply_turbulence
+
+        tp = apply_turbulence(LinearPlant(A, B, C, D, dt, model["states"], inputs, outputs,
+                                          x0=x0 if x0 is not None else model["x0"]), cfg["turbulence"], dt, file)
+        F = np.vstack([np.asarray(tp.aug.D, dtype=float)[:, len(inputs):], np.zeros((len(tp.GUST_OUTPUTS), 2))])
+        gust = (np.array(tp.E, dtype=float), F, np.array(tp.gust.parameters(), dtype=float))
+        C, D, outputs = tp.C, tp.D, list(tp.output_names)
     act = cfg["actuator"]
     for name in act["per_input"]:
         if name not in inputs:
@@ -553,7 +576,7 @@ def run_spec(cfg, file=None, B_scale=None, controller=None):
                    input_names=tuple(inputs), output_names=tuple(outputs), A=np.array(A, dtype=float),
                    B=np.array(B, dtype=float), C=np.array(C, dtype=float), D=np.array(D, dtype=float),
                    x0=np.array(x0 if x0 is not None else model["x0"], dtype=float), actuators=tuple(acts),
-                   channels=tuple(chans), file=Path(file) if file else None)
+                   channels=tuple(chans), file=Path(file) if file else None, gust=gust)
     if cfg["controller"]["type"] in WHOLE_CONTROLLERS:
         if controller is not None and B_scale is None:
             spec.meta["whole_controller"] = (_whole_key(spec, cdt), spec.channels[0].law["table"], controller)

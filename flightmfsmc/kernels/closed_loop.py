@@ -55,6 +55,7 @@ import numpy as np
 from .actuator import actuator_step
 from .faults import fault_start, fault_transform
 from .filters import first_order_step, second_order_step
+from .gust import dryden_next
 from .jit import inline_kernel, kernel, parallel_kernel, prange
 from .linear import linear_step
 from .sensors import sensors_measure
@@ -134,6 +135,7 @@ BLOCK_LAYOUTS = {
     "ident": "i1 i1 f2 f3 f3 f2 f2 f2 f2 f2 f2 f2 f3 f3 f3 f2 i1 f3 i1 f1",
     "flt": "f2 f2 f2 i2 f2 f3 i2 i2 i2 i1 i2 i2 i2 i2 f2 f3 f3 f3 f3 f4 i2 i3 i4 f4 i3 i4 f4",
     "sen": "f2 f2 i1 i1 i1 i2 f3 i3 f3 f3 f3 f3 i2 i1",
+    "gust": "f2 f2 f2 f2 i1 i1",
 }
 _KINDS = {"f": np.float64, "i": np.int64}
 
@@ -315,7 +317,7 @@ def _copy_terms(pc, ps, pf, cnt, src, coef, r, e):
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, kfrom, resume,
+               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, kfrom, resume,
                MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
@@ -331,6 +333,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
     # what the laws read: the measured outputs and positions (with sensors), else the true ones
     has_sen = sen[0].shape[0] != 0
     has_flt = flt[0].shape[0] != 0
+    has_gust = gust[0].shape[0] != 0
     has_ident = ident[0].shape[0] != 0 and ident[0][0] != ID_NONE
     Yl = sen[0] if has_sen else Y
     Dl = sen[1] if has_sen else Dp
@@ -755,9 +758,22 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             fault_transform(Da, Dp, flt[1], flt[2], flt[3], flt[4], flt[5], flt[6], flt[7], r)
             Din = flt[1]
         if plant_step is None:      # a linear plant (the other branch compiled only for a plant stepped in Python)
+            if has_gust:
+                # Dryden turbulence: the positions and the gusts held over the step are the plant's input, the
+                # new gusts (held over the next step) its last two outputs (TurbulentLinearPlant.step)
+                gin = gust[0]
+                for i in range(m):
+                    gin[r, i] = Din[r, i]
+                Din = gin
             linear_step(sc, ss, sf, oc, os_, of, X, Din, Xn, Y, r)
             for i in range(X.shape[1]):
                 X[r, i] = Xn[r, i]
+            if has_gust:
+                vg, pg = dryden_next(gust[1], gust[2], gust[3], gust[4], r)
+                Y[r, gust[5][0]] = vg
+                Y[r, gust[5][1]] = pg
+                gust[0][r, m] = vg
+                gust[0][r, m + 1] = pg
         else:
             # a plant that is not compiled: the call back reads the positions d[k+1] just written to Dp[r]
             # and writes the outputs at t_k+1 to Y[r]
@@ -791,7 +807,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                   in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, kfrom, resume,
+                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, gust, kfrom, resume,
                   MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                   bad_which, bad_value):
     for r in range(X.shape[0]):
@@ -799,7 +815,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                        bad_which, bad_value)
 
@@ -807,7 +823,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
 def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                     in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, kfrom, resume,
+                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, gust, kfrom, resume,
                     MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                     bad_which, bad_value):
     for i in prange(X.shape[0]):
@@ -816,7 +832,7 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                        bad_which, bad_value)
 
@@ -926,6 +942,12 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         generator between calls), and the measurements logged as ``<signal>_meas`` (n_meas,) int64.  The
         measured vector is formed after each plant step; a quantized value that is not finite stops the run as
         ``STOPPED_RAISED`` (``bad_which`` = :data:`~.sensors.SENSOR_FLOOR_INF` or ``_NAN``), row ``k`` logged.
+    gust : tuple of arrays
+        The runs' Dryden turbulence of a linear plant (absent: calm air; :mod:`.gust`): the plant's input
+        (N, m + 2) -- the positions, then the gusts held over the step --, the filters' states (N, N_GS) and
+        constants (N, N_GP), standard normal draws (N, n) and the next one's place (N,) int64 (the caller
+        fills them from each run's generator between calls), and the places of the two gust outputs (2,) int64,
+        written after each plant step with the gusts of the next.
     kfrom, resume : (N,) int64
         The step each run takes up in this call (``k0``, or a paused run's step) and whether that
         step's references and controller already ran (a resumed engagement: 1, cleared on entry).
