@@ -14,7 +14,8 @@ per-step loop), interleaved over the repeats so that machine-speed drift hits bo
    Riccati equation, for one -- is inside, as in every run);
 4. row 1 for the degraded runs of ``scenarios/robustness/thesis_roll_*.toml`` the compiled loop flies
    (sensors: gyro noise with each acceleration source's default, a whole sensor chain; faults: an
-   aileron loss, a transport delay, limits cut and a stuck rudder, a B entry changed), 8 s each.
+   aileron loss, a transport delay, limits cut and a stuck rudder, a B entry changed; moderate Dryden
+   turbulence), 8 s each.
 
 The first in-process call (numba's kernels loaded from the on-disk cache, or compiled) is timed
 apart. Usage: ``python benchmarks/bench_run.py [--repeats 5]``.
@@ -40,7 +41,8 @@ CONTROLLERS = {"SISO MFSMC": SCENARIO, "coupled MIMO MFSMC": ROOT / "scenarios" 
 DEGRADED = {name: ROOT / "scenarios" / "robustness" / f"thesis_roll_{key}.toml"
             for name, key in (("gyro noise", "gyro_noise"), ("sensor chain", "sensor_chain"),
                               ("aileron loss", "aileron_loss"), ("20 ms delay", "delay_20ms"),
-                              ("limits cut, stuck", "actuator_faults"), ("B entry changed", "plant_change"))}
+                              ("limits cut, stuck", "actuator_faults"), ("B entry changed", "plant_change"),
+                              ("turbulence", "turbulence_moderate"))}
 
 
 def in_process(engine, t_final_s=10.0, scenario=SCENARIO):

@@ -12,7 +12,8 @@ single-run loop and on the batched engine at N = 1000):
    histories) at N = 1, 100, 1000, 10000 runs of 10 s (``--horizon-10k`` shortens N = 10000's),
    the same unit, set-up (per-run ZOH, laws, references) and summaries included;
 2d. degraded cases of the robustness study on the batched engine, 1000 runs of 8 s with B scaled as
-   above: the noise-free case, an aileron effectiveness loss and a 20 ms delay (faults), and a Monte
+   above: the noise-free case, an aileron effectiveness loss and a 20 ms delay (faults), moderate
+   Dryden turbulence, and a Monte
    Carlo of the gyro-noise case over 1000 seeds (sensors; the engine's sensor set-up timed with it);
 3. the batched engine at N = 10000 split over 2 worker processes (what ``flightmfsmc sweep
    --backend processes --workers 2`` does with a batched sweep);
@@ -94,7 +95,8 @@ def batched_rate(n, t_final, parallel=None, scenario=ROLL):
 ROBUST = ROOT / "scenarios" / "robustness"
 DEGRADED = (("noise-free robustness case", ROBUST / "thesis_roll.toml"),
             ("aileron loss (faults)", ROBUST / "thesis_roll_aileron_loss.toml"),
-            ("20 ms delay (faults)", ROBUST / "thesis_roll_delay_20ms.toml"))
+            ("20 ms delay (faults)", ROBUST / "thesis_roll_delay_20ms.toml"),
+            ("moderate turbulence", ROBUST / "thesis_roll_turbulence_moderate.toml"))
 NOISY = ROBUST / "thesis_roll_gyro_noise.toml"
 
 
