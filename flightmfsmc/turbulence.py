@@ -45,11 +45,15 @@ import math
 
 import numpy as np
 
+from .kernels.gust import DRAWS_PER_STEP, N_GS, dryden_next_call, dryden_reset
+from .sensors import refill_normals, signal_rng
+
 __all__ = ["FT", "KT", "SEVERITIES", "JSBSIM_SEVERITY_INDEX", "W20_KT", "JSBSIM_TURB_TYPE", "POE_ALTITUDES_FT",
            "POE_TABLE", "mil_f_8785c", "DrydenGust", "TurbulentLinearPlant", "SCHEMA", "apply"]
 
 
 FT = 0.3048                     # m per ft
+_BLOCK = 4096                   # standard normal draws taken from the Generator at a time
 KT = 1852.0 / 3600.0            # m/s per kt
 SEVERITIES = ("none", "light", "moderate", "severe")
 #: JSBSim ``atmosphere/turbulence/milspec/severity`` (probability-of-exceedance curve) per severity
@@ -207,22 +211,16 @@ class DrydenGust:
     def reset(self, seed=None):
         """The filters drawn from their stationary distribution by the Generator of ``(seed, "turbulence")``
         (:func:`flightmfsmc.kernels.gust.dryden_reset`)."""
-        from .kernels.gust import N_GS, dryden_reset
-        from .sensors import signal_rng
-
         self._rng = signal_rng(seed, "turbulence")
         self._gs = np.zeros((1, N_GS))
         self._gp = np.array([self.parameters()], dtype=float)
-        self._nb = np.zeros((1, 4096))
+        self._nb = np.zeros((1, _BLOCK))
         self._ni = np.zeros(1, dtype=np.int64)
         self._fill = 0
         self._top_up()
         dryden_reset(self._gs, self._gp, self._nb, self._ni, 0)
 
     def _top_up(self):
-        from .kernels.gust import DRAWS_PER_STEP
-        from .sensors import refill_normals
-
         if self._fill - int(self._ni[0]) < DRAWS_PER_STEP:
             self._fill = refill_normals(self._nb[0], int(self._ni[0]), self._fill, self._rng)
             self._ni[0] = 0
@@ -230,8 +228,6 @@ class DrydenGust:
     def next(self):
         """``[v_g (m/s), p_g (rad/s)]`` for this step; advances the filters
         (:func:`flightmfsmc.kernels.gust.dryden_next`)."""
-        from .kernels.gust import dryden_next_call
-
         self._top_up()
         vg, pg = dryden_next_call(self._gs, self._gp, self._nb, self._ni)
         return [vg, pg]

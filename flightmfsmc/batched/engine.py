@@ -652,7 +652,7 @@ class _Engine:
         self.gust = (gin, np.zeros((N, N_GS)), gp, np.zeros((N, 0)), np.zeros(N, dtype=np.int64),
                      np.array([q - 2, q - 1], dtype=np.int64))
         self._top_up_gust(1)
-        gin_, gs, gp, nb, ni, gout = self.gust
+        _, gs, gp, nb, ni, gout = self.gust
         for r in range(N):
             dryden_reset(gs, gp, nb, ni, r)
             vg, pg = dryden_next(gs, gp, nb, ni, r)
