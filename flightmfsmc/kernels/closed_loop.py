@@ -20,7 +20,8 @@ step functions of this package in the order of ``flightmfsmc.simulation.simulate
    ``k`` kept), the first offender recorded (commands first, then outputs);
 4. the faults starting at this step (:func:`~.faults.fault_start` and the changes worked out by the
    caller), the actuators (:func:`~.actuator.actuator_step`), the fault path between them and the plant
-   (:func:`~.faults.fault_transform`), the plant (:func:`~.linear.linear_step`) and the sensors, which
+   (:func:`~.faults.fault_transform`), the plant (:func:`~.linear.linear_step`; with turbulence the gusts
+   held over the step among its inputs, and the next ones drawn, :func:`~.gust.dryden_next`) and the sensors, which
    form the measured outputs and positions the laws read at the next step (:func:`~.sensors.sensors_measure`).
 
 A yaw-rate channel may add a turn-coordination term to its references from the row's measurements
@@ -32,8 +33,8 @@ not a compiled linear one (a JSBSim aircraft, any plant written in Python) is st
 :func:`closed_loop_chunk` given a ``plant_step``: the same loop, the plant advanced at each step by a Python call
 back (:mod:`.external`) in place of the linear plant step.
 
-The optional blocks of arguments (a law over all channels, coordination, identification, faults, sensors)
-are always arrays, with no element for a block not flown (:func:`absent_block`): one build of the loop
+The optional blocks of arguments (a law over all channels, coordination, identification, faults, sensors,
+Dryden turbulence) are always arrays, with no element for a block not flown (:func:`absent_block`): one build of the loop
 serves every linear-plant scenario and one every plant stepped in Python.  The start of a fault, the
 coordination term and the identification are compiled functions called from the loop, not inlined into it
 (inlined, they added about 9 s to that build); what runs at every step of the common runs stays inlined
