@@ -70,8 +70,10 @@ CASES = [
     # plant object whose step draws from its own generator)
     (THESIS / "ablation/3_3_4_roll_zero_tuning.toml", ["run.t_final_s=4"]),
     (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=3"]),
-    # the baselines and the coupled MIMO law on JSBSim, with the constants built on its linearization
-    # (the comparison study's controllers), and on the example plant written in Python
+    # the baselines on JSBSim, with the constants built on its linearization (the comparison study's
+    # controllers), and the laws on the turbulent thesis plant (flown by the linear loop since the gust
+    # moved into it: the per-step loop's oracle all the same); the laws over all channels on plants stepped
+    # in Python in a batch: test_the_laws_over_all_channels_on_python_stepped_plants_in_one_batch
     (G5, ["run.t_final_s=2", PID]),
     (G5, ["run.t_final_s=2", LQR]),
     (G5, ["run.t_final_s=2", INDI]),
@@ -86,7 +88,7 @@ CASES = [
     (G5, ["run.t_final_s=2", 'faults=[{type="stuck", input="dr_nd", t_s=0.5}, {type="delay", input="da_nd", '
           't_s=0.2, samples=3}, {type="rate_limit", input="da_nd", t_s=1.0, rate_limit_ps=0.5}]']),
     (G5, ["run.t_final_s=2", 'sensors.p_radps={noise_density=1e-4, rate_hz=100.0, quantum=1e-4}', LQR]),
-    # with the seeded Dryden turbulence of the linear plant, and with zero tuning reading measured signals
+    # noise on the turbulent thesis plant, and zero tuning on JSBSim reading a noisy gyro
     (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", ["run.t_final_s=2",
                                                                      'sensors.p_radps={noise_density=1e-3}']),
     (ANY_ROLL, ["run.t_final_s=4", 'sensors.p_radps={noise_density=1e-4, rate_hz=50.0}']),
@@ -475,6 +477,26 @@ def test_a_batch_of_python_plants_steps_each_runs_own_plant():
     got = batched.simulate_batched(specs, keep=[0, 1])
     for g, ref in zip(got, refs):
         _same_log(g.log, ref.log)
+
+
+def test_the_laws_over_all_channels_on_python_stepped_plants_in_one_batch():
+    """The coupled MIMO law and LQR with the constants of their built controllers, each on two plants stepped
+    through Python in one batch (the thesis model with B scaled by 1 and 0.8: a linear plant object, which
+    external_spec takes as any plant).  Oracle: each run alone on the per-step loop on its own built setup;
+    logs bit for bit."""
+    for scenario, extra in ((THESIS / "3_3_6_roll.toml", []), (SCENARIOS / "baselines/3_3_4_roll_lqr.toml", [])):
+        specs, refs = [], []
+        for scale in ("1.0", "0.8"):
+            ov = ["run.t_final_s=1.5", f"plant.B_scale={scale}", *extra]
+            cfg, path, setup = _built(scenario, ov)
+            specs.append(batched.external_spec(cfg, setup, path))
+            cfg, path, setup = _built(scenario, ov)
+            refs.append(_per_step_built(cfg, setup))
+        assert specs[0].plant is not None and specs[0].signature() == specs[1].signature()    # one engine, N = 2
+        got = batched.simulate_batched(specs, keep=[0, 1])
+        for g, ref in zip(got, refs):
+            _same_log(g.log, ref.log)
+        assert not np.array_equal(got[0].log["p_radps"], got[1].log["p_radps"])     # each its own plant
 
 
 # ---- M04, M11: the coordination term at the edges the random test does not reach
