@@ -302,6 +302,24 @@ def test_commands_differing_in_the_sign_of_a_zero_gain_are_not_one_batch():
         _same_logs(ref.log, res.log)
 
 
+def _one_batch_as_its_single_runs(scenario, runs, chunk_steps=None):
+    """The runs of ``scenario`` with the override lists ``runs``, flown as one batch on the serial loop (the
+    parallel one runs the same per-run function), each checked against its own run on the per-step loop
+    (``run.engine = "python"``): logs bit for bit, metrics to 1e-10 relative (the on-the-fly sums) with the
+    same metric names.  Returns the batch's results."""
+    from flightmfsmc.runner import run_scenario
+
+    specs = [run_spec(*scn.load(scenario, ov)) for ov in runs]
+    assert len({s.signature() for s in specs}) == 1       # one batch
+    got = simulate_batched(specs, keep=range(len(specs)), chunk_steps=chunk_steps, parallel=False)
+    for i, (ov, res) in enumerate(zip(runs, got)):
+        ref = run_scenario(scenario, ov + ['run.engine="python"'])
+        assert ref.engine == "python" and ref.summary["status"] == "ok"
+        _same_logs(ref.log, res.log, i)
+        assert_metrics_close(ref.summary, res.summary, (i,), same_names=True)
+    return got
+
+
 # ---------------------------------------------------------------- faults
 # each run's own faults, in one batch: different steps and numbers of fault steps, a delay and a stuck
 # rudder, limits cut with a B entry changed, and a rudder rate limit set by a fault only (the rudder has
@@ -322,69 +340,38 @@ def test_runs_with_different_faults_in_one_batch_equal_their_single_runs():
     (``run.engine = "python"``, :class:`flightmfsmc.faults.FaultSet`); logs bit for bit, metrics to 1e-10
     relative (the on-the-fly sums) with the same metric names (a limit that no logged row has gives
     ``None``, as :func:`flightmfsmc.metrics.limit_activity`)."""
-    from flightmfsmc.runner import run_scenario
-
-    scenario = SCENARIOS / "robustness/thesis_roll.toml"
     ov = ["run.t_final_s=2", "actuator.per_input.dr_rad={rate_limit_ps=inf}"]
-    specs = [run_spec(*scn.load(scenario, ov + [f"faults={f}"])) for f in FAULT_RUNS]
-    assert len({s.signature() for s in specs}) == 1       # one batch
-    # the serial loop: the parallel one runs the same per-run function (its own build would cost ~10 s to compile)
-    got = simulate_batched(specs, keep=range(len(specs)), parallel=False)
-    rudder = []
-    for i, (faults, res) in enumerate(zip(FAULT_RUNS, got)):
-        ref = run_scenario(scenario, ov + [f"faults={faults}", 'run.engine="python"'])
-        assert ref.engine == "python" and ref.summary["status"] == "ok"
-        _same_logs(ref.log, res.log, i)
-        assert_metrics_close(ref.summary, res.summary, (i,), same_names=True)
-        rudder.append(res.summary["channels"]["r_radps"]["rate_limited_pct"])
+    got = _one_batch_as_its_single_runs(SCENARIOS / "robustness/thesis_roll.toml",
+                                        [ov + [f"faults={f}"] for f in FAULT_RUNS])
+    rudder = [res.summary["channels"]["r_radps"]["rate_limited_pct"] for res in got]
     assert rudder[3] > 0 and rudder[4] is None and rudder[0] is None
 
 
-# ---------------------------------------------------------------- sensors
+# ---------------------------------------------------------------- turbulence
 def test_turbulent_runs_of_their_own_seeds_and_B_in_one_batch_equal_their_single_runs():
     """A batch of Dryden-turbulence runs on the linear plant with their own seeds (each run's gust drawn from
     its own ``(seed, "turbulence")`` Generator, topped up between chunks) and B scaled per run.  Oracle: each
     run alone on the per-step loop (:class:`flightmfsmc.turbulence.TurbulentLinearPlant`); logs bit for bit,
     metrics to 1e-10 relative (the on-the-fly sums)."""
-    from flightmfsmc.runner import run_scenario
-
-    scenario = SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml"
     runs = [["run.t_final_s=1.5", f"run.seed={seed}", f"plant.B_scale={scale}"]
             for seed, scale in ((0, 1.0), (1, 1.0), (1, 0.7), (4, 1.6))]
-    specs = [run_spec(*scn.load(scenario, ov)) for ov in runs]
-    assert len({s.signature() for s in specs}) == 1       # one batch
-    got = simulate_batched(specs, keep=range(len(specs)), chunk_steps=256, parallel=False)
-    gusts = []
-    for i, (ov, res) in enumerate(zip(runs, got)):
-        ref = run_scenario(scenario, ov + ['run.engine="python"'])
-        assert ref.engine == "python" and ref.summary["status"] == "ok"
-        _same_logs(ref.log, res.log, i)
-        assert_metrics_close(ref.summary, res.summary, (i,), same_names=True)
-        gusts.append(res.log["vgust_mps"].to_numpy())
+    got = _one_batch_as_its_single_runs(SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", runs,
+                                        chunk_steps=256)
+    gusts = [res.log["vgust_mps"].to_numpy() for res in got]
     assert not np.array_equal(gusts[0], gusts[1]) and np.array_equal(gusts[1], gusts[2])   # the seed's gust
 
 
+# ---------------------------------------------------------------- sensors
 def test_runs_with_their_own_seeds_and_sensor_parameters_in_one_batch_equal_their_single_runs():
     """A batch whose runs differ in their seed, gyro noise density, bias, quantum and filter cut-off (each
     run's own noise streams and stage parameters, its normal draws topped up between chunks).  Oracle:
     each run alone on the per-step loop (``run.engine = "python"``, :class:`flightmfsmc.sensors.SensorSuite`);
     logs bit for bit, metrics to 1e-10 relative (the on-the-fly sums)."""
-    from flightmfsmc.runner import run_scenario
-
-    scenario = SCENARIOS / "robustness/thesis_roll_gyro_noise.toml"
     base = ["run.t_final_s=1.5", 'sensors.pdot_radps2={source="filtered", synchronize=true, cutoff_hz=%s}']
     own = [(0, "1.07e-4", "0.0", "0.0", "20.0"), (1, "1.07e-4", "0.0", "0.0", "20.0"),
            (1, "5e-4", "0.002", "1e-4", "35.0"), (9, "0.0", "-0.001", "0.0", "12.0")]
     runs = [[base[0], base[1] % cut, f"run.seed={seed}",
              f"sensors.p_radps={{noise_density={nd}, bias={b}, quantum={qn}}}"] for seed, nd, b, qn, cut in own]
-    specs = [run_spec(*scn.load(scenario, ov)) for ov in runs]
-    assert len({s.signature() for s in specs}) == 1       # one batch
-    got = simulate_batched(specs, keep=range(len(specs)), chunk_steps=256, parallel=False)  # (as above)
-    logs = []
-    for i, (ov, res) in enumerate(zip(runs, got)):
-        ref = run_scenario(scenario, ov + ['run.engine="python"'])
-        assert ref.engine == "python" and ref.summary["status"] == "ok"
-        _same_logs(ref.log, res.log, i)
-        assert_metrics_close(ref.summary, res.summary, (i,), same_names=True)
-        logs.append(res.log["p_radps_meas"].to_numpy())
+    got = _one_batch_as_its_single_runs(SCENARIOS / "robustness/thesis_roll_gyro_noise.toml", runs, chunk_steps=256)
+    logs = [res.log["p_radps_meas"].to_numpy() for res in got]
     assert not np.array_equal(logs[0], logs[1])     # the seed changes the noise
