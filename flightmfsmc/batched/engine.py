@@ -294,6 +294,13 @@ def _use_parallel(N, parallel):
     return N > 1 and threading.current_thread() is threading.main_thread()
 
 
+def _widened(buf, width):
+    """A buffer of normal draws grown to ``width`` along its last axis, the draws in it kept in place."""
+    grown = np.zeros(buf.shape[:-1] + (width,))
+    grown[..., :buf.shape[-1]] = buf
+    return grown
+
+
 def _not_outputs(y, q, plant, method):
     """The TypeError of a plant whose ``method`` returned ``y``, which is not its ``q`` outputs as numbers."""
     return TypeError(f"{type(plant).__name__}.{method} returned {type(y).__name__} {str(y)[:60]}, expected its "
@@ -666,9 +673,7 @@ class _Engine:
         nb, ni = g[3], g[4]
         need = DRAWS_PER_STEP * (steps + 2)
         if nb.shape[1] < need:
-            grown = np.zeros((nb.shape[0], need))
-            grown[:, :nb.shape[1]] = nb
-            nb = g[3] = grown
+            nb = g[3] = _widened(nb, need)
             self.gust = tuple(g)
         for r, rng in enumerate(self._gust_rngs):
             i, f = int(ni[r]), int(self._gust_fill[r])
@@ -717,9 +722,7 @@ class _Engine:
         nb, ni, ip = sen[11], sen[12], sen[5]
         need = max([2 * (steps // int(ip[s, 0]) + 2) for s in range(ip.shape[0])] + [0])
         if nb.shape[2] < need:
-            grown = np.zeros(nb.shape[:2] + (need,))
-            grown[:, :, :nb.shape[2]] = nb
-            nb = sen[11] = grown
+            nb = sen[11] = _widened(nb, need)
             self.sen = tuple(sen)
         for r, rngs in enumerate(self._rngs):
             for s, rng in enumerate(rngs):
