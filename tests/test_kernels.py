@@ -312,6 +312,32 @@ def test_plant_bit_identical_to_the_unrolled_code_before_the_kernels():
         assert _bits(p.x) == _bits(x) and _bits(y) == _bits(out(x, d))
 
 
+def test_affine_map_bit_identical_to_the_unrolled_code_on_every_row_shape():
+    """The affine map's two loops (state terms, then input terms) against the unrolled code before the kernels
+    (each row summed left to right, zero coefficients skipped), bit for bit: rows with state terms only, input
+    terms only, both, and none; inputs and states with signed zeros and infinities (a ``0 * inf`` term would
+    be ``nan``: skipping the zero coefficients keeps it out).  Catches a term counted in the wrong loop, a loop
+    bound off by one, or a row without terms that is not ``0.0``."""
+    from flightmfsmc.kernels.linear import affine_terms, linear_output
+
+    rng = np.random.default_rng(11)
+    M, N = rng.normal(0.0, 1.0, (6, 4)), rng.normal(0.0, 1.0, (6, 3))
+    M[1] = 0.0                  # inputs only
+    N[2] = 0.0                  # states only
+    M[3] = N[3] = 0.0           # no term
+    M[4, [0, 2]] = N[4, 1] = 0.0
+    M[5, 1:] = N[5, :2] = 0.0   # one term of each
+    cnt, src, coef = affine_terms(M[None], N[None])
+    assert cnt[0, :, 0].tolist() == [4, 0, 4, 0, 2, 1] and cnt[0, :, 1].tolist() == [7, 3, 4, 0, 4, 2]
+    f = old_affine(M, N)
+    values = [0.0, -0.0, 1.5, -2.25, math.inf, -math.inf, 1e-300]
+    y = np.zeros((1, 6))
+    for _ in range(300):
+        x, d = rng.choice(values, 4), rng.choice(values, 3)
+        linear_output(cnt, src, coef, x[None].copy(), d[None].copy(), y, 0)
+        assert _bits(y[0]) == _bits(f(x.tolist(), d.tolist()))
+
+
 def test_plant_against_scipy_zoh_and_dlsim():
     A, B, C, D = _model()
     dt = 0.01

@@ -28,10 +28,10 @@ def affine_terms(M, N):
 
     Returns
     -------
-    cnt : ndarray of int64, shape (R, rows)
-        Terms per row.
+    cnt : ndarray of int64, shape (R, rows, 2)
+        Per row, the number of its state terms (``[..., 0]``) and of all its terms (``[..., 1]``).
     src : ndarray of int64, shape (R, rows, n + m)
-        Each term's source: ``j < n`` is ``x[j]``, else ``d[j - n]``.
+        Each term's source: the state terms' ``x`` index first, then the input terms' ``d`` index.
     coef : ndarray, shape (R, rows, n + m)
         Each term's coefficient.
     """
@@ -40,13 +40,11 @@ def affine_terms(M, N):
     R, rows, n = M.shape
     MN = np.concatenate([M, N], axis=2)
     nz = MN != 0.0
-    cnt = nz.sum(axis=2).astype(np.int64)
-    src = np.zeros(MN.shape, dtype=np.int64)
-    coef = np.zeros(MN.shape)
+    cnt = np.stack([nz[:, :, :n].sum(axis=2), nz.sum(axis=2)], axis=2).astype(np.int64)
     order = np.argsort(~nz, axis=2, kind="stable")          # the non-zero columns first, in column order
-    src[...] = order
-    coef[...] = np.take_along_axis(MN, order, axis=2)
-    return cnt, src, coef
+    src = np.where(order < n, order, order - n).astype(np.int64)
+    coef = np.ascontiguousarray(np.take_along_axis(MN, order, axis=2))
+    return cnt, np.ascontiguousarray(src), coef
 
 
 @inline_kernel
@@ -54,19 +52,25 @@ def affine(cnt, src, coef, x, d, out, r):
     """``out[r] = M x[r] + N d[r]`` of model ``r`` (:func:`affine_terms`), row by row, left to right.
 
     ``x``: (R, n), ``d``: (R, m), ``out``: (R, rows), row ``r`` written (must not be ``x`` or ``d``);
-    one model: arrays with a leading axis of one and ``r = 0``.  A row without terms is ``0.0``.
+    one model: arrays with a leading axis of one and ``r = 0``.  A row without terms is ``0.0``.  The
+    state terms and the input terms are two loops (no test of a term's source per term).
     """
-    n = x.shape[1]
     for i in range(cnt.shape[1]):
-        t_n = cnt[r, i]
+        t_x = cnt[r, i, 0]
+        t_n = cnt[r, i, 1]
         if t_n == 0:
             out[r, i] = 0.0
             continue
-        j = src[r, i, 0]
-        acc = coef[r, i, 0] * (x[r, j] if j < n else d[r, j - n])
-        for t in range(1, t_n):
-            j = src[r, i, t]
-            acc = acc + coef[r, i, t] * (x[r, j] if j < n else d[r, j - n])
+        if t_x > 0:
+            acc = coef[r, i, 0] * x[r, src[r, i, 0]]
+            for t in range(1, t_x):
+                acc = acc + coef[r, i, t] * x[r, src[r, i, t]]
+            for t in range(t_x, t_n):
+                acc = acc + coef[r, i, t] * d[r, src[r, i, t]]
+        else:
+            acc = coef[r, i, 0] * d[r, src[r, i, 0]]
+            for t in range(1, t_n):
+                acc = acc + coef[r, i, t] * d[r, src[r, i, t]]
         out[r, i] = acc
 
 
