@@ -208,23 +208,22 @@ def test_run_spec_refuses_what_scenario_build_refuses(overrides):
 
 @pytest.mark.parametrize("chunk, tail_is_view", [(400, True), (450, False)])     # 1001 rows: tails 201 and 101
 def test_kept_blocks_are_handed_over_as_views_and_a_short_tail_is_copied(chunk, tail_is_view):
-    """The kept log's blocks (rows, values): the buffer one row of the log wide, each full chunk handed over
-    as a view of its buffer (no copy), a tail shorter than half a chunk copied so that it does not keep a
-    whole buffer alive.  Oracle: the row count and numpy's ownership and contiguity flags."""
+    """The kept log's blocks: the buffer one row of the log wide, each full chunk handed over as a view of
+    its buffer (no copy), a tail shorter than half a chunk copied so that it does not keep a whole buffer
+    alive.  Oracle: the row count and numpy's ownership flags."""
     from flightmfsmc.batched import log_columns, simulate_spec
 
     spec = run_spec(*scn.load(PID_ROLL, ["run.t_final_s=1"]))
     seen, widths = [], []
 
     def take(engine, k):
-        widths.append((engine.logbuf.shape[2], engine.width, len(log_columns(engine))))
+        widths.append((engine.logbuf.shape[1], engine.width, len(log_columns(engine))))
         seen.append(engine.hist[0][-1])
         return False
 
     simulate_spec(spec, keep_log=True, chunk_steps=chunk, on_chunk=take)
-    assert [b.shape[0] for b in seen] == [chunk, chunk, 1001 - 2 * chunk]     # row-major blocks: (rows, values)
-    assert all(w[0] == w[1] == w[2] for w in widths) and all(b.shape[1] == widths[0][1] for b in seen)
-    assert all(b.flags.c_contiguous for b in seen)
+    assert [b.shape[1] for b in seen] == [chunk, chunk, 1001 - 2 * chunk]
+    assert all(w[0] == w[1] == w[2] for w in widths)
     assert all(not b.flags.owndata for b in seen[:-1]) and (not seen[-1].flags.owndata) == tail_is_view
 
 

@@ -502,10 +502,10 @@ class _Engine:
 
     # ------------------------------------------------------------ set-up
     def _new_logbuf(self):
-        """A buffer for one chunk of the kept runs' rows: (n_keep, chunk steps, log width), row-major per
-        run (a step's values are one contiguous row: the loop's stores stay in a few cache lines), so a
-        chunk's block of one run is handed to :attr:`hist` as it is (no copy)."""
-        return np.empty((max(1, len(self.keep)), self.chunk_steps if self.keep else 1, self.width))
+        """A buffer for one chunk of the kept runs' rows: (n_keep, log width, chunk steps), column-major
+        per run, so a chunk's block of one run is handed to :attr:`hist` as it is (no copy) and each log
+        column of it is contiguous."""
+        return np.empty((max(1, len(self.keep)), self.width, self.chunk_steps if self.keep else 1))
 
     def _laws(self, specs, cdt):
         C, N = self.C, self.N
@@ -975,7 +975,7 @@ class _Engine:
                 for r in self.keep:
                     n_new = int(self.rows[r]) - k0
                     if n_new > 0:
-                        block = self.logbuf[self.keep_slot[r], :n_new]
+                        block = self.logbuf[self.keep_slot[r], :, :n_new]
                         # a view of the chunk's buffer, or (a short tail) a copy that does not keep it alive
                         self.hist[r].append(block if 2 * n_new >= self.chunk_steps else block.copy())
                 if k1 <= n_steps and np.any(self.status == RUNNING):
@@ -1038,19 +1038,19 @@ class _Engine:
         return frame
 
     def history_frame(self, r, blocks, k0):
-        """The log rows of run ``r`` in ``blocks`` (blocks of :attr:`hist`, each (rows, values)), the first at
+        """The log rows of run ``r`` in ``blocks`` (blocks of :attr:`hist`, each (values, rows)), the first at
         plant step ``k0``, as a DataFrame of the single-run columns (:func:`flightmfsmc.simulation.column_names`)."""
         import pandas as pd
 
-        data = (blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=0) if blocks
-                else np.zeros((0, self.width)))
+        data = (blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=1) if blocks
+                else np.zeros((self.width, 0)))
         names = log_columns(self)
         if len(names) != self.width:
             raise RuntimeError(f"the compiled loop's row has {self.width} values, the log {len(names)} besides k")
-        # the rows' float columns in order, as one pandas block of contiguous columns (a transposed copy: the
-        # columns are read one by one after), then the step index
-        frame = pd.DataFrame(np.ascontiguousarray(data.T).T, columns=names, copy=False)
-        frame.insert(1, "k", np.arange(k0, k0 + data.shape[0], dtype=np.int64))
+        # the block is the log's float columns in order (one pandas block, a view: no chunk writes into a block
+        # handed over), then the step index
+        frame = pd.DataFrame(data.T, columns=names, copy=False)
+        frame.insert(1, "k", np.arange(k0, k0 + data.shape[1], dtype=np.int64))
         return frame
 
     def _diagnostic_names(self):
@@ -1342,7 +1342,7 @@ def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chu
 
 
 def log_columns(engine):
-    """The names of the columns of a block of ``engine.hist[r]`` (shape (log rows, values)): the log's columns
+    """The names of the rows of a block of ``engine.hist[r]`` (shape (values, log rows)): the log's columns
     (:func:`flightmfsmc.simulation.column_names`) but the step index ``k`` -- ``t_s``, outputs, applied
     positions, commands, references, the effectiveness values, the controller's diagnostics."""
     names = column_names(engine.out_names, engine.in_names, engine.specs[0].channels, engine._diagnostic_names(),

@@ -206,7 +206,7 @@ def _fmin(a, b):
 def _log_values(dg, r, logbuf, slot, p, kk):
     """Run ``r``'s row of ``dg`` into the log buffer from value ``p`` on; the next value's place."""
     for i in range(dg.shape[1]):
-        logbuf[slot, kk, p] = dg[r, i]
+        logbuf[slot, p, kk] = dg[r, i]
         p += 1
     return p
 
@@ -624,33 +624,33 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
         # ---- the logged row
         if slot >= 0:
             kk = k - k0
-            logbuf[slot, kk, 0] = k * dt
+            logbuf[slot, 0, kk] = k * dt
             p = 1
             for i in range(q):
-                logbuf[slot, kk, p] = Y[r, i]
+                logbuf[slot, p, kk] = Y[r, i]
                 p += 1
             for i in range(m):
-                logbuf[slot, kk, p] = Dp[r, i]
+                logbuf[slot, p, kk] = Dp[r, i]
                 p += 1
             for i in range(m):
-                logbuf[slot, kk, p] = U[r, i]
+                logbuf[slot, p, kk] = U[r, i]
                 p += 1
             if has_sen:                 # with sensors: the measured signals they change (<signal>_meas)
                 midx = sen[13]
                 for i in range(midx.shape[0]):
                     j = midx[i]
-                    logbuf[slot, kk, p] = sen[0][r, j] if j < q else sen[1][r, j - q]
+                    logbuf[slot, p, kk] = sen[0][r, j] if j < q else sen[1][r, j - q]
                     p += 1
             if has_flt:                 # with faults: what the plant received (its <input>_plant columns)
                 for i in range(m):
-                    logbuf[slot, kk, p] = flt[1][r, i]
+                    logbuf[slot, p, kk] = flt[1][r, i]
                     p += 1
             for c in range(C):
                 for i in range(lref[c]):
-                    logbuf[slot, kk, p] = R[r, c, i]
+                    logbuf[slot, p, kk] = R[r, c, i]
                     p += 1
             for i in range(lgain.shape[1]):
-                logbuf[slot, kk, p] = lgain[r, i]
+                logbuf[slot, p, kk] = lgain[r, i]
                 p += 1
             if lkind[0] >= LAW_MIMO:       # a law over all channels: its diagnostics (then B_hat, if logged)
                 if lkind[0] == LAW_MIMO:
@@ -664,7 +664,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             else:
                 for c in range(C):
                     for i in range(ndiag[c]):
-                        logbuf[slot, kk, p] = ldiag[r * C + c, i]
+                        logbuf[slot, p, kk] = ldiag[r * C + c, i]
                         p += 1
                 if has_ident:
                     # IncrementalRLS.diagnostics: B_hat row by row, tr P, lambda, errors, update flag; zero
@@ -672,21 +672,21 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     BL, Pm, isc, ierr = ident[14], ident[4], ident[7], ident[8]
                     for i in range(BL.shape[1]):
                         for j in range(BL.shape[2]):
-                            logbuf[slot, kk, p] = BL[r, i, j]
+                            logbuf[slot, p, kk] = BL[r, i, j]
                             p += 1
                     tr = Pm[r, 0, 0]
                     for i in range(1, Pm.shape[1]):
                         tr += Pm[r, i, i]
-                    logbuf[slot, kk, p] = tr
-                    logbuf[slot, kk, p + 1] = isc[r, S_LAM]
+                    logbuf[slot, p, kk] = tr
+                    logbuf[slot, p + 1, kk] = isc[r, S_LAM]
                     p += 2
                     for i in range(ierr.shape[1]):
-                        logbuf[slot, kk, p] = ierr[r, i]
+                        logbuf[slot, p, kk] = ierr[r, i]
                         p += 1
-                    logbuf[slot, kk, p] = 1.0 if isc[r, S_UPDATED] != 0.0 else 0.0
+                    logbuf[slot, p, kk] = 1.0 if isc[r, S_UPDATED] != 0.0 else 0.0
                     p += 1
                     if ident[0][0] == ID_ZERO_TUNING:
-                        logbuf[slot, kk, p] = ident[19][r]
+                        logbuf[slot, p, kk] = ident[19][r]
                         p += 1
         if history_every > 0 and k % history_every == 0:
             h = k // history_every
@@ -956,13 +956,13 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
     MF, MI : (N, C, N_MF) float, (N, C, N_MI) int64
         Metric accumulators (``MF_*``, ``MI_*``); ``step_t0`` (C,): start of a step command (``inf``: none).
     keep_slot : (N,) int64
-        Block of ``logbuf`` (n_keep, k1 - k0, :func:`log_width`) a run's rows go to, or -1: value ``p``
-        of row ``k`` at ``logbuf[slot, k - k0, p]`` (row-major: a step writes one contiguous row).
+        Block of ``logbuf`` (n_keep, :func:`log_width`, k1 - k0) a run's rows go to, or -1: value ``p``
+        of row ``k`` at ``logbuf[slot, p, k - k0]`` (column-major, so each log column is contiguous).
         A row is the log's float columns in its order (:func:`log_width`): ``t = k dt``, outputs,
         positions, commands, the first ``lref[c]`` references of each channel (``lref`` (C,) int64: 3,
         or 2 without ``yddot``) -- with sensors the measured signals, with faults the plant's inputs ``Dpl``,
         between the commands and the references --, the run's logged effectiveness values ``lgain[r]`` (N, n_gains), then
-        the diagnostics; so the block of a run is the log's rows as they are (no copy).
+        the diagnostics; so the block of a run is the log's frame as it is (no copy).
     history_every : int
         > 0: ``dec[3c + (0, 1, 2), k // history_every, r]`` = y, y_ref, command of channel c.
     status, stop_k, rows, bad_which, bad_value : (N,)
