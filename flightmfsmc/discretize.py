@@ -1,8 +1,9 @@
 """Exact zero-order-hold discretization of continuous LTI systems.
 
 Owns the one function that turns continuous ``(A, B)`` into discrete
-``(Ad, Bd)`` for an input held constant over each step.  Plants and command
-filters call it; it must not know about either.
+``(Ad, Bd)`` for an input held constant over each step, and the context that
+runs such small LAPACK work on one BLAS thread (:func:`one_blas_thread`).
+Plants and command filters call it; it must not know about either.
 """
 from __future__ import annotations
 
@@ -10,7 +11,28 @@ import numpy as np
 from scipy.linalg import expm
 
 
-__all__ = ["zoh"]
+__all__ = ["one_blas_thread", "zoh"]
+
+_CONTROLLER = None
+
+
+def one_blas_thread():
+    """Context manager: the BLAS libraries of this process (numpy's, scipy's) on one thread, restored after.
+
+    A matrix exponential of a few states is a handful of tiny LAPACK calls, faster on one thread; with
+    OpenBLAS threaded, each call also wakes its worker threads, which then spin for about 0.1 s of CPU
+    on the other cores (measured: one 6x6 ``expm`` cost 0.1 s of CPU on a 2-core machine after it
+    returned), so every run's set-up took a core from whatever else ran.  threadpoolctl finds the
+    libraries (OpenBLAS, MKL, BLIS) and sets their thread counts; its controller is made once, at
+    the first call (about 10 ms), and each use costs about 25 us.  Results are unchanged: the
+    single-thread code of those calls is the code they run anyway at these sizes.
+    """
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
 
 
 def zoh(A, B, dt):
@@ -49,5 +71,6 @@ def zoh(A, B, dt):
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A
     M[:n, n:] = B
-    E = expm(M * dt)
+    with one_blas_thread():
+        E = expm(M * dt)
     return E[:n, :n].copy(), E[:n, n:].copy()

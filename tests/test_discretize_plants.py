@@ -27,6 +27,53 @@ def test_zoh_matches_scipy_cont2discrete(dt):
     np.testing.assert_allclose(Bd, Bd2, rtol=0, atol=1e-12)
 
 
+_SPIN_PROBE = r"""
+import json, time
+import numpy as np
+from scipy.linalg import expm
+from flightmfsmc.discretize import zoh
+
+A = np.array([[-0.2, 0.06, -1.0, 0.05], [-29.5, -3.0, 0.02, 0.0], [6.2, -0.03, -0.42, 0.0], [0.0, 1.0, 0.06, 0.0]])
+B = np.array([[-0.005, -0.03], [36.5, -8.1], [0.49, 2.8], [0.0, 0.0]])
+M = np.zeros((6, 6))
+M[:4, :4], M[:4, 4:] = A, B
+
+
+def cpu_after(f):
+    f()
+    c0 = time.process_time()        # every thread of the process
+    time.sleep(0.4)
+    return time.process_time() - c0
+
+
+ours = cpu_after(lambda: zoh(A, B, 0.001))
+raw = cpu_after(lambda: expm(M * 0.001))
+print(json.dumps([ours, raw]))
+"""
+
+
+def test_zoh_leaves_no_blas_thread_spinning():
+    """A ZOH of a few states runs its LAPACK calls on one BLAS thread: the process uses no CPU while its main
+    thread sleeps after it.  Oracle: the process's CPU time over a 0.4 s sleep (a physical count), and, as
+    the premise that lets the check fail, the same ``expm`` called directly, which wakes threaded OpenBLAS's
+    workers and leaves them spinning (about 0.1 s of CPU on a 2-core machine).  Where the premise does not
+    hold (one core, another BLAS, a thread count of 1 in the environment) the test is skipped: it could not
+    tell the two apart.  Tolerance 0.02 s: the sleeping process's own bookkeeping is far below it."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    res = subprocess.run([sys.executable, "-c", _SPIN_PROBE], capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode == 0, res.stderr
+    ours, raw = json.loads(res.stdout)
+    if raw < 0.03:
+        pytest.skip(f"this machine's BLAS does not spin after a small expm ({raw:.3f} s of CPU)")
+    assert ours < 0.02, (ours, raw)
+
+
 def test_linear_plant_step_response_matches_control_forced_response():
     """A held (constant) input is exact for both ZOH and python-control's linear interpolation."""
     dt, n = 0.001, 3000

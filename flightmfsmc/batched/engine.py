@@ -24,7 +24,7 @@ from .. import commands
 from ..actuators import Actuator
 from ..controllers.mfsmc import SisoMfsmcLaw
 from ..controllers import pid as pid_controller
-from ..discretize import zoh
+from ..discretize import one_blas_thread, zoh
 from ..faults import FaultSet
 from ..sensors import build_suite, floor_error, refill_normals, signal_rng
 from ..identification import NOT_FINITE
@@ -108,53 +108,6 @@ def _pid_arrays(law):
     return p, diag
 
 
-_BLAS_LIBS = None
-
-
-def _openblas_libs():
-    """The OpenBLAS libraries loaded in this process (numpy's, scipy's), as ctypes handles with their
-    ``*_get_num_threads``/``*_set_num_threads`` pair; empty where none is found (another BLAS, not Linux)."""
-    global _BLAS_LIBS
-    if _BLAS_LIBS is None:
-        import ctypes
-
-        _BLAS_LIBS = []
-        try:
-            with open("/proc/self/maps") as f:
-                paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln.lower() and ".so" in ln})
-        except OSError:
-            paths = []
-        for p in paths:
-            try:
-                lib = ctypes.CDLL(p)
-            except OSError:
-                continue
-            for pre, suf in (("scipy_openblas", "64_"), ("scipy_openblas", ""), ("openblas", "")):
-                get = getattr(lib, f"{pre}_get_num_threads{suf}", None)
-                put = getattr(lib, f"{pre}_set_num_threads{suf}", None)
-                if get is not None and put is not None:
-                    get.restype, put.argtypes = ctypes.c_int, [ctypes.c_int]
-                    _BLAS_LIBS.append((get, put))
-                    break
-    return _BLAS_LIBS
-
-
-class _one_blas_thread:
-    """Context: OpenBLAS on one thread.  The stacked ``expm`` below makes one tiny LAPACK call per
-    model; threaded, each wakes OpenBLAS's worker threads, which spin, and on a loaded machine the
-    set-up of 10,000 models took 3-14 s instead of 0.6 s.  Results unchanged (small matrices: the
-    same single-thread code either way; the parity tests compare against single runs bit for bit)."""
-
-    def __enter__(self):
-        self.saved = [(get(), put) for get, put in _openblas_libs()]
-        for _, put in self.saved:
-            put(1)
-
-    def __exit__(self, *exc):
-        for n, put in self.saved:
-            put(n)
-
-
 def _zoh_many(As, Bs, dt):
     """:func:`flightmfsmc.discretize.zoh` of many ``(A, B)`` of equal shapes, as a list of ``(Ad, Bd)``.
 
@@ -175,7 +128,9 @@ def _zoh_many(As, Bs, dt):
     M = np.zeros((k, n + m, n + m))
     M[:, :n, :n] = A
     M[:, :n, n:] = B
-    with _one_blas_thread():
+    # tiny LAPACK calls, one per model: threaded, each woke OpenBLAS's workers, which spin (on a loaded machine the
+    # set-up of 10,000 models took 3-14 s instead of 0.6 s)
+    with one_blas_thread():
         E = expm(M * dt)
     if not (np.array_equal(E[0, :n, :n], first[0]) and np.array_equal(E[0, :n, n:], first[1])):
         return [first] + [zoh(a, b, dt) for a, b in zip(As[1:], Bs[1:])]  # pragma: no cover
