@@ -24,3 +24,19 @@ def test_bench_laws_times_every_law_against_the_code_before_it(capsys):
         assert float(before) > 0 and float(after) > 0
         # the times are printed to 0.01 us: their ratio within 3 % and 0.01 of the printed one
         assert abs(float(ratio) - float(before) / float(after)) <= 0.01 + 0.03 * float(ratio)
+
+
+def test_bench_layout_compares_codes_that_compute_the_same_values(capsys):
+    """The layout benchmark's two pairs run and agree (it exits with a message when the previous affine map,
+    rebuilt from today's terms, or the two log layouts give other values: a change of ``affine_terms``'
+    format that the benchmark's conversion no longer matches fails here); its rows parse, times positive."""
+    spec = importlib.util.spec_from_file_location("bench_layout", ROOT / "benchmarks" / "bench_layout.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.main(["--repeats", "1"])
+    out = capsys.readouterr().out
+    plant = re.search(r"two loops ([\d.]+) ns per step, one loop with a source test ([\d.]+) ns; old / new median "
+                      r"ratio ([\d.]+)", out)
+    log = re.search(r"row-major writes \+ transposed copy ([\d.]+) ms, column-major writes ([\d.]+) ms", out)
+    assert plant and log, out
+    assert all(float(v) > 0 for v in plant.groups() + log.groups())
