@@ -19,13 +19,13 @@ _CONTROLLER = None
 def one_blas_thread():
     """Context manager: the BLAS libraries of this process (numpy's, scipy's) on one thread, restored after.
 
-    A matrix exponential of a few states is a handful of tiny LAPACK calls, faster on one thread; with
-    OpenBLAS threaded, each call also wakes its worker threads, which then spin for about 0.1 s of CPU
-    on the other cores (measured: one 6x6 ``expm`` cost 0.1 s of CPU on a 2-core machine after it
-    returned), so every run's set-up took a core from whatever else ran.  threadpoolctl finds the
-    libraries (OpenBLAS, MKL, BLIS) and sets their thread counts; its controller is made once, at
-    the first call (about 10 ms), and each use costs about 25 us.  Results are unchanged: the
-    single-thread code of those calls is the code they run anyway at these sizes.
+    A matrix exponential of a few states is a handful of tiny LAPACK calls; with OpenBLAS threaded,
+    they wake its worker threads, which then spin for about 0.1 s of CPU on the other cores (measured:
+    one 6x6 ``expm`` cost 0.1 s of CPU on a 2-core machine after it returned), so every run's set-up
+    took a core from whatever else ran.  threadpoolctl finds the libraries (OpenBLAS, MKL, BLIS) and
+    sets their thread counts; its controller is made once, at the first call (about 10 ms), and each
+    use costs about 25 us.  The results are the threaded ones bit for bit (checked in the tests on
+    a lateral model of 4 states and 2 inputs).
     """
     global _CONTROLLER
     if _CONTROLLER is None:

@@ -48,7 +48,10 @@ def cpu_after(f):
 
 ours = cpu_after(lambda: zoh(A, B, 0.001))
 raw = cpu_after(lambda: expm(M * 0.001))
-print(json.dumps([ours, raw]))
+Ad, Bd = zoh(A, B, 0.001)
+E = expm(M * 0.001)                 # threaded: the same bits (the limit changes where it runs, not what)
+same = Ad.tobytes() == E[:4, :4].tobytes() and Bd.tobytes() == E[:4, 4:].tobytes()
+print(json.dumps([ours, raw, same]))
 """
 
 
@@ -58,7 +61,8 @@ def test_zoh_leaves_no_blas_thread_spinning():
     the premise that lets the check fail, the same ``expm`` called directly, which wakes threaded OpenBLAS's
     workers and leaves them spinning (about 0.1 s of CPU on a 2-core machine).  Where the premise does not
     hold (one core, another BLAS, a thread count of 1 in the environment) the test is skipped: it could not
-    tell the two apart.  Tolerance 0.02 s: the sleeping process's own bookkeeping is far below it."""
+    tell the two apart.  Tolerance 0.02 s: the sleeping process's own bookkeeping is far below it.  The
+    result is also checked bit for bit against the threaded ``expm`` (the limit must not change it)."""
     import json
     import os
     import subprocess
@@ -68,7 +72,8 @@ def test_zoh_leaves_no_blas_thread_spinning():
            if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
     res = subprocess.run([sys.executable, "-c", _SPIN_PROBE], capture_output=True, text=True, env=env, timeout=120)
     assert res.returncode == 0, res.stderr
-    ours, raw = json.loads(res.stdout)
+    ours, raw, same = json.loads(res.stdout)
+    assert same, "the ZOH on one BLAS thread differs from the threaded expm"
     if raw < 0.03:
         pytest.skip(f"this machine's BLAS does not spin after a small expm ({raw:.3f} s of CPU)")
     assert ours < 0.02, (ours, raw)
