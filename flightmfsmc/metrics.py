@@ -17,8 +17,8 @@ from .kernels.filters import lowpass_run
 from .verdict import verdict
 
 __all__ = ["CHATTER_CUTOFF_HZ", "EMPTY_LOG_METRICS", "lowpass_first_order", "total_variation", "chatter_index",
-           "step_figures", "LIMIT_RTOL", "limit_activity", "ChannelStats", "channel_metrics", "RunStats", "single_step",
-           "summarize"]
+           "step_figures", "LIMIT_RTOL", "limit_activity", "ChannelStats", "channel_metrics", "RunStats", "GivenStats",
+           "single_step", "summarize"]
 
 
 CHATTER_CUTOFF_HZ = 5.0
@@ -484,28 +484,37 @@ def single_step(signal_cfgs, filt, gain, numerator, wn):
     return signal_cfgs[0]["t_start_s"], a * dc
 
 
-def _limits(cfg, input_name, actuator=None):
+def _limits(cfg, input_name, limits0=None):
     """The actuator limits of one plant input (faults that change them included).
 
-    From the built ``actuator`` when given (its position limit may come from
-    the plant's travel), else from the resolved configuration.
+    At ``t = 0`` from the built actuator's ``limits0`` (rate, position) when given (its position limit may
+    come from the plant's travel), else from the resolved configuration.
     """
     act = cfg.get("actuator")
     if not act:
         return None
     a = dict(act, **act.get("per_input", {}).get(input_name, {}))
-    if actuator is not None:
-        a["rate_limit_ps"], a["position_limit"] = actuator.rate_limit_ps, actuator.position_limit
+    if limits0 is not None:
+        a["rate_limit_ps"], a["position_limit"] = limits0
     changes = [(f["t_s"], f["type"], f["rate_limit_ps" if f["type"] == "rate_limit" else "position_limit"])
                for f in cfg.get("faults", ()) if f["type"] in ("rate_limit", "position_limit")
                and f["input"] == input_name]
     return {"rate_limit_ps": a["rate_limit_ps"], "position_limit": a["position_limit"], "changes": changes}
 
 
-def _actuator_of(setup, input_name):
+def _limits0_of(setup, input_name):
+    """The built actuator's (rate, position) limits at ``t = 0``, or ``None``: the healthy ones a fault set
+    kept (its faults change the actuators' limits as they fire and restore them only at its reset, so after
+    a run the actuator holds the last fault's), else the actuator's own."""
     acts = getattr(setup, "actuators", None)
     names = list(getattr(setup.plant, "input_names", ()))
-    return acts[names.index(input_name)] if acts and input_name in names else None
+    if not acts or input_name not in names:
+        return None
+    i = names.index(input_name)
+    fset = getattr(setup, "faults", None)
+    if fset is not None:
+        return fset.limits0[i]
+    return acts[i].rate_limit_ps, acts[i].position_limit
 
 
 class RunStats:
@@ -529,7 +538,7 @@ class RunStats:
             step = single_step(cmd["signals"], cmd["filter"], cmd["gain"], cmd["numerator"], cmd["wn_radps"])
             self.channels.append((ch, ChannelStats(ch, setup.magnitudes[ch.name], cfg["run"]["transient_s"],
                                                    setup.plant.dt, step, cfg["run"]["controller_every"],
-                                                   _limits(cfg, ch.input, _actuator_of(setup, ch.input)))))
+                                                   _limits(cfg, ch.input, _limits0_of(setup, ch.input)))))
         self.beta_max = None     # |beta| max (rad), when the log has beta_rad
         self.has_beta = False
 
@@ -537,6 +546,9 @@ class RunStats:
         """Add the next consecutive rows of the log."""
         for _, acc in self.channels:
             acc.feed(log)
+        self._feed_beta(log)
+
+    def _feed_beta(self, log):
         if "beta_rad" in log:
             self.has_beta = True
             beta = log["beta_rad"].to_numpy()
@@ -545,6 +557,40 @@ class RunStats:
                 self.beta_max = m if self.beta_max is None else float(np.max([self.beta_max, m]))
 
     __call__ = feed
+
+
+class _Given:
+    """A channel's metrics computed elsewhere, in the place of a :class:`ChannelStats`."""
+
+    def __init__(self, metrics):
+        self.metrics = dict(metrics)
+
+    def result(self):
+        return dict(self.metrics)
+
+
+class GivenStats(RunStats):
+    """:class:`RunStats` for a run whose channel metrics were accumulated elsewhere: the compiled closed loop's
+    on-the-fly sums (``flightmfsmc.batched``, the same metrics, tested against :class:`ChannelStats` to
+    1e-12 relative).  :meth:`feed` streams only ``|beta|`` max from the log's chunks; :meth:`use` takes the
+    channels' metrics (a summary's ``channels``, keyed by output) before :func:`summarize` reads them."""
+
+    def __init__(self, setup):
+        self._setup_channels = list(setup.channels)
+        self.channels = []
+        self.beta_max = None
+        self.has_beta = False
+
+    def feed(self, log):
+        """Add the next consecutive rows of the log (``|beta|`` max only)."""
+        self._feed_beta(log)
+
+    __call__ = feed
+
+    def use(self, channels):
+        """The channels' metrics: ``channels[ch.y]`` a dict with ``channel``, ``input`` and the metrics."""
+        self.channels = [(ch, _Given({k: v for k, v in channels[ch.y].items() if k not in ("channel", "input")}))
+                         for ch in self._setup_channels]
 
 
 def summarize(result, setup, stats=None):

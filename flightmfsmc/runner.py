@@ -24,7 +24,7 @@ from .errors import ScenarioError
 from .interrupts import deferred_interrupts, take_interrupt
 from .logio import LogWriter, read_log, write_log
 from .textfiles import read_utf8
-from .metrics import RunStats, summarize
+from .metrics import GivenStats, RunStats, summarize
 from . import simulation
 from .simulation import RunResult, log_columns, simulate, stop_reason
 
@@ -175,8 +175,10 @@ def _simulate(cfg, path, setup, sink):
     :data:`flightmfsmc.batched.LAW_KINDS`, faults and sensors allowed, no turbulence; or another plant, stepped through
     Python, and the SISO MFSMC laws: :func:`flightmfsmc.batched.unsupported_external`), else on
     :func:`flightmfsmc.simulation.simulate`; ``(RunResult, RunStats, engine name)``.  Both give the same
-    log, bit for bit; the metrics are those of :class:`RunStats` either way, gathered from the log's
-    chunks as they come (a ``sink`` sees every chunk after them)."""
+    log, bit for bit; the per-step loop's metrics are :class:`RunStats`' over the log's chunks as they
+    come, the compiled loop's its own on-the-fly accumulators (:class:`GivenStats`; the same metrics to
+    1e-12 relative, the sums taken in another order), with ``|beta|`` max from the chunks (a ``sink``
+    sees every chunk after them)."""
     from . import batched
 
     run = cfg["run"]
@@ -201,6 +203,8 @@ def _simulate(cfg, path, setup, sink):
     elif compiled:
         spec = batched.run_spec(cfg, path, controller=setup.controller) if linear else \
             batched.external_spec(cfg, setup, path)
+        # the channel metrics from the loop's own accumulators (the chunks stream |beta| max only)
+        stats = GivenStats(setup)
 
         def on_chunk(engine, k_end):
             take(engine.take_history(0))
@@ -211,6 +215,7 @@ def _simulate(cfg, path, setup, sink):
         if res.log is not None:     # on_chunk runs after every chunk (the first included) and takes them all
             raise RuntimeError("the compiled loop left log rows that no chunk took")
         s = res.summary
+        stats.use(s["channels"])
         result = RunResult(None, s["status"], s["reason"], s["t_stop_s"])
         engine = "compiled"
     else:

@@ -6,8 +6,8 @@ the model-based SMC, with or without faults and sensors (no turbulence), on the 
 Oracle: the per-step loop itself, called directly on the same built scenario: the log must be equal
 bit for bit (every column, the sign of zero included) and the status, reason and stop time equal,
 for completed runs, runs stopped by an output or a command bound, and a held command (``controller_every`` > 1),
-with each law's own paths (the PID's clamped integrator included). The summary is then the same by construction (one
-metrics implementation reads both logs), which the last test checks through the files.
+with each law's own paths (the PID's clamped integrator included). The summary: the compiled loop's on-the-fly
+metrics against the Python metrics of the per-step log (1e-12 relative), also through the files.
 """
 import json
 
@@ -165,11 +165,22 @@ CASES = [
 
 def _per_step(scenario, overrides):
     cfg, path = scn.load(scenario, overrides)
-    setup = scn.build(cfg, path)
+    return per_step_built(cfg, scn.build(cfg, path))
+
+
+def per_step_built(cfg, setup):
+    """The per-step loop on a built scenario; its summary from the log by :func:`flightmfsmc.metrics.summarize`
+    (the Python metrics, the compiled loop's oracle) kept in ``meta["oracle_summary"]``."""
+    from flightmfsmc.metrics import RunStats, summarize
+
     run = cfg["run"]
-    return simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
-                    controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
-                    max_abs_command=run["max_abs_command"], seed=run["seed"])
+    stats = RunStats(setup)     # before the run: it reads the actuators' limits, which faults change
+    res = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
+                   controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
+                   max_abs_command=run["max_abs_command"], seed=run["seed"])
+    stats.feed(res.log)
+    res.meta["oracle_summary"] = summarize(res, setup, stats)
+    return res
 
 
 @pytest.mark.parametrize("scenario, overrides", CASES, ids=lambda v: getattr(v, "stem", None) or ",".join(v))
@@ -197,6 +208,10 @@ def _assert_same_as_per_step(out, ref):
         assert np.array_equal(np.signbit(a), np.signbit(b)), c
     assert (out.summary["status"], out.summary["reason"], out.summary["t_stop_s"]) == (ref.status, ref.reason,
                                                                                         ref.t_stop_s)
+    # the summary: the compiled loop's own metrics against the Python metrics of the per-step log (floats to
+    # 1e-12 relative: the on-the-fly sums run in another order), every key, verdict and warning equal
+    assert_summaries_close(json.loads(json.dumps(out.summary, default=str)),
+                           json.loads(json.dumps(ref.meta["oracle_summary"], default=str)))
 
 
 def test_the_cases_cover_both_stops():

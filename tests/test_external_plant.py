@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS, THESIS
-from test_engines import _assert_same_as_per_step, _per_step
+from test_engines import _assert_same_as_per_step, _per_step, per_step_built
 from flightmfsmc import batched, scenario as scn
 from flightmfsmc.coordination import Coordination
 from flightmfsmc.runner import run_scenario
@@ -159,12 +159,7 @@ def test_a_plant_error_that_is_not_a_stop_reaches_the_caller():
 
 
 def _per_step_built(cfg, setup):
-    from flightmfsmc.simulation import simulate
-
-    run = cfg["run"]
-    return simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
-                    controller_every=run["controller_every"], max_abs_output=run["max_abs_output"],
-                    max_abs_command=run["max_abs_command"], seed=run["seed"])
+    return per_step_built(cfg, setup)
 
 
 @pytest.mark.parametrize("scenario, overrides, why", [

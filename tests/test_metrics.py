@@ -114,3 +114,31 @@ def test_an_error_whose_square_overflows_gives_an_infinite_rms_quietly():
         acc.feed(log)
         m = acc.result()
     assert m["rms_error"] is None and m["max_abs_error"] == 1e200 and m["max_error_pct"] == 1e202
+
+
+def test_summarize_after_a_run_reads_the_actuator_limits_at_t0_not_the_faulted_ones():
+    """``summarize(result, setup)`` after a run with a rate-limit fault: the fault set leaves the actuator
+    holding the fault's limit until its next reset, and the metrics must count limit activity from the
+    healthy limit at ``t = 0``.  Oracle: :func:`flightmfsmc.metrics.limit_activity` on the logged positions
+    with the configured limit and the fault's change (a count of samples; exact)."""
+    from conftest import THESIS
+    from flightmfsmc import scenario as scn
+    from flightmfsmc.metrics import limit_activity, summarize
+    from flightmfsmc.simulation import simulate
+
+    ov = ["run.t_final_s=2", "actuator.rate_limit_ps=40.0",
+          'faults=[{type="rate_limit", input="da_rad", t_s=1.0, rate_limit_ps=2.0}]']
+    cfg, path = scn.load(THESIS / "3_3_4_roll.toml", ov)
+    setup = scn.build(cfg, path)
+    run = cfg["run"]
+    res = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
+                   max_abs_output=run["max_abs_output"], max_abs_command=run["max_abs_command"])
+    assert setup.actuators[0].rate_limit_ps == 2.0          # the premise: the actuator holds the fault's limit
+    got = summarize(res, setup)["channels"]["p_radps"]
+    t, d = res.log["t_s"].to_numpy(), res.log["da_rad"].to_numpy()
+    dt = run["dt_s"]
+    whole = limit_activity(t, d, dt, 40.0, math.inf, [(1.0, "rate_limit", 2.0)])
+    after = limit_activity(t, d, dt, 40.0, math.inf, [(1.0, "rate_limit", 2.0)], t_from=run["transient_s"])
+    wrong = limit_activity(t, d, dt, 2.0, math.inf, [(1.0, "rate_limit", 2.0)])
+    assert whole[0] != wrong[0]                             # the case tells the two limits apart
+    assert (got["rate_limited_pct_whole_run"], got["rate_limited_pct"]) == (whole[0], after[0])

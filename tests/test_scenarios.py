@@ -97,11 +97,23 @@ SHIPPED = sorted(p.relative_to(SCENARIOS).as_posix() for p in SCENARIOS.rglob("*
 
 @pytest.mark.parametrize("rel", SHIPPED)
 def test_every_shipped_scenario_runs(rel):
+    """Every shipped scenario runs; on the compiled loop its summary (the loop's on-the-fly metrics) is the one
+    the Python metrics give of its log (floats to 1e-12 relative, every key, verdict and warning equal)."""
+    from conftest import assert_summaries_close
+    from flightmfsmc.metrics import RunStats, summarize
+    from flightmfsmc.simulation import RunResult
+
     out = run_scenario(SCENARIOS / rel, ["run.t_final_s=0.3", "run.transient_s=0.1"])
     assert out.summary["status"] in ("ok", "stopped")
     assert len(out.log) >= 2
     expect = out.setup.config["meta"]["expect"]
     assert expect in ("tracks", "diverges", ""), rel
+    if out.engine == "compiled":
+        s = out.summary
+        stats = RunStats(out.setup)
+        stats.feed(out.log)
+        want = summarize(RunResult(out.log, s["status"], s["reason"], s["t_stop_s"]), out.setup, stats)
+        assert_summaries_close(s, want)
 
 
 def test_extends_merges_tables():

@@ -1105,6 +1105,11 @@ class _Engine:
                     _f(_chatter(float(tv_after), float(v["m_tv_lpa"][c][p])))
                     if n_after > 1 and v["m_ufinite_after"][c][p] else None,
             }
+            late_ok = n_du and v["m_du_finite"][c][p]
+            out["rms_u_rate"] = _f(math.sqrt(v["m_du2"][c][p] / n_du)) if late_ok else None
+            out["max_abs_u_rate_after_transient"] = _f(v["m_maxdu_late"][c][p] / (self.every * self.dt)) \
+                if late_ok else None
+            out.update(self._limits(c, p, rows, v))
             if self.lkind[c] in (LAW_MFSMC, LAW_MIMO, LAW_SMC):      # a sliding surface (as metrics.ChannelStats)
                 n_ok, n_in, n_ok_in = int(v["m_n_ok"][c][p]), int(v["m_n_in"][c][p]), int(v["m_n_ok_in"][c][p])
                 out["sliding_condition_pct"] = _f(100.0 * (n_ok / rows))
@@ -1113,11 +1118,6 @@ class _Engine:
                 out["sliding_condition_inside_pct"] = _f(100.0 * (n_ok_in / n_in)) if n_in > 0 else None
                 out["inside_layer_pct"] = _f(100.0 * (n_in / rows))
                 out["phi_min"], out["phi_max"] = _f(v["m_phimin"][c][p]), _f(v["m_phimax"][c][p])
-            late_ok = n_du and v["m_du_finite"][c][p]
-            out["rms_u_rate"] = _f(math.sqrt(v["m_du2"][c][p] / n_du)) if late_ok else None
-            out["max_abs_u_rate_after_transient"] = _f(v["m_maxdu_late"][c][p] / (self.every * self.dt)) \
-                if late_ok else None
-            out.update(self._limits(c, p, rows, v))
             out["b_hat_final"] = _f(v["b_hat"][c][p])
             out["b_true_final"] = _f(v["b_true"][c][p])
             if c in self.steps and v["steps"][c]["valid"][p]:
@@ -1141,8 +1141,9 @@ class _Engine:
         rate_all = _f(100.0 * (int(v["m_rate_hit"][c][p]) / (rows - 1))) if rate_on and rows > 1 else None
         pos_all = _f(100.0 * (int(v["m_pos_hit"][c][p]) / rows)) if pos_on and rows else None
         out = {"rate_limited_pct": rate, "position_limited_pct": pos}
-        # as metrics.channel_metrics: None when no finite limit or no sample to judge
+        # as metrics.channel_metrics, in its order: None when no finite limit or no sample to judge
         out["within_limits"] = None if rate is None and pos is None else not any(v for v in (rate, pos) if v)
+        out["rate_limited_pct_whole_run"], out["position_limited_pct_whole_run"] = rate_all, pos_all
         out["within_limits_whole_run"] = (None if rate_all is None and pos_all is None
                                           else not any(v for v in (rate_all, pos_all) if v))
         return out
