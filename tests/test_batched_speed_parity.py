@@ -375,3 +375,22 @@ def test_runs_with_their_own_seeds_and_sensor_parameters_in_one_batch_equal_thei
     got = _one_batch_as_its_single_runs(SCENARIOS / "robustness/thesis_roll_gyro_noise.toml", runs, chunk_steps=256)
     logs = [res.log["p_radps_meas"].to_numpy() for res in got]
     assert not np.array_equal(logs[0], logs[1])     # the seed changes the noise
+
+
+def test_mimo_runs_with_B_identified_online_in_one_batch_equal_their_single_runs():
+    """The coupled MIMO law with B identified online (RLS on the linear loop: each run's own estimator state,
+    B_hat and inverse): runs that differ in the plant's B (the model-free case: the law never reads it) and in
+    the estimator's forgetting, flown as one batch.  Oracle: each run on the per-step loop, logs bit for bit,
+    metrics to 1e-10 relative; the identified B_hat ends near each run's own plant's B (a sanity check of
+    what the batch identified, 20 % on b11)."""
+    import json
+
+    scenario = THESIS / "3_3_6_roll_online_B.toml"
+    scales = _scales(3, seed=13)
+    runs = [["run.t_final_s=3", f"plant.B_scale={json.dumps(s.tolist())}"] for s in scales]
+    runs[2].append("controller.identification.lam_min=0.999")
+    got = _one_batch_as_its_single_runs(scenario, runs)
+    base = scn.build(*scn.load(scenario, ["run.t_final_s=3"])).plant.B
+    for s, res in zip(scales, got):
+        b11 = base[1, 0] * s[1, 0]
+        assert res.log["B_hat_pdot_radps2_by_da_rad"].iloc[-1] == pytest.approx(b11, rel=0.2)

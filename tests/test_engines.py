@@ -62,6 +62,17 @@ CASES = [
                                   'controller.memory="command1"']),
     (THESIS / "3_3_6_roll_as_printed.toml", []),
     (THESIS / "3_3_6_roll.toml", ["run.t_final_s=2", "run.max_abs_command=1.0"]),
+    # the coupled law with B identified online (RLS, B_hat and its inverse replaced every step): both shipped
+    # cases, a held command, no state regressors, free signs and no bound (the well-conditioned check alone),
+    # constant forgetting with the dead zone off, and a command bound
+    (THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=3"]),
+    (THESIS / "3_3_6_yaw_online_B.toml", ["run.t_final_s=2", "run.controller_every=3"]),
+    (THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=2", "controller.identification.states=[]",
+                                           "controller.identification.signs=[[0.0]]",
+                                           "controller.identification.max_abs_value=0.0"]),
+    (THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=2", "controller.identification.lam_min=1.0",
+                                           "controller.identification.min_excitation=0.0"]),
+    (THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=2", "run.max_abs_command=1.0"]),
     # the LQR servo (its design per run, on the run's plant and actuators): both channels, a held command,
     # an actuator-state weight without the feedforward, no lagged input (fewer fed-back states), a wrong model
     (SCENARIOS / "baselines/3_3_4_roll_lqr.toml", ["run.t_final_s=3"]),
@@ -356,6 +367,8 @@ def test_a_second_order_mimo_law_on_a_linear_plant_compiled_equals_per_step(tmp_
           'channels.rudder.y="psi_rad"', 'channels.rudder.ydot="r_radps"', 'channels.rudder.yddot="rdot_radps2"',
           "controller.lambda=[4.0]"]
     _assert_same_run(THESIS / "3_3_6_roll.toml", ov)
+    # with B identified online: the identified derivatives are then the second ones (pdot, rdot)
+    _assert_same_run(THESIS / "3_3_6_roll_online_B.toml", ov + ['controller.identification.states=["beta_rad"]'])
 
 
 def test_an_smc_model_state_measured_as_an_applied_position_compiled_equals_per_step(tmp_path):

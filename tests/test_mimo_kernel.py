@@ -25,8 +25,18 @@ DT = 0.001
 BU, BL = [[7.0, 5.0], [3.0, 4.0]], [[5.0, 3.0], [1.0, 2.0]]
 
 
+def closed_form_inverse(B):
+    """The inverse of a 1 x 1 or 2 x 2 list of rows, plain Python: ``1/a``; ``[[d, -b], [-c, a]] / (a d - b c)``."""
+    if len(B) == 1:
+        return [[1.0 / B[0][0]]]
+    (a, b), (c, d) = B
+    det = a * d - b * c
+    return [[d / det, -b / det], [-c / det, a / det]]
+
+
 class OldMimoLaw:
-    """``MimoMfsmcLaw`` before the kernel: constants, ``reset``, ``set_B_hat`` and ``update`` verbatim."""
+    """``MimoMfsmcLaw`` before the kernel: constants, ``reset``, ``set_B_hat`` and ``update`` verbatim, but for the
+    inverse of ``B_hat`` (numpy's then, the closed form of 2 x 2 now)."""
 
     def __init__(self, dt, B_upp, B_low, order=1, lam=5.0, eta=0.1, sigma_u=0.2, memory="actuator1",
                  sign_preserving=False, beta_mode="matrix", boundary_layer="varying", phi_const=0.5,
@@ -70,7 +80,8 @@ class OldMimoLaw:
     def set_B_hat(self, B):
         B = np.asarray(B, dtype=float)
         self.B_hat = B.tolist()
-        self.B_inv = np.linalg.inv(B).tolist()
+        self.B_inv = closed_form_inverse(self.B_hat)   # the one change since: the 2 x 2 inverse in closed form
+
 
     def update(self, y, ydot, yddot, d, yd, ydotd, yddotd):
         m = self.m
@@ -205,3 +216,29 @@ def test_mimo_zero_layer_raises_as_before():
     sign = MimoMfsmcLaw(DT, BU, BL, boundary_layer="constant", phi_const=0.1, switching="sign")
     sign.state[S_PHI, 1] = 0.0         # sign(s) divides by nothing
     assert np.isfinite(sign.update(*smp)).all()
+
+
+def test_the_small_inverse_is_the_closed_form_and_inverts():
+    """:func:`flightmfsmc.kernels.mimo.invert_small` (the MIMO law's B_hat inverse, in the law's class and in the
+    compiled loop): bit for bit the plain-Python closed form, and against numpy's LAPACK inverse within
+    ``4 eps cond(B)`` relative (the closed form's rounding error bound, cond up to 1e6 here); an exactly
+    singular matrix returns 1 and leaves ``out``; a 3 x 3 returns 2 (the caller inverts)."""
+    from flightmfsmc.kernels.mimo import invert_small
+
+    rng = np.random.default_rng(3)
+    out = np.zeros((2, 2))
+    for k in range(400):
+        B = rng.normal(0.0, 10.0, (2, 2))
+        if k % 4 == 0:      # nearly singular: a row close to a multiple of the other
+            B[1] = B[0] * rng.uniform(-2, 2) + rng.normal(0.0, 10.0 ** rng.uniform(-5, -1), 2)
+        assert invert_small(B, out) == 0
+        assert float_bits(out.ravel().tolist()) == float_bits(sum(closed_form_inverse(B.tolist()), []))
+        cond = np.linalg.cond(B)
+        if cond < 1e6:
+            ref = np.linalg.inv(B)
+            assert np.max(np.abs(out - ref)) <= 4 * np.finfo(float).eps * cond * np.max(np.abs(ref)), (B, cond)
+    one = np.zeros((1, 1))
+    assert invert_small(np.array([[4.0]]), one) == 0 and one[0, 0] == 0.25
+    out[:] = 7.0
+    assert invert_small(np.array([[1.0, 2.0], [2.0, 4.0]]), out) == 1 and np.all(out == 7.0)
+    assert invert_small(np.eye(3), np.zeros((3, 3))) == 2

@@ -704,7 +704,7 @@ class _Engine:
         controller reset (:attr:`RunSpec.controller`; placeholders without one), and the laws' states
         after that reset (the identification's initial ``b_hat`` is in them)."""
         N, C = self.N, self.C
-        ctrls = [s.controller for s in specs]
+        ctrls = self._whole_ctrls if self.lkind[0] == LAW_MIMO else [s.controller for s in specs]
         self.n_id_diag = 0
         self._id_names = None
         if getattr(ctrls[0], "identifier", None) is None:      # (a built baseline's: no identification)
@@ -717,7 +717,10 @@ class _Engine:
         n_exc = zt0.n_exc if zt0 is not None else 0
         iflags = np.array([ID_ZERO_TUNING if zt0 is not None else ID_ONLINE, int(idt0.square),
                            int(bool(zt0.cfg["adapt"])) if zt0 is not None else 0, n_exc], dtype=np.int64)
-        iidx = np.array(list(ctrls[0].iyd) + list(ctrls[0].iu) + list(ctrls[0].ix), dtype=np.int64)
+        mimo = self.lkind[0] == LAW_MIMO
+        # the identified derivatives: the rate laws' ydot (the coupled law of order 2: its yddot), positions, states
+        deriv = ctrls[0].iydd if mimo and ctrls[0].law.order == 2 else ctrls[0].iyd
+        iidx = np.array(list(deriv) + list(ctrls[0].iu) + list(ctrls[0].ix), dtype=np.int64)
         arrays = [np.stack([np.array(a, dtype=float) for a in arr])
                   for arr in zip(*[c.identifier.state_arrays() for c in ctrls])]
         ipar = np.array([[c.identifier.dt, c.identifier.lam_min, c.identifier.trace_max,
@@ -728,6 +731,15 @@ class _Engine:
         amp = np.array([c.zt.amplitudes if c.zt is not None else [0.0] * C for c in ctrls], dtype=float)
         self.ident = (iflags, iidx, ipar, *arrays, imax, isg, BL, amp, np.zeros(N, dtype=np.int64),
                       np.zeros((N, max(1, n_exc), m + n)), np.zeros(N, dtype=np.int64), np.zeros(N))
+        if mimo:
+            # the coupled law after the reset (B_hat = the identifier's B_law); its B_hat is logged with its own
+            # diagnostics, the identifier's others after them
+            mmat, mst, mdiag = self.mimo[2], self.mimo[3], self.mimo[7]
+            for r, ctrl in enumerate(ctrls):
+                mmat[r], mst[r] = ctrl.law.mat, ctrl.law.state
+                mdiag[r, mimo_kernel.N_DIAG * C:] = ctrl.law.mat[mimo_kernel.M_B].ravel()
+            self.n_id_diag = 2 + m + 1
+            return
         for r, ctrl in enumerate(ctrls):
             for c, law in enumerate(ctrl.laws):
                 self.lst[r, c] = law.state
@@ -769,10 +781,12 @@ class _Engine:
         kind = self.lkind[0]
         self.mimo = self.lqr = self.indi = self.smc = None     # (the loop is passed absent blocks for the others)
         self._whole_names = None
+        self._whole_ctrls = [None] * N
         if kind < LAW_MIMO:
             return
         # a plant stepped through Python: the controller built on its own model (external_spec)
         ctrls = [s.controller if s.plant is not None else whole_controller(s, cdt) for s in specs]
+        self._whole_ctrls = ctrls       # (the coupled law's online identification reads them too)
         self._whole_names = list(ctrls[0].diagnostic_names)
         if kind == LAW_MIMO:
             mpar, mch = np.zeros((N, M.N_PARAMS)), np.zeros((N, M.N_CH, C))

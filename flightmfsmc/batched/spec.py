@@ -129,6 +129,30 @@ def _inactive(top, v):
     return test(v) if test is not None else _neutral(v)
 
 
+def _mimo_identification_unsupported(cfg):
+    """Why the linear loop cannot fly a scenario's online identification, or ``None``: it flies the coupled MIMO
+    law's (``MfsmcMimo``: B identified, ``B_hat`` and its inverse replaced every step) of 1 or 2 channels with
+    fewer than 8 regressors and no dither; the SISO laws' identification flies on the loop of a plant stepped
+    in Python (:func:`unsupported_external`), which reads its state from the built controller."""
+    ctrl = cfg.get("controller", {})
+    idc = ctrl.get("identification", {})
+    if ctrl.get("type") != "mfsmc_mimo":
+        return ("controller.identification.enabled = true with controller type "
+                f"{ctrl.get('type')!r} (its online identification is not batched)")
+    if ctrl.get("zero_tuning", {}).get("enabled"):
+        return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not batched)"
+    m = len(cfg.get("channels", {}))
+    if m > 2:
+        return f"online identification of {m} channels (the compiled loop's condition check has 1 or 2)"
+    n_par = m + len(idc.get("states", ()))
+    if n_par >= 8:
+        return (f"online identification with {n_par} regressors (its logged tr P is summed pairwise by numpy "
+                "from 8 on, in another order than the compiled loop's)")
+    if idc.get("dither_amplitude", 0.0) > 0:
+        return "controller.identification.dither_amplitude > 0 (the dither is not compiled)"
+    return None
+
+
 def unsupported(cfg):
     """Why the batched engine cannot run a resolved scenario configuration, or ``None`` when it can.
 
@@ -151,7 +175,9 @@ def unsupported(cfg):
     if cfg.get("run", {}).get("engine", "auto") == "python":
         return "run.engine = 'python' (the per-step loop asked for)"
     if ctrl.get("identification", {}).get("enabled"):
-        return "controller.identification.enabled = true (online identification is not batched)"
+        why = _mimo_identification_unsupported(cfg)
+        if why:
+            return why
     if ctrl.get("type") == "indi" and ctrl.get("adaptive", "none") != "none":
         return f"controller.adaptive = {ctrl['adaptive']!r} (online identification is not batched)"
     if ctrl.get("zero_tuning", {}).get("enabled"):
@@ -169,8 +195,9 @@ def unsupported_external(cfg, plant, controller=None):
     Python (:func:`external_spec`: any plant object, a JSBSim aircraft for one), or ``None``.
 
     It flies the SISO MFSMC laws (estimator on or off, or online identification of their b_hat, or
-    zero tuning; no dither) and the PID, coupled MIMO MFSMC, LQR, INDI and SMC controllers with their
-    built constants (no online identification), turn coordination included, on a plant whose input gains do not vary in
+    zero tuning; no dither), the coupled MIMO MFSMC law with its built constants or with B identified
+    online (no zero tuning, no dither), and the PID, LQR, INDI and SMC controllers with their built
+    constants (no online identification), turn coordination included, on a plant whose input gains do not vary in
     time, with the scenario's sensors and input faults (no A_step or B_step: the plant's own matrices are
     not the loop's) and no other instrumentation between it and the laws (turbulence a plant models
     inside its own step, as JSBSim does, is the plant's).  Any plant object qualifies, a linear one too
@@ -196,8 +223,11 @@ def unsupported_external(cfg, plant, controller=None):
     if ctrl.get("type") not in LAW_KINDS:
         return f"controller type {ctrl.get('type')!r} (the compiled loop flies {' and '.join(LAW_KINDS)})"
     online = ctrl.get("identification", {}).get("enabled") or ctrl.get("zero_tuning", {}).get("enabled")
-    if ctrl.get("type") != "mfsmc_siso":
-        # the laws over all channels and the PID baseline fly with the constants they were built with
+    mimo_online = (ctrl.get("type") == "mfsmc_mimo" and ctrl.get("identification", {}).get("enabled")
+                   and not ctrl.get("zero_tuning", {}).get("enabled"))
+    if ctrl.get("type") != "mfsmc_siso" and not mimo_online:
+        # the laws over all channels and the PID baseline fly with the constants they were built with (the
+        # coupled MIMO law: or with its online identification of B, without zero tuning)
         if online:
             return (f"controller.identification or zero_tuning enabled with controller type {ctrl.get('type')!r} "
                     "(online identification of that law is not compiled)")

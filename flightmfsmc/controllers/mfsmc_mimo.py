@@ -22,7 +22,7 @@ from ..kernels.mfsmc import STEP_OK
 from ..kernels.mimo import (C_BETA_ETA, C_BETA_II, C_ETA, C_LAM, I_D, I_Y, I_YD, I_YDDOT, I_YDDOTD,
                              I_YDOT, I_YDOTD, M_AB1, M_ABS, M_B, M_BINV, N_CH, N_DIAG, N_INPUT, N_MAT,
                              N_STATE, N_WORK, S_D_PREV, S_E_INT, S_HAS_D_PREV, S_PHI, S_U1, S_U2,
-                             mimo_mfsmc_step, mimo_parameters)
+                             invert_small, mimo_mfsmc_step, mimo_parameters)
 from ..units import unit_suffix
 from .mfsmc import MEMORY_READINGS, check_layer_start, layer_starts_at_zero
 
@@ -180,7 +180,13 @@ class MimoMfsmcLaw:
         if B.shape != (self.m, self.m):
             raise ValueError(f"B_hat must be {self.m} x {self.m}, got {B.shape}")
         self.mat[M_B] = B
-        self.mat[M_BINV] = np.linalg.inv(B)
+        # 1 or 2 channels: the closed-form inverse the compiled loop also takes (one implementation); more:
+        # numpy's (the loop never inverts those: it flies only a constant B_hat of 3 or more channels)
+        code = invert_small(self.mat[M_B], self.mat[M_BINV])
+        if code == 1:
+            raise np.linalg.LinAlgError(f"B_hat = {B.tolist()} is singular")
+        if code == 2:
+            self.mat[M_BINV] = np.linalg.inv(B)
 
     # the state, by name (lists read from the arrays the compiled step advances)
     e_int = property(lambda self: self.state[S_E_INT].tolist(), doc="error integrals (order 1)")

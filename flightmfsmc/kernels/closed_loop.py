@@ -63,7 +63,7 @@ from .sensors import sensors_measure
 from .mfsmc import D_INSIDE, D_OK, D_PHI, P_C_B, S_G_HAT, STEP_OK, siso_mfsmc_step
 from .rls import RLS_NOT_FINITE, RLS_UPDATED, S_LAM, S_UPDATED, rls_update
 from .mimo import (D_INSIDE as MIMO_D_INSIDE, D_OK as MIMO_D_OK, D_PHI as MIMO_D_PHI, I_D, I_Y, I_YD, I_YDDOT,
-                   I_YDDOTD, I_YDOT, I_YDOTD, N_DIAG as MIMO_N_DIAG, mimo_mfsmc_step)
+                   I_YDDOTD, I_YDOT, I_YDOTD, M_B, M_BINV, N_DIAG as MIMO_N_DIAG, invert_small, mimo_mfsmc_step)
 from .indi import (I_D as INDI_I_D, I_Y as INDI_I_Y, I_YD as INDI_I_YD, I_YDOT as INDI_I_YDOT,
                    I_YDOTD as INDI_I_YDOTD, N_DIAG as INDI_N_DIAG, indi_step)
 from .lqr import lqr_step
@@ -209,6 +209,23 @@ def _log_values(dg, r, logbuf, slot, p, kk):
         logbuf[slot, p, kk] = dg[r, i]
         p += 1
     return p
+
+
+@inline_kernel
+def _log_identifier(Pm, isc, ierr, r, logbuf, slot, p, kk):
+    """``IncrementalRLS.diagnostics`` after its ``B_hat``: tr P, lambda, the errors, the update flag, into the
+    log buffer from value ``p`` on; the next value's place."""
+    tr = Pm[r, 0, 0]
+    for i in range(1, Pm.shape[1]):
+        tr += Pm[r, i, i]
+    logbuf[slot, p, kk] = tr
+    logbuf[slot, p + 1, kk] = isc[r, S_LAM]
+    p += 2
+    for i in range(ierr.shape[1]):
+        logbuf[slot, p, kk] = ierr[r, i]
+        p += 1
+    logbuf[slot, p, kk] = 1.0 if isc[r, S_UPDATED] != 0.0 else 0.0
+    return p + 1
 
 
 @inline_kernel
@@ -383,6 +400,23 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             if lkind[0] == LAW_MIMO:
                 # one coupled law over all channels: its inputs in channel order, its commands to their inputs
                 mpar, mch, mmat, mst, minp, mwork, mu, mdiag = mimo
+                if has_ident:
+                    # MfsmcMimo.update: the online identification of B from the derivative the law acts on, then
+                    # B_hat = B_law (the last well-conditioned estimate) and its inverse, every step
+                    if _identify(r, Yl, Dl, q, ident[1], ident[2], ident[3], ident[4], ident[5], ident[6], ident[7],
+                                 ident[8], ident[9], ident[10], ident[11], ident[12], ident[13], ident[14],
+                                 ident[0][1], ident[2][r, 3]) == RLS_NOT_FINITE:
+                        status[r] = STOPPED_ID_NOT_FINITE
+                        stop_k[r] = k
+                        rows[r] = k
+                        return
+                    BL = ident[14]
+                    for i in range(C):
+                        for j in range(C):
+                            mmat[r, M_B, i, j] = BL[r, i, j]
+                            mdiag[r, MIMO_N_DIAG * C + i * C + j] = BL[r, i, j]
+                    if invert_small(mmat[r, M_B], mmat[r, M_BINV]) != 0:   # (the estimate kept is well conditioned)
+                        failed = True
                 for c in range(C):
                     minp[r, I_Y, c] = Yl[r, iy[c]]
                     minp[r, I_YDOT, c] = Yl[r, iyd[c]]
@@ -391,8 +425,8 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     minp[r, I_YD, c] = R[r, c, 0]
                     minp[r, I_YDOTD, c] = R[r, c, 1]
                     minp[r, I_YDDOTD, c] = R[r, c, 2]
-                if mimo_mfsmc_step(mpar[r], mch[r], mmat[r], mst[r], minp[r], mwork[r], mu[r],
-                                   mdiag[r]) != STEP_OK:
+                if failed or mimo_mfsmc_step(mpar[r], mch[r], mmat[r], mst[r], minp[r], mwork[r], mu[r],
+                                             mdiag[r]) != STEP_OK:
                     failed = True
                 else:
                     for c in range(C):
@@ -655,6 +689,8 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
             if lkind[0] >= LAW_MIMO:       # a law over all channels: its diagnostics (then B_hat, if logged)
                 if lkind[0] == LAW_MIMO:
                     p = _log_values(mimo[7], r, logbuf, slot, p, kk)
+                    if has_ident:           # the identifier's diagnostics after its B_hat (logged in mimo[7])
+                        p = _log_identifier(ident[4], ident[7], ident[8], r, logbuf, slot, p, kk)
                 if lkind[0] == LAW_LQR:
                     p = _log_values(lqr[11], r, logbuf, slot, p, kk)
                 if lkind[0] == LAW_INDI:
@@ -674,17 +710,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                         for j in range(BL.shape[2]):
                             logbuf[slot, p, kk] = BL[r, i, j]
                             p += 1
-                    tr = Pm[r, 0, 0]
-                    for i in range(1, Pm.shape[1]):
-                        tr += Pm[r, i, i]
-                    logbuf[slot, p, kk] = tr
-                    logbuf[slot, p + 1, kk] = isc[r, S_LAM]
-                    p += 2
-                    for i in range(ierr.shape[1]):
-                        logbuf[slot, p, kk] = ierr[r, i]
-                        p += 1
-                    logbuf[slot, p, kk] = 1.0 if isc[r, S_UPDATED] != 0.0 else 0.0
-                    p += 1
+                    p = _log_identifier(Pm, isc, ierr, r, logbuf, slot, p, kk)
                     if ident[0][0] == ID_ZERO_TUNING:
                         logbuf[slot, p, kk] = ident[19][r]
                         p += 1
