@@ -9,9 +9,9 @@ per-step loop), interleaved over the repeats so that machine-speed drift hits bo
 2. from the command line with log and figures: ``flightmfsmc run ... --set run.t_final_s=110`` minus
    ``... =10`` (the cost of 100 extra simulated seconds, start-up cancelled), as simulated seconds
    per wall second of the difference (target: 100x);
-3. row 1 for every controller the compiled loop flies (the 3.3.4 and 3.3.6 roll steps and the
-   baselines of ``scenarios/baselines/3_3_4_roll_*.toml``; the baselines' design -- an LQR's
-   Riccati equation, for one -- is inside, as in every run);
+3. row 1 for every controller the compiled loop flies (the 3.3.4 and 3.3.6 roll steps, the 3.3.6
+   roll step with B identified online, and the baselines of ``scenarios/baselines/3_3_4_roll_*.toml``;
+   the baselines' design -- an LQR's Riccati equation, for one -- is inside, as in every run);
 4. row 1 for the degraded runs of ``scenarios/robustness/thesis_roll_*.toml`` the compiled loop flies
    (sensors: gyro noise with each acceleration source's default, a whole sensor chain; faults: an
    aileron loss, a transport delay, limits cut and a stuck rudder, a B entry changed; moderate Dryden
@@ -35,6 +35,7 @@ SCENARIO = ROOT / "scenarios" / "thesis" / "3_3_4_roll.toml"
 ENGINES = ("auto", "python")
 # every controller the compiled closed loop flies, on the thesis lateral model (10 s roll steps)
 CONTROLLERS = {"SISO MFSMC": SCENARIO, "coupled MIMO MFSMC": ROOT / "scenarios" / "thesis" / "3_3_6_roll.toml",
+               "MIMO, online B (RLS)": ROOT / "scenarios" / "thesis" / "3_3_6_roll_online_B.toml",
                **{name: ROOT / "scenarios" / "baselines" / f"3_3_4_roll_{key}.toml"
                   for name, key in (("PID", "pid"), ("LQR", "lqr"), ("INDI", "indi"), ("SMC", "smc"))}}
 # the degraded runs of the robustness study the compiled loop flies (their own t_final_s, 8 s)

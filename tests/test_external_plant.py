@@ -568,3 +568,19 @@ def test_a_plant_whose_dt_is_not_run_dt_keeps_the_per_step_loop(tmp_path, monkey
     why = batched.unsupported_external(cfg, setup.plant, setup.controller)
     assert why is not None and "0.02" in why and "run.dt_s = 0.01" in why
     assert run_scenario(f).engine == "python"
+
+
+def test_the_mimo_law_with_online_B_flies_a_plant_stepped_in_python_as_the_per_step_loop():
+    """The coupled MIMO law with B identified online on the loop of a plant stepped in Python (here the linear
+    plant object itself, called back as any plant would be): the identifier and the law read from the built
+    controller, B_hat and its inverse replaced every step.  Oracle: the per-step loop on a fresh build of the
+    same scenario, logs bit for bit, the same stop."""
+    scenario = THESIS / "3_3_6_roll_online_B.toml"
+    cfg, path, setup = _built(scenario, ["run.t_final_s=2"])
+    assert batched.unsupported_external(cfg, setup.plant, setup.controller) is None
+    got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    cfg2, _, setup2 = _built(scenario, ["run.t_final_s=2"])
+    ref = _per_step_built(cfg2, setup2)
+    assert ref.status == "ok" and got.summary["status"] == "ok"
+    _same_log(got.log, ref.log)
+    assert np.ptp(ref.log["B_hat_pdot_radps2_by_dr_rad"].to_numpy()) > 1.0      # B_hat moved: it identified
