@@ -52,6 +52,15 @@ except ImportError:
     pass
 
 
+def closed_form_inverse(B):
+    """The inverse of a 1 x 1 or 2 x 2 list of rows, plain Python: ``1/a``; ``[[d, -b], [-c, a]] / (a d - b c)``."""
+    if len(B) == 1:
+        return [[1.0 / B[0][0]]]
+    (a, b), (c, d) = B
+    det = a * d - b * c
+    return [[d / det, -b / det], [-c / det, a / det]]
+
+
 def assert_summaries_close(a, b, path=""):
     """Two summaries equal, floats within 1e-12 relative: metrics streamed a chunk at a time sum in
     another order than metrics over the whole log (the same additions)."""

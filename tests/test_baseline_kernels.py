@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import float_bits
+from conftest import closed_form_inverse, float_bits
 from flightmfsmc.controllers.pid import PidLaw
 from flightmfsmc.controllers.smc import SmcLaw
 
@@ -165,7 +165,7 @@ class OldIndiUpdate:
     def set_B_hat(self, B):
         B = np.asarray(B, dtype=float)
         self.B_hat = B.tolist()
-        self.B_inv = np.linalg.inv(B).tolist()
+        self.B_inv = closed_form_inverse(self.B_hat)    # since: the 2 x 2 inverse in closed form (numpy's before)
 
     def diagnostics(self):
         return list(self._diag)

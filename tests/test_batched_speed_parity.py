@@ -394,3 +394,19 @@ def test_mimo_runs_with_B_identified_online_in_one_batch_equal_their_single_runs
     for s, res in zip(scales, got):
         b11 = base[1, 0] * s[1, 0]
         assert res.log["B_hat_pdot_radps2_by_da_rad"].iloc[-1] == pytest.approx(b11, rel=0.2)
+
+
+def test_indi_runs_with_B_identified_online_in_one_batch_equal_their_single_runs():
+    """INDI with ``adaptive = "rls"`` on the linear loop, runs of different plant B and initial guesses (the
+    model scale) in one batch.  Oracle: each run on the per-step loop, logs bit for bit, metrics to 1e-10
+    relative; each run's identified b11 ends within 20 % of its own plant's (what the batch identified)."""
+    import json
+
+    scenario = SCENARIOS / "baselines" / "3_3_4_roll_indi.toml"
+    scales = _scales(3, seed=17)
+    runs = [["run.t_final_s=2", 'controller.adaptive="rls"', f"plant.B_scale={json.dumps(s.tolist())}",
+             f"controller.model_scale={m}"] for s, m in zip(scales, (1.0, 0.5, 2.0))]
+    got = _one_batch_as_its_single_runs(scenario, runs)
+    base = scn.build(*scn.load(scenario, ["run.t_final_s=2"])).plant.B
+    for s, res in zip(scales, got):
+        assert res.log["B_hat_pdot_radps2_by_da_rad"].iloc[-1] == pytest.approx(base[1, 0] * s[1, 0], rel=0.2)

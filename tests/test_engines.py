@@ -73,6 +73,15 @@ CASES = [
     (THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=2", "controller.identification.lam_min=1.0",
                                            "controller.identification.min_excitation=0.0"]),
     (THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=2", "run.max_abs_command=1.0"]),
+    # INDI with B identified online (adaptive = "rls"): the comparison study's regressors, a guess wrong by
+    # half, no state regressors on the yaw case with a held command
+    (SCENARIOS / "baselines/3_3_4_roll_indi.toml",
+     ["run.t_final_s=3", 'controller.adaptive="rls"',
+      'controller.identification.states=["beta_rad", "p_radps", "r_radps", "phi_rad"]']),
+    (SCENARIOS / "baselines/3_3_4_roll_indi.toml", ["run.t_final_s=2", 'controller.adaptive="rls"',
+                                                    "controller.model_scale=0.5"]),
+    (SCENARIOS / "baselines/3_3_4_yaw_indi.toml", ["run.t_final_s=2", 'controller.adaptive="rls"',
+                                                   "run.controller_every=2"]),
     # the LQR servo (its design per run, on the run's plant and actuators): both channels, a held command,
     # an actuator-state weight without the feedforward, no lagged input (fewer fed-back states), a wrong model
     (SCENARIOS / "baselines/3_3_4_roll_lqr.toml", ["run.t_final_s=3"]),
@@ -108,6 +117,11 @@ CASES = [
     (SCENARIOS / "robustness/thesis_roll_delay_20ms.toml", ["run.t_final_s=1"]),
     (SCENARIOS / "robustness/thesis_roll_aileron_loss.toml", ["run.t_final_s=2.5"]),
     (SCENARIOS / "robustness/thesis_roll_plant_change.toml", ["run.t_final_s=2.5"]),
+    # an A step that takes a term out of a row (the plant's new terms: fewer state terms in the pdot rows), with
+    # the two inputs' actuators of different rate limits (each channel's healthy limit in the metrics)
+    (SCENARIOS / "robustness/thesis_roll.toml", ["run.t_final_s=2.5", "actuator.per_input.dr_rad={rate_limit_ps=0.2}",
+                                                 'faults=[{type="A_step", t_s=1.0, state="p_radps", of="p_radps", '
+                                                 'value=0.0}]']),
     # a B step that makes the discretized model overflow: stopped at the fault's step, its row logged
     (SCENARIOS / "robustness/thesis_roll_plant_change.toml", ["run.t_final_s=2.5", "faults.1.factor=-1e6"]),
     (SCENARIOS / "robustness/thesis_roll.toml", ["run.t_final_s=1.5", 'faults=[{type="delay", input="da_rad", '

@@ -418,15 +418,22 @@ def test_jsbsim_turbulence_with_a_non_default_seed_is_the_per_step_loops(monkeyp
 
 
 # ---- M22, M29: what the compiled loop does not fly on a Python plant keeps the per-step loop (INDI's online
-# identification of B_hat here; every law with its built constants flies compiled, CASES)
-def test_another_law_identifying_online_on_a_python_plant_keeps_the_per_step_loop():
-    ov = ["run.t_final_s=1", INDI.replace("model_scale=1.0}", 'model_scale=1.0, adaptive="rls"}')]
+# identification of B_hat with a dither here; every law with its built constants flies compiled, CASES; INDI's
+# identification without a dither too)
+def test_another_law_identifying_online_on_a_python_plant_keeps_the_per_step_loop(monkeypatch):
+    rls = INDI.replace("model_scale=1.0}", 'model_scale=1.0, adaptive="rls"}')
+    ov = ["run.t_final_s=1", rls, "controller.identification.dither_amplitude=0.001"]
     cfg, path, setup = _built(G5, ov)
     reason = batched.unsupported_external(cfg, setup.plant, setup.controller)
-    assert reason is not None and "controller.adaptive = 'rls'" in reason
+    assert reason is not None and "dither" in reason
     with pytest.raises(Exception, match="compiled loop can fly"):
         batched.external_spec(cfg, setup, path)
     assert run_scenario(G5, ov).engine == "python"
+    from flightmfsmc import simulation
+
+    monkeypatch.setattr(simulation, "CHUNK_STEPS", 150)     # several chunks: the estimator carried across them
+    ov = ["run.t_final_s=1", rls]
+    _assert_same_as_per_step(run_scenario(G5, ov), _per_step(G5, ov))
     cfg, path, setup = _built(G5, ["run.t_final_s=1", PID])
     assert batched.unsupported_external(cfg, setup.plant, None) is not None      # constants read from the built one
     assert run_scenario(G5, ["run.t_final_s=1", PID]).engine == "compiled"

@@ -126,7 +126,7 @@ def test_summarize_after_a_run_reads_the_actuator_limits_at_t0_not_the_faulted_o
     from flightmfsmc.metrics import limit_activity, summarize
     from flightmfsmc.simulation import simulate
 
-    ov = ["run.t_final_s=2", "actuator.rate_limit_ps=40.0",
+    ov = ["run.t_final_s=2", "actuator.rate_limit_ps=40.0", "actuator.position_limit=2.0",
           'faults=[{type="rate_limit", input="da_rad", t_s=1.0, rate_limit_ps=2.0}]']
     cfg, path = scn.load(THESIS / "3_3_4_roll.toml", ov)
     setup = scn.build(cfg, path)
@@ -137,8 +137,11 @@ def test_summarize_after_a_run_reads_the_actuator_limits_at_t0_not_the_faulted_o
     got = summarize(res, setup)["channels"]["p_radps"]
     t, d = res.log["t_s"].to_numpy(), res.log["da_rad"].to_numpy()
     dt = run["dt_s"]
-    whole = limit_activity(t, d, dt, 40.0, math.inf, [(1.0, "rate_limit", 2.0)])
-    after = limit_activity(t, d, dt, 40.0, math.inf, [(1.0, "rate_limit", 2.0)], t_from=run["transient_s"])
-    wrong = limit_activity(t, d, dt, 2.0, math.inf, [(1.0, "rate_limit", 2.0)])
-    assert whole[0] != wrong[0]                             # the case tells the two limits apart
+    whole = limit_activity(t, d, dt, 40.0, 2.0, [(1.0, "rate_limit", 2.0)])
+    after = limit_activity(t, d, dt, 40.0, 2.0, [(1.0, "rate_limit", 2.0)], t_from=run["transient_s"])
+    wrong = limit_activity(t, d, dt, 2.0, 2.0, [(1.0, "rate_limit", 2.0)])
+    swapped = limit_activity(t, d, dt, 2.0, 40.0, [(1.0, "rate_limit", 2.0)])
+    # the case tells the healthy limits from the faulted one and from the two swapped
+    assert whole[0] != wrong[0] and whole != swapped and whole[1] > 0
     assert (got["rate_limited_pct_whole_run"], got["rate_limited_pct"]) == (whole[0], after[0])
+    assert (got["position_limited_pct_whole_run"], got["position_limited_pct"]) == (whole[1], after[1])

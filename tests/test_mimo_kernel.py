@@ -17,21 +17,13 @@ oracle of ``tests/test_mimo.py``.
 import numpy as np
 import pytest
 
-from conftest import float_bits
+from conftest import closed_form_inverse, float_bits
 from flightmfsmc.controllers.mfsmc_mimo import MimoMfsmcLaw, bhat_beta
 from flightmfsmc.kernels.mimo import S_PHI
 
 DT = 0.001
 BU, BL = [[7.0, 5.0], [3.0, 4.0]], [[5.0, 3.0], [1.0, 2.0]]
 
-
-def closed_form_inverse(B):
-    """The inverse of a 1 x 1 or 2 x 2 list of rows, plain Python: ``1/a``; ``[[d, -b], [-c, a]] / (a d - b c)``."""
-    if len(B) == 1:
-        return [[1.0 / B[0][0]]]
-    (a, b), (c, d) = B
-    det = a * d - b * c
-    return [[d / det, -b / det], [-c / det, a / det]]
 
 
 class OldMimoLaw:

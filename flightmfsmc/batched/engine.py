@@ -704,7 +704,7 @@ class _Engine:
         controller reset (:attr:`RunSpec.controller`; placeholders without one), and the laws' states
         after that reset (the identification's initial ``b_hat`` is in them)."""
         N, C = self.N, self.C
-        ctrls = self._whole_ctrls if self.lkind[0] == LAW_MIMO else [s.controller for s in specs]
+        ctrls = self._whole_ctrls if self.lkind[0] in (LAW_MIMO, LAW_INDI) else [s.controller for s in specs]
         self.n_id_diag = 0
         self._id_names = None
         if getattr(ctrls[0], "identifier", None) is None:      # (a built baseline's: no identification)
@@ -712,7 +712,7 @@ class _Engine:
             return
         for ctrl, s in zip(ctrls, specs):
             ctrl.reset(s.seed)
-        idt0, zt0 = ctrls[0].identifier, ctrls[0].zt
+        idt0, zt0 = ctrls[0].identifier, getattr(ctrls[0], "zt", None)     # (INDI has no zero tuning)
         m, m_in, n = idt0.m, idt0.m_in, idt0.n_par
         n_exc = zt0.n_exc if zt0 is not None else 0
         iflags = np.array([ID_ZERO_TUNING if zt0 is not None else ID_ONLINE, int(idt0.square),
@@ -728,7 +728,8 @@ class _Engine:
         imax = np.stack([c.identifier.max_abs for c in ctrls]).astype(float)
         isg = np.stack([c.identifier.signs for c in ctrls]).astype(float)
         BL = np.stack([c.identifier.B_law for c in ctrls]).astype(float)
-        amp = np.array([c.zt.amplitudes if c.zt is not None else [0.0] * C for c in ctrls], dtype=float)
+        amp = np.array([c.zt.amplitudes if getattr(c, "zt", None) is not None else [0.0] * C for c in ctrls],
+                       dtype=float)
         self.ident = (iflags, iidx, ipar, *arrays, imax, isg, BL, amp, np.zeros(N, dtype=np.int64),
                       np.zeros((N, max(1, n_exc), m + n)), np.zeros(N, dtype=np.int64), np.zeros(N))
         if mimo:
@@ -738,6 +739,14 @@ class _Engine:
             for r, ctrl in enumerate(ctrls):
                 mmat[r], mst[r] = ctrl.law.mat, ctrl.law.state
                 mdiag[r, mimo_kernel.N_DIAG * C:] = ctrl.law.mat[mimo_kernel.M_B].ravel()
+            self.n_id_diag = 2 + m + 1
+            return
+        if self.lkind[0] == LAW_INDI:
+            # INDI after the reset (B_hat = the identifier's B_law); logged as the coupled law's is
+            Bm, Binv, dg = self.indi[1], self.indi[2], self.indi[7]
+            for r, ctrl in enumerate(ctrls):
+                Bm[r], Binv[r] = ctrl.B_hat, ctrl.B_inv
+                dg[r, indi_kernel.N_DIAG * C:] = Bm[r].ravel()
             self.n_id_diag = 2 + m + 1
             return
         for r, ctrl in enumerate(ctrls):

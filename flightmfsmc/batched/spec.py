@@ -129,14 +129,15 @@ def _inactive(top, v):
     return test(v) if test is not None else _neutral(v)
 
 
-def _mimo_identification_unsupported(cfg):
+def _identification_unsupported(cfg):
     """Why the linear loop cannot fly a scenario's online identification, or ``None``: it flies the coupled MIMO
-    law's (``MfsmcMimo``: B identified, ``B_hat`` and its inverse replaced every step) of 1 or 2 channels with
-    fewer than 8 regressors and no dither; the SISO laws' identification flies on the loop of a plant stepped
-    in Python (:func:`unsupported_external`), which reads its state from the built controller."""
+    law's (``MfsmcMimo``: B identified, ``B_hat`` and its inverse replaced every step) and INDI's (``adaptive =
+    "rls"``, the same) of 1 or 2 channels with fewer than 8 regressors and no dither; the SISO laws'
+    identification flies on the loop of a plant stepped in Python (:func:`unsupported_external`), which reads
+    its state from the built controller."""
     ctrl = cfg.get("controller", {})
     idc = ctrl.get("identification", {})
-    if ctrl.get("type") != "mfsmc_mimo":
+    if ctrl.get("type") not in ("mfsmc_mimo", "indi"):
         return ("controller.identification.enabled = true with controller type "
                 f"{ctrl.get('type')!r} (its online identification is not batched)")
     if ctrl.get("zero_tuning", {}).get("enabled"):
@@ -174,12 +175,10 @@ def unsupported(cfg):
         return f"controller type {ctrl.get('type')!r} (the batched engine runs {' and '.join(LAW_KINDS)})"
     if cfg.get("run", {}).get("engine", "auto") == "python":
         return "run.engine = 'python' (the per-step loop asked for)"
-    if ctrl.get("identification", {}).get("enabled"):
-        why = _mimo_identification_unsupported(cfg)
+    if ctrl.get("identification", {}).get("enabled") or ctrl.get("adaptive", "none") != "none":
+        why = _identification_unsupported(cfg)
         if why:
             return why
-    if ctrl.get("type") == "indi" and ctrl.get("adaptive", "none") != "none":
-        return f"controller.adaptive = {ctrl['adaptive']!r} (online identification is not batched)"
     if ctrl.get("zero_tuning", {}).get("enabled"):
         return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not batched)"
     if not _inactive("turbulence", cfg.get("turbulence")):
@@ -195,9 +194,9 @@ def unsupported_external(cfg, plant, controller=None):
     Python (:func:`external_spec`: any plant object, a JSBSim aircraft for one), or ``None``.
 
     It flies the SISO MFSMC laws (estimator on or off, or online identification of their b_hat, or
-    zero tuning; no dither), the coupled MIMO MFSMC law with its built constants or with B identified
-    online (no zero tuning, no dither), and the PID, LQR, INDI and SMC controllers with their built
-    constants (no online identification), turn coordination included, on a plant whose input gains do not vary in
+    zero tuning; no dither), the coupled MIMO MFSMC law and INDI with their built constants or with B
+    identified online (no zero tuning, no dither), and the PID, LQR and SMC controllers with their built
+    constants, turn coordination included, on a plant whose input gains do not vary in
     time, with the scenario's sensors and input faults (no A_step or B_step: the plant's own matrices are
     not the loop's) and no other instrumentation between it and the laws (turbulence a plant models
     inside its own step, as JSBSim does, is the plant's).  Any plant object qualifies, a linear one too
@@ -223,19 +222,21 @@ def unsupported_external(cfg, plant, controller=None):
     if ctrl.get("type") not in LAW_KINDS:
         return f"controller type {ctrl.get('type')!r} (the compiled loop flies {' and '.join(LAW_KINDS)})"
     online = ctrl.get("identification", {}).get("enabled") or ctrl.get("zero_tuning", {}).get("enabled")
-    mimo_online = (ctrl.get("type") == "mfsmc_mimo" and ctrl.get("identification", {}).get("enabled")
-                   and not ctrl.get("zero_tuning", {}).get("enabled"))
-    if ctrl.get("type") != "mfsmc_siso" and not mimo_online:
+    whole_online = ((ctrl.get("type") == "mfsmc_mimo" and ctrl.get("identification", {}).get("enabled")
+                     and not ctrl.get("zero_tuning", {}).get("enabled"))
+                    or (ctrl.get("type") == "indi" and ctrl.get("adaptive", "none") == "rls"))
+    online = online or whole_online
+    if ctrl.get("type") != "mfsmc_siso" and not whole_online:
         # the laws over all channels and the PID baseline fly with the constants they were built with (the
-        # coupled MIMO law: or with its online identification of B, without zero tuning)
+        # coupled MIMO law and INDI: or with their online identification of B, without zero tuning)
         if online:
             return (f"controller.identification or zero_tuning enabled with controller type {ctrl.get('type')!r} "
                     "(online identification of that law is not compiled)")
-        if ctrl.get("type") == "indi" and ctrl.get("adaptive", "none") != "none":
-            return f"controller.adaptive = {ctrl['adaptive']!r} (online identification is not compiled)"
         if getattr(controller, "diagnostic_names", None) is None:
             return "the built controller is needed (its constants are read from it)"
-    elif online:
+    elif whole_online and getattr(controller, "diagnostic_names", None) is None:
+        return "the built controller is needed (its constants are read from it)"
+    if online:
         idt = getattr(controller, "identifier", None)
         if idt is None:
             return "online identification or zero tuning without the built controller (its state is read from it)"

@@ -27,6 +27,7 @@ import numpy as np
 from .. import identification
 from ..errors import ScenarioError
 from ..kernels.indi import I_D, I_Y, I_YD, I_YDOT, I_YDOTD, N_DIAG as INDI_N_DIAG, N_INPUT, indi_step
+from ..kernels.mimo import invert_small
 from ..schema import Field, one_or_m
 from ..units import unit_suffix
 from .mfsmc_mimo import check_conditioning
@@ -137,8 +138,17 @@ class IndiController:
         """Use ``B`` (m x m) from now on; raises ``ValueError`` when it is singular or ill-conditioned."""
         B = np.asarray(B, dtype=float)
         check_conditioning(B, self.cond_max)
+        self._use_B(B)
+
+    def _use_B(self, B):
+        """``B_hat = B`` and its inverse: 1 or 2 channels the closed form the compiled loop also takes
+        (:func:`flightmfsmc.kernels.mimo.invert_small`), more numpy's (the loop flies those only constant)."""
         self._B[:] = B
-        self._Binv[:] = np.linalg.inv(B)
+        code = invert_small(self._B, self._Binv)
+        if code == 1:
+            raise np.linalg.LinAlgError(f"B_hat = {self._B.tolist()} is singular")
+        if code == 2:
+            self._Binv[:] = np.linalg.inv(self._B)
 
     B_hat = property(lambda self: self._B.tolist(), doc="B_hat in use (list of rows)")
     B_inv = property(lambda self: self._Binv.tolist(), doc="its inverse (list of rows)")
@@ -163,7 +173,9 @@ class IndiController:
         ydot = [y[i] for i in self.iyd]
         idt = self.identifier
         if idt is not None:
-            self.set_B_hat(idt.update(ydot, d, [y[i] for i in self.ix]))
+            # B_law is the last estimate that passed the identifier's own condition check (cond_max no larger
+            # than this controller's): used as it is, as the compiled loop uses it
+            self._use_B(np.asarray(idt.update(ydot, d, [y[i] for i in self.ix]), dtype=float))
         inp[I_Y] = [y[i] for i in self.iy]
         inp[I_YD] = [c[0] for c in r]
         inp[I_YDOTD] = [c[1] for c in r]

@@ -444,6 +444,26 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     U[r, in_idx[c]] = lu[r, c]
             if lkind[0] == LAW_INDI:
                 K, Bm, Binv, ldt, e_int, iinp, lu, ldg = indi
+                if has_ident:
+                    # IndiController.update: the online identification of B from the rates' derivatives, then
+                    # B_hat = B_law and its inverse, every step
+                    if _identify(r, Yl, Dl, q, ident[1], ident[2], ident[3], ident[4], ident[5], ident[6], ident[7],
+                                 ident[8], ident[9], ident[10], ident[11], ident[12], ident[13], ident[14],
+                                 ident[0][1], ident[2][r, 3]) == RLS_NOT_FINITE:
+                        status[r] = STOPPED_ID_NOT_FINITE
+                        stop_k[r] = k
+                        rows[r] = k
+                        return
+                    BL = ident[14]
+                    for i in range(C):
+                        for j in range(C):
+                            Bm[r, i, j] = BL[r, i, j]
+                            ldg[r, INDI_N_DIAG * C + i * C + j] = BL[r, i, j]
+                    if invert_small(Bm[r], Binv[r]) != 0:     # (the estimate kept is well conditioned)
+                        status[r] = STOPPED_ZERO_DIVISION
+                        stop_k[r] = k
+                        rows[r] = k
+                        return
                 for c in range(C):
                     iinp[r, INDI_I_Y, c] = Yl[r, iy[c]]
                     iinp[r, INDI_I_YD, c] = R[r, c, 0]
@@ -695,6 +715,8 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     p = _log_values(lqr[11], r, logbuf, slot, p, kk)
                 if lkind[0] == LAW_INDI:
                     p = _log_values(indi[7], r, logbuf, slot, p, kk)
+                    if has_ident:
+                        p = _log_identifier(ident[4], ident[7], ident[8], r, logbuf, slot, p, kk)
                 if lkind[0] == LAW_SMC:
                     p = _log_values(smc[13], r, logbuf, slot, p, kk)
             else:
