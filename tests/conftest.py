@@ -62,12 +62,12 @@ def closed_form_inverse(B):
 
 
 def assert_summaries_close(a, b, path=""):
-    """Two summaries equal, floats within 1e-12 relative: metrics streamed a chunk at a time sum in
-    another order than metrics over the whole log (the same additions)."""
+    """Two summaries equal, floats within 1e-12 relative (metrics streamed a chunk at a time sum in
+    another order than metrics over the whole log: the same additions), keys in the same order."""
     import pytest
 
     if isinstance(a, dict):
-        assert set(a) == set(b), path
+        assert list(a) == list(b), path         # the same keys in the same order (summary.json's layout)
         for k in a:
             assert_summaries_close(a[k], b[k], f"{path}.{k}")
     elif isinstance(a, float) and isinstance(b, float):

@@ -46,23 +46,37 @@ def cpu_after(f):
     return time.process_time() - c0
 
 
-ours = cpu_after(lambda: zoh(A, B, 0.001))
-raw = cpu_after(lambda: expm(M * 0.001))
-Ad, Bd = zoh(A, B, 0.001)
-E = expm(M * 0.001)                 # threaded: the same bits (the limit changes where it runs, not what)
-same = Ad.tobytes() == E[:4, :4].tobytes() and Bd.tobytes() == E[:4, 4:].tobytes()
+if STACKED:                          # the batched engine's stacked ZOH of many models
+    from flightmfsmc.batched.engine import _zoh_many
+
+    As, Bs = [A * (1.0 + 0.01 * i) for i in range(50)], [B] * 50
+    Ms = np.zeros((50, 6, 6))
+    Ms[:, :4, :4], Ms[:, :4, 4:] = As, B
+    ours = cpu_after(lambda: _zoh_many(As, Bs, 0.001))
+    raw = cpu_after(lambda: expm(Ms * 0.001))
+    E = expm(Ms * 0.001)
+    same = all(a.tobytes() == E[i, :4, :4].tobytes() and b.tobytes() == E[i, :4, 4:].tobytes()
+               for i, (a, b) in enumerate(_zoh_many(As, Bs, 0.001)))
+else:
+    ours = cpu_after(lambda: zoh(A, B, 0.001))
+    raw = cpu_after(lambda: expm(M * 0.001))
+    Ad, Bd = zoh(A, B, 0.001)
+    E = expm(M * 0.001)             # threaded: the same bits (the limit changes where it runs, not what)
+    same = Ad.tobytes() == E[:4, :4].tobytes() and Bd.tobytes() == E[:4, 4:].tobytes()
 print(json.dumps([ours, raw, same]))
 """
 
 
-def test_zoh_leaves_no_blas_thread_spinning():
+@pytest.mark.parametrize("stacked", [False, True], ids=["zoh", "stacked"])
+def test_zoh_leaves_no_blas_thread_spinning(stacked):
     """A ZOH of a few states runs its LAPACK calls on one BLAS thread: the process uses no CPU while its main
     thread sleeps after it.  Oracle: the process's CPU time over a 0.4 s sleep (a physical count), and, as
     the premise that lets the check fail, the same ``expm`` called directly, which wakes threaded OpenBLAS's
     workers and leaves them spinning (about 0.1 s of CPU on a 2-core machine).  Where the premise does not
     hold (one core, another BLAS, a thread count of 1 in the environment) the test is skipped: it could not
     tell the two apart.  Tolerance 0.02 s: the sleeping process's own bookkeeping is far below it.  The
-    result is also checked bit for bit against the threaded ``expm`` (the limit must not change it)."""
+    result is also checked bit for bit against the threaded ``expm`` (the limit must not change it).  Both
+    the single ZOH and the batched engine's stacked one of 50 models."""
     import json
     import os
     import subprocess
@@ -70,7 +84,8 @@ def test_zoh_leaves_no_blas_thread_spinning():
 
     env = {k: v for k, v in os.environ.items()
            if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
-    res = subprocess.run([sys.executable, "-c", _SPIN_PROBE], capture_output=True, text=True, env=env, timeout=120)
+    res = subprocess.run([sys.executable, "-c", f"STACKED = {stacked}\n" + _SPIN_PROBE], capture_output=True,
+                         text=True, env=env, timeout=120)
     assert res.returncode == 0, res.stderr
     ours, raw, same = json.loads(res.stdout)
     assert same, "the ZOH on one BLAS thread differs from the threaded expm"
