@@ -2,9 +2,10 @@
 
 Measures, on the thesis 3.3.4 roll case (two SISO MFSMC laws, 1 kHz, every B entry scaled by its
 own log-uniform factor in 0.5..2 per run; rows 2c the same case flown by the PID baseline,
-``scenarios/baselines/3_3_4_roll_pid.toml``, and by the coupled MIMO law,
-``scenarios/thesis/3_3_6_roll_true_sign_preserving.toml`` with the actuator lag 0.08 s, each on the
-single-run loop and on the batched engine at N = 1000):
+``scenarios/baselines/3_3_4_roll_pid.toml``, by the coupled MIMO law,
+``scenarios/thesis/3_3_6_roll_true_sign_preserving.toml`` with the actuator lag 0.08 s, and by the same
+law with B identified online, ``scenarios/thesis/3_3_6_roll_online_B.toml``, each on the single-run loop
+and on the batched engine at N = 1000):
 
 1. the single-run loop (:func:`flightmfsmc.simulation.simulate` on the built scenario, full log,
    plus :func:`flightmfsmc.metrics.summarize`), in simulated run-seconds per wall-second;
@@ -56,6 +57,8 @@ JSBSIM = ROOT / "scenarios" / "jsbsim" / "global5000_roll_step.toml"
 PID = ROOT / "scenarios" / "baselines" / "3_3_4_roll_pid.toml"
 # the coupled MIMO law on the same plant (true signs, the SISO case's actuator lag)
 MIMO = ROOT / "scenarios" / "thesis" / "3_3_6_roll_true_sign_preserving.toml"
+# the same law with B identified online (RLS; its own actuator lag, 0.05 s)
+MIMO_RLS = ROOT / "scenarios" / "thesis" / "3_3_6_roll_online_B.toml"
 
 
 def _overrides(scenario, t_final):
@@ -215,7 +218,7 @@ def main(argv=None):
         (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(n, tf), rep)
         print(f"batched engine N = {n:5d}, {tf:4.1f} s runs:     {r:9.0f} run-s per wall-s  ({w:.2f} s wall, "
               f"{ok}/{n} ok; {rc:.0f} run-s per CPU-s; {lo:.0f}..{hi:.0f} over {rep} repeats)")
-    for label, scen in (("PID baseline", PID), ("coupled MIMO law", MIMO)):
+    for label, scen in (("PID baseline", PID), ("coupled MIMO law", MIMO), ("MIMO law, B identified online", MIMO_RLS)):
         rate_p, wall_p = single_rate(scenario=scen)
         (r, w, ok, rc), lo, hi = repeated(lambda: batched_rate(1000, 10.0, scenario=scen), rep)
         print(f"{label}, same case: single-run loop {rate_p:.0f}, batched engine N = 1000 {r:.0f} run-s per "
