@@ -211,11 +211,11 @@ def test_mimo_zero_layer_raises_as_before():
 
 
 def test_the_small_inverse_is_the_closed_form_and_inverts():
-    """:func:`flightmfsmc.kernels.mimo.invert_small` (the MIMO law's B_hat inverse, in the law's class and in the
+    """:func:`flightmfsmc.kernels.inverse.invert_small` (the MIMO law's B_hat inverse, in the law's class and in the
     compiled loop): bit for bit the plain-Python closed form, and against numpy's LAPACK inverse within
     ``4 eps cond(B)`` relative (the closed form's rounding error bound, cond up to 1e6 here); an exactly
     singular matrix returns 1 and leaves ``out``; a 3 x 3 returns 2 (the caller inverts)."""
-    from flightmfsmc.kernels.mimo import invert_small
+    from flightmfsmc.kernels.inverse import invert_small
 
     rng = np.random.default_rng(3)
     out = np.zeros((2, 2))

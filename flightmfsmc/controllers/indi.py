@@ -27,7 +27,7 @@ import numpy as np
 from .. import identification
 from ..errors import ScenarioError
 from ..kernels.indi import I_D, I_Y, I_YD, I_YDOT, I_YDOTD, N_DIAG as INDI_N_DIAG, N_INPUT, indi_step
-from ..kernels.mimo import invert_small
+from ..kernels.inverse import invert_small
 from ..schema import Field, one_or_m
 from ..units import unit_suffix
 from .mfsmc_mimo import check_conditioning
@@ -142,7 +142,7 @@ class IndiController:
 
     def _use_B(self, B):
         """``B_hat = B`` and its inverse: 1 or 2 channels the closed form the compiled loop also takes
-        (:func:`flightmfsmc.kernels.mimo.invert_small`), more numpy's (the loop flies those only constant)."""
+        (:func:`flightmfsmc.kernels.inverse.invert_small`), more numpy's (the loop flies those only constant)."""
         self._B[:] = B
         code = invert_small(self._B, self._Binv)
         if code == 1:

@@ -22,7 +22,8 @@ from ..kernels.mfsmc import STEP_OK
 from ..kernels.mimo import (C_BETA_ETA, C_BETA_II, C_ETA, C_LAM, I_D, I_Y, I_YD, I_YDDOT, I_YDDOTD,
                              I_YDOT, I_YDOTD, M_AB1, M_ABS, M_B, M_BINV, N_CH, N_DIAG, N_INPUT, N_MAT,
                              N_STATE, N_WORK, S_D_PREV, S_E_INT, S_HAS_D_PREV, S_PHI, S_U1, S_U2,
-                             invert_small, mimo_mfsmc_step, mimo_parameters)
+                             mimo_mfsmc_step, mimo_parameters)
+from ..kernels.inverse import invert_small
 from ..units import unit_suffix
 from .mfsmc import MEMORY_READINGS, check_layer_start, layer_starts_at_zero
 

@@ -14,7 +14,8 @@ Modules: :mod:`.mfsmc` (the SISO MFSMC law step, thesis 3.148-3.153, 3.228-3.237
 (first-order lag with rate and position limits), :mod:`.linear` (ZOH linear plant step),
 :mod:`.filters` (first- and second-order command filters, thesis 3.3.3/3.3.4), :mod:`.sensors` (the
 sensor chain, the acceleration sources and the synchroniser), :mod:`.faults` (the input faults' step and
-start), :mod:`.ring` (the delay line both use), :mod:`.gust` (the Dryden gust filters), :mod:`.closed_loop` (N runs of plant, actuators, faults, sensors, filters, turn coordination and
+start), :mod:`.ring` (the delay line both use), :mod:`.inverse` (the
+closed-form inverse of the MIMO law's and INDI's ``B_hat``), :mod:`.gust` (the Dryden gust filters), :mod:`.closed_loop` (N runs of plant, actuators, faults, sensors, filters, turn coordination and
 every law with on-the-fly metrics) and
 :mod:`.external` (the C call back through which the closed loop steps a plant written in Python).
 """

@@ -63,7 +63,8 @@ from .sensors import sensors_measure
 from .mfsmc import D_INSIDE, D_OK, D_PHI, P_C_B, S_G_HAT, STEP_OK, siso_mfsmc_step
 from .rls import RLS_NOT_FINITE, RLS_UPDATED, S_LAM, S_UPDATED, rls_update
 from .mimo import (D_INSIDE as MIMO_D_INSIDE, D_OK as MIMO_D_OK, D_PHI as MIMO_D_PHI, I_D, I_Y, I_YD, I_YDDOT,
-                   I_YDDOTD, I_YDOT, I_YDOTD, M_B, M_BINV, N_DIAG as MIMO_N_DIAG, invert_small, mimo_mfsmc_step)
+                   I_YDDOTD, I_YDOT, I_YDOTD, M_B, M_BINV, N_DIAG as MIMO_N_DIAG, mimo_mfsmc_step)
+from .inverse import invert_small
 from .indi import (I_D as INDI_I_D, I_Y as INDI_I_Y, I_YD as INDI_I_YD, I_YDOT as INDI_I_YDOT,
                    I_YDOTD as INDI_I_YDOTD, N_DIAG as INDI_N_DIAG, indi_step)
 from .lqr import lqr_step

@@ -10,9 +10,9 @@ outputs ``u`` (the commands) and ``diag`` (11 values per channel, the order of
 the project derived it (docs/method.md, MIMO section), in the order of the plain-Python law it
 replaced, so logs are unchanged bit for bit.  Orders and memory readings are those of the SISO law
 (:mod:`.mfsmc`).  ``B_hat`` and its inverse are written by the caller (an online identification
-changes them between steps) with :func:`invert_small`, the inverse of a 1 x 1 or 2 x 2 ``B_hat`` in
-closed form, which the law's Python class and the compiled loop share.  Units: those of the channels'
-signals, seconds, 1/s for ``lambda``.  Imports nothing of the package.
+changes them between steps, with :func:`.inverse.invert_small`); this module does no linear algebra
+beyond products.  Units: those of the channels' signals, seconds, 1/s for ``lambda``.  Imports
+nothing of the package.
 """
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ __all__ = ["P_DT", "P_ORDER1", "P_USE_ACT", "P_DOUBLE", "P_VARYING", "P_USE_SIGN
            "S_E_INT", "S_U1", "S_U2", "S_D_PREV", "S_PHI", "S_HAS_D_PREV", "N_STATE",
            "I_Y", "I_YDOT", "I_YDDOT", "I_D", "I_YD", "I_YDOTD", "I_YDDOTD", "N_INPUT", "N_WORK", "N_DIAG",
            "D_PHI", "D_B_HAT", "D_OK", "D_INSIDE",
-           "mimo_parameters", "mimo_mfsmc_step", "invert_small"]
+           "mimo_parameters", "mimo_mfsmc_step"]
 
 # scalar constants (p)
 P_DT, P_ORDER1, P_USE_ACT, P_DOUBLE, P_VARYING, P_USE_SIGN = range(6)
@@ -50,30 +50,6 @@ N_WORK = 11
 # e0, inside
 N_DIAG = 11
 D_PHI, D_B_HAT, D_OK, D_INSIDE = 2, 6, 7, 10
-
-
-@kernel
-def invert_small(A, out):
-    """``out = A^-1`` of a 1 x 1 or 2 x 2 matrix in closed form: ``1/a``; ``[[d, -b], [-c, a]] / det`` with
-    ``det = a d - b c``, each entry one division.  Returns 0, or 1 when ``det`` is exactly zero (``out`` left
-    as it was).  ``A`` and ``out`` must not be the same array.  Other sizes: 2 (the caller inverts)."""
-    m = A.shape[0]
-    if m == 1:
-        if A[0, 0] == 0.0:
-            return 1
-        out[0, 0] = 1.0 / A[0, 0]
-        return 0
-    if m != 2:
-        return 2
-    a, b, c, d = A[0, 0], A[0, 1], A[1, 0], A[1, 1]
-    det = a * d - b * c
-    if det == 0.0:
-        return 1
-    out[0, 0] = d / det
-    out[0, 1] = -b / det
-    out[1, 0] = -c / det
-    out[1, 1] = a / det
-    return 0
 
 
 def mimo_parameters(dt, order, memory, varying, use_sign):
