@@ -225,18 +225,15 @@ def unsupported_external(cfg, plant, controller=None):
     whole_online = ((ctrl.get("type") == "mfsmc_mimo" and ctrl.get("identification", {}).get("enabled")
                      and not ctrl.get("zero_tuning", {}).get("enabled"))
                     or (ctrl.get("type") == "indi" and ctrl.get("adaptive", "none") == "rls"))
-    online = online or whole_online
-    if ctrl.get("type") != "mfsmc_siso" and not whole_online:
+    if ctrl.get("type") != "mfsmc_siso":
         # the laws over all channels and the PID baseline fly with the constants they were built with (the
         # coupled MIMO law and INDI: or with their online identification of B, without zero tuning)
-        if online:
+        if online and not whole_online:
             return (f"controller.identification or zero_tuning enabled with controller type {ctrl.get('type')!r} "
                     "(online identification of that law is not compiled)")
         if getattr(controller, "diagnostic_names", None) is None:
             return "the built controller is needed (its constants are read from it)"
-    elif whole_online and getattr(controller, "diagnostic_names", None) is None:
-        return "the built controller is needed (its constants are read from it)"
-    if online:
+    if online or whole_online:
         idt = getattr(controller, "identifier", None)
         if idt is None:
             return "online identification or zero tuning without the built controller (its state is read from it)"

@@ -322,6 +322,25 @@ def _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, i
 
 
 @kernel
+def _identify_B(r, Y, Dp, q, ident, B, Binv, dg, at):
+    """One sample of run ``r``'s identification of ``B`` for a law over all channels (:func:`_identify`), then
+    ``B = B_law`` (the last well-conditioned estimate), its logged copy in ``dg[at:]`` row by row, and its
+    inverse ``Binv`` (:func:`~.inverse.invert_small`).  0; ``RLS_NOT_FINITE`` (the RLS stops the run); -1 when
+    ``B_law`` is singular (not reached: the identifier keeps only well-conditioned estimates)."""
+    if _identify(r, Y, Dp, q, ident[1], ident[2], ident[3], ident[4], ident[5], ident[6], ident[7], ident[8],
+                 ident[9], ident[10], ident[11], ident[12], ident[13], ident[14], ident[0][1],
+                 ident[2][r, 3]) == RLS_NOT_FINITE:
+        return RLS_NOT_FINITE
+    BL = ident[14]
+    m = B.shape[0]
+    for i in range(m):
+        for j in range(m):
+            B[i, j] = BL[r, i, j]
+            dg[at + i * m + j] = BL[r, i, j]
+    return 0 if invert_small(B, Binv) == 0 else -1
+
+
+@kernel
 def _copy_terms(pc, ps, pf, cnt, src, coef, r, e):
     """Phase ``e``'s affine terms of run ``r`` (``pc[r, e]`` ..., shapes (R, E, rows, 2) and (R, E, rows, n + m))
     into its plant's (``cnt[r]`` ...)."""
@@ -397,27 +416,23 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     R[r, c, 0] = R[r, c, 0] + ta
                     R[r, c, 1] = R[r, c, 1] + tb
             failed = False
+            if has_ident and lkind[0] >= LAW_MIMO:
+                # MfsmcMimo.update, IndiController.update: the online identification of B (from the derivatives
+                # the law acts on), then B_hat = B_law and its inverse, every step, before the law
+                if lkind[0] == LAW_MIMO:
+                    code = _identify_B(r, Yl, Dl, q, ident, mimo[2][r, M_B], mimo[2][r, M_BINV], mimo[7][r],
+                                       MIMO_N_DIAG * C)
+                else:
+                    code = _identify_B(r, Yl, Dl, q, ident, indi[1][r], indi[2][r], indi[7][r], INDI_N_DIAG * C)
+                if code != 0:
+                    status[r] = STOPPED_ID_NOT_FINITE if code == RLS_NOT_FINITE else STOPPED_ZERO_DIVISION
+                    stop_k[r] = k
+                    rows[r] = k
+                    return
             # a law over all channels: its arrays are passed for the law flown, absent blocks for the others
             if lkind[0] == LAW_MIMO:
                 # one coupled law over all channels: its inputs in channel order, its commands to their inputs
                 mpar, mch, mmat, mst, minp, mwork, mu, mdiag = mimo
-                if has_ident:
-                    # MfsmcMimo.update: the online identification of B from the derivative the law acts on, then
-                    # B_hat = B_law (the last well-conditioned estimate) and its inverse, every step
-                    if _identify(r, Yl, Dl, q, ident[1], ident[2], ident[3], ident[4], ident[5], ident[6], ident[7],
-                                 ident[8], ident[9], ident[10], ident[11], ident[12], ident[13], ident[14],
-                                 ident[0][1], ident[2][r, 3]) == RLS_NOT_FINITE:
-                        status[r] = STOPPED_ID_NOT_FINITE
-                        stop_k[r] = k
-                        rows[r] = k
-                        return
-                    BL = ident[14]
-                    for i in range(C):
-                        for j in range(C):
-                            mmat[r, M_B, i, j] = BL[r, i, j]
-                            mdiag[r, MIMO_N_DIAG * C + i * C + j] = BL[r, i, j]
-                    if invert_small(mmat[r, M_B], mmat[r, M_BINV]) != 0:   # (the estimate kept is well conditioned)
-                        failed = True
                 for c in range(C):
                     minp[r, I_Y, c] = Yl[r, iy[c]]
                     minp[r, I_YDOT, c] = Yl[r, iyd[c]]
@@ -426,8 +441,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     minp[r, I_YD, c] = R[r, c, 0]
                     minp[r, I_YDOTD, c] = R[r, c, 1]
                     minp[r, I_YDDOTD, c] = R[r, c, 2]
-                if failed or mimo_mfsmc_step(mpar[r], mch[r], mmat[r], mst[r], minp[r], mwork[r], mu[r],
-                                             mdiag[r]) != STEP_OK:
+                if mimo_mfsmc_step(mpar[r], mch[r], mmat[r], mst[r], minp[r], mwork[r], mu[r], mdiag[r]) != STEP_OK:
                     failed = True
                 else:
                     for c in range(C):
@@ -445,26 +459,6 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     U[r, in_idx[c]] = lu[r, c]
             if lkind[0] == LAW_INDI:
                 K, Bm, Binv, ldt, e_int, iinp, lu, ldg = indi
-                if has_ident:
-                    # IndiController.update: the online identification of B from the rates' derivatives, then
-                    # B_hat = B_law and its inverse, every step
-                    if _identify(r, Yl, Dl, q, ident[1], ident[2], ident[3], ident[4], ident[5], ident[6], ident[7],
-                                 ident[8], ident[9], ident[10], ident[11], ident[12], ident[13], ident[14],
-                                 ident[0][1], ident[2][r, 3]) == RLS_NOT_FINITE:
-                        status[r] = STOPPED_ID_NOT_FINITE
-                        stop_k[r] = k
-                        rows[r] = k
-                        return
-                    BL = ident[14]
-                    for i in range(C):
-                        for j in range(C):
-                            Bm[r, i, j] = BL[r, i, j]
-                            ldg[r, INDI_N_DIAG * C + i * C + j] = BL[r, i, j]
-                    if invert_small(Bm[r], Binv[r]) != 0:     # (the estimate kept is well conditioned)
-                        status[r] = STOPPED_ZERO_DIVISION
-                        stop_k[r] = k
-                        rows[r] = k
-                        return
                 for c in range(C):
                     iinp[r, INDI_I_Y, c] = Yl[r, iy[c]]
                     iinp[r, INDI_I_YD, c] = R[r, c, 0]
