@@ -165,6 +165,9 @@ PLANT_OPTIONAL = (
     Member("D", "matrix", "feedthrough matrix, len(output_names) x len(input_names)"),
     Member("x0", "vector", "initial state, n values (turbulence wraps it)"),
     Member("set_matrices", "method", "set_matrices(A, B): the A/B-step faults change the plant through it", 2),
+    Member("compiled_form", "method", "compiled_form() -> the system of flightmfsmc.kernels.examples the compiled "
+                                      "loop steps in place of step (kind, substeps, par, x, gain_of, varying), or "
+                                      "None: step is then called back through Python", 0),
 )
 
 CONTROLLER_REQUIRED = (

@@ -1,4 +1,6 @@
 """Plants against independent implementations: scipy, python-control, solve_ivp."""
+import math
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -7,6 +9,7 @@ from scipy.signal import cont2discrete
 import control
 from conftest import AIRCRAFT
 from flightmfsmc.discretize import zoh
+from flightmfsmc.plants.example_mimo import Example335, MatrixEntry
 from flightmfsmc.plants.examples import Example331, Example332, Example333, InputGain
 from flightmfsmc.plants.linear import LinearPlant, load_linear_model
 
@@ -137,23 +140,100 @@ def test_linear_plant_rejects_bad_shapes():
                     ["a_m", "b_m"])
 
 
-@pytest.mark.parametrize("cls,x0,u,gains", [
-    (Example331, [0.1, 1.5707963267948966], [0.7], [InputGain(low=1.0, high=5.0)]),
-    (Example332, [0.0, 1.57, 0.2, 0.78], [0.3, -0.2], [InputGain(value=5.0), InputGain(low=2.0, high=4.0)]),
-    (Example333, [0.5], [2.0], [InputGain(low=0.1, high=1.0)]),
-])
-def test_example_plants_match_solve_ivp(cls, x0, u, gains):
-    """RK4 with the input held against an adaptive integrator at tight tolerance."""
+# The thesis's equations written here in plain Python, independently of the compiled ones the plant classes
+# step (flightmfsmc.kernels.examples); b(t) of InputGain(low, high) at w = 1 is (high - low)/2 sin t + (high +
+# low)/2, of MatrixEntry(b0, amp, w) b0 + amp sin(w t).
+def _rhs_331(t, x, u):
+    p, v = x
+    return [v, -3.0 * p * v - 5.0 * p * p + (2.0 * math.sin(t) + 3.0) * u[0]]
+
+
+def _rhs_332(t, x, u):
+    x1, v1, x2, v2 = x
+    return [v1, -x1 * x2 + 3.0 * v1 - 4.0 * x2 ** 3 + 5.0 * u[0],
+            v2, -4.0 * v2 * x1 - x1 * x1 - 7.0 * x2 + (1.0 * math.sin(t) + 3.0) * u[1]]
+
+
+def _rhs_333(t, x, u):
+    return [-7.0 * x[0] - 5.0 * x[0] ** 3 + (0.45 * math.sin(t) + 0.55) * u[0]]
+
+
+def _rhs_335(t, x, u):
+    x1, v1, x2, v2 = x
+    b = [1.0 * math.sin(3.0 * t) + b0 for b0 in (6.0, 4.0, 2.0, 3.0)]
+    a1, a2 = 0.5 * math.sin(t) + 1.5, 5.0
+    return [v1, -a1 * v1 * v1 * math.cos(3.0 * x1) * x2 + b[0] * u[0] + b[1] * u[1],
+            v2, -a2 * v2 * v2 * x2 * v1 + b[2] * u[0] + b[3] * u[1]]
+
+
+def _example_335(dt, x0, substeps=1):
+    return Example335(dt, [MatrixEntry(b0, 1.0, 3.0) for b0 in (6.0, 4.0, 2.0, 3.0)], x0,
+                      InputGain(low=1.0, high=2.0), InputGain(value=5.0), substeps=substeps)
+
+
+EXAMPLES = [
+    (Example331, [0.1, 1.5707963267948966], [0.7], [InputGain(low=1.0, high=5.0)], _rhs_331),
+    (Example332, [0.0, 1.57, 0.2, 0.78], [0.3, -0.2], [InputGain(value=5.0), InputGain(low=2.0, high=4.0)],
+     _rhs_332),
+    (Example333, [0.5], [2.0], [InputGain(low=0.1, high=1.0)], _rhs_333),
+    (None, [0.0, 1.5707963267948966, 1.0, 0.0], [0.4, -0.3], None, _rhs_335),
+]
+
+
+def _make(cls, dt, gains, x0, substeps=1):
+    return _example_335(dt, x0, substeps) if cls is None else cls(dt, gains, x0, substeps=substeps)
+
+
+@pytest.mark.parametrize("cls,x0,u,gains,rhs", EXAMPLES, ids=["331", "332", "333", "335"])
+def test_example_plants_match_solve_ivp(cls, x0, u, gains, rhs):
+    """RK4 with the input held against an adaptive integrator at tight tolerance, on the equations above."""
     dt, n = 0.001, 500   # 0.5 s: the open-loop 3.3.2 system escapes to infinity within a few seconds
-    p = cls(dt, gains, x0)
+    p = _make(cls, dt, gains, x0)
     p.reset()
     for _ in range(n):
         y = p.step(u)
-    sol = solve_ivp(lambda t, x: p.deriv(t, list(x), u), (0.0, n * dt), x0, method="DOP853",
-                    rtol=1e-12, atol=1e-12)
+    sol = solve_ivp(lambda t, x: rhs(t, list(x), u), (0.0, n * dt), x0, method="DOP853", rtol=1e-12, atol=1e-12)
     # RK4 global error ~ (dt)^4 * C, about 1e-12 here; 1e-9 leaves room for the adaptive solver
     np.testing.assert_allclose(p.x, sol.y[:, -1], rtol=0, atol=1e-9)
     assert len(y) == len(p.output_names)
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+@pytest.mark.parametrize("cls,x0,u,gains,rhs", EXAMPLES, ids=["331", "332", "333", "335"])
+def test_example_plants_are_a_plain_python_rk4_of_the_equations_bit_for_bit(cls, x0, u, gains, rhs, substeps):
+    """The compiled step against classical RK4 written here over the plain-Python equations, in the order of
+    the plant classes before they were compiled: states and outputs bit for bit over 300 steps with an input
+    that changes every step (the logs of the thesis cases stayed as they were).  Outputs: the states, then
+    each acceleration (or rate derivative) at the end of the step."""
+    dt = 0.002
+    p = _make(cls, dt, gains, x0, substeps)
+    p.reset()
+    x, t, h = list(x0), 0.0, dt / substeps
+    n = len(x)
+    for k in range(300):
+        d = [v * math.cos(0.05 * k) for v in u]
+        for _ in range(substeps):
+            k1 = rhs(t, x, d)
+            k2 = rhs(t + 0.5 * h, [x[i] + 0.5 * h * k1[i] for i in range(n)], d)
+            k3 = rhs(t + 0.5 * h, [x[i] + 0.5 * h * k2[i] for i in range(n)], d)
+            k4 = rhs(t + h, [x[i] + h * k3[i] for i in range(n)], d)
+            x = [x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(n)]
+            t += h
+        t = (k + 1) * dt
+        f = rhs(t, x, d)
+        want = [x[0], f[0]] if n == 1 else [x[0], x[1], f[1]] if n == 2 else [x[0], x[1], f[1], x[2], x[3], f[3]]
+        got = p.step(d)
+        assert got == want and p.x == x, k
+    # the logged gain of the last input on the last derivative: that derivative at x = 0 under a unit input
+    assert p.input_gain(p.output_names[-1], p.input_names[-1], t) == rhs(t, [0.0] * n, [0.0] * (len(u) - 1) + [1.0])[-1]
+
+
+def test_an_example_plant_of_an_unknown_system_is_refused():
+    class Mine(Example331):
+        kind = 0
+
+    with pytest.raises(TypeError, match="kind must be one of the compiled example systems"):
+        Mine(0.01, [InputGain(value=1.0)], [0.0, 0.0])
 
 
 def test_varying_gain_is_the_thesis_sine():

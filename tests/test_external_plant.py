@@ -51,8 +51,18 @@ CASES = [
     (G5, ["run.t_final_s=3", "controller.aileron.estimator.enabled=true"]),     # the thesis estimator
     (G5, ["run.t_final_s=3", "run.max_abs_command=0.05"]),                       # stops at a command bound
     (G5, BANK_LIMIT),                                                            # the plant stops it
-    (THESIS / "3_3_1_b1.toml", ["run.t_final_s=5"]),                             # an example plant (Python)
+    # the thesis's example systems, stepped in the loop by their compiled RK4 (kernels.examples): constant
+    # and varying gains (logged at each controller step, held between them), the coupled pair, substeps,
+    # the MIMO law on the coupled-B system with its varying entries, runs that diverge
+    (THESIS / "3_3_1_b1.toml", ["run.t_final_s=5"]),
     (THESIS / "3_3_1_b1_as_printed.toml", []),                                   # diverges: an output bound
+    (THESIS / "3_3_1_bvar.toml", ["run.t_final_s=5"]),
+    (THESIS / "3_3_1_bvar.toml", ["run.t_final_s=3", "run.controller_every=3"]),
+    (THESIS / "3_3_2.toml", ["run.t_final_s=4"]),
+    (THESIS / "3_3_2_as_printed.toml", []),
+    (THESIS / "3_3_3.toml", ["run.t_final_s=3", "plant.substeps=3"]),
+    (THESIS / "3_3_5_var_bl.toml", ["run.t_final_s=4"]),
+    (THESIS / "3_3_5_const_bl.toml", ["run.t_final_s=3", "plant.B_variation_amplitude=0.0"]),
     # zero tuning (the excitation, the identification, the engagement in Python, the adaptation after it)
     # on JSBSim: the fleet's three manoeuvres, one on another aircraft, one with the adaptation off
     (ANY / "roll_step.toml", []),
@@ -183,13 +193,37 @@ def test_what_the_compiled_loop_does_not_fly_on_a_python_plant_goes_to_the_per_s
         batched.external_spec(cfg, setup, path)
 
 
-def test_a_plant_whose_gains_vary_in_time_keeps_the_per_step_loop():
-    """Its ``b_true`` column is read at every step, which the compiled loop does not (oracle: the shipped
-    3.3.1 case with a time-varying b, whose plant says so)."""
+def test_a_plant_whose_gains_vary_in_time_flies_compiled_unless_a_fault_or_its_own_step_needs_python():
+    """The thesis's example systems fly the compiled loop with gains that vary in time (their logged ``b_true``
+    read at each controller step in the loop: CASES checks the logs).  The per-step loop keeps them, with
+    the reason, under a fault (the loop scales constant gains by a fault's input factor only) and when the
+    plant's step is not the compiled one (replaced on the instance: the gains are then the plant's to log);
+    a plant with constant gains and its step replaced is called back through Python."""
     cfg, path, setup = _built(THESIS / "3_3_1_bvar.toml")
     assert setup.plant.gains_time_varying
+    assert batched.unsupported_external(cfg, setup.plant, setup.controller) is None
+    assert run_scenario(THESIS / "3_3_1_bvar.toml", ["run.t_final_s=0.5"]).engine == "compiled"
+    fault = ['faults=[{type="effectiveness", input="u_nd", t_s=0.2, factor=0.5}]', "run.t_final_s=0.5"]
+    cfg, path, setup = _built(THESIS / "3_3_1_bvar.toml", fault)
+    assert "faults on a plant whose input gains vary" in batched.unsupported_external(cfg, setup.plant,
+                                                                                        setup.controller)
+    out = run_scenario(THESIS / "3_3_1_bvar.toml", fault)
+    assert out.engine == "python" and out.summary["status"] == "ok"
+    cfg, path, setup = _built(THESIS / "3_3_1_bvar.toml")
+    setup.plant.step = setup.plant.step         # the bound method, now the instance's own
+    assert setup.plant.compiled_form() is None
     assert "vary in time" in batched.unsupported_external(cfg, setup.plant, setup.controller)
-    assert run_scenario(THESIS / "3_3_1_bvar.toml", ["run.t_final_s=0.5"]).engine == "python"
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=0.3"])
+    calls = [0]
+    step = setup.plant.step
+
+    def counted(d):
+        calls[0] += 1
+        return step(d)
+
+    setup.plant.step = counted
+    got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    assert calls[0] == 300 and got.summary["status"] == "ok"
 
 
 # measurement layout of the term tests: outputs (below q) then applied positions

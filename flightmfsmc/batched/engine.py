@@ -43,6 +43,7 @@ from ..kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECON
                                   CI_BETADOT, CI_P, CI_PHI, CI_Q, CI_R, CI_THETA, CI_VT, closed_loop_chunk,
                                   closed_loop_chunk_parallel, closed_loop_one, check_block, filter_max_abs,
                                   log_width)
+from ..kernels.examples import WORK as EXAMPLE_WORK
 from ..kernels.external import plant_step_pointer
 from ..kernels.gust import DRAWS_PER_STEP, N_GS, dryden_next, dryden_reset
 from ..kernels.faults import OP_DELAY, OP_STUCK_AT, OP_STUCK_HERE
@@ -379,6 +380,7 @@ class _Engine:
             self.lgain = np.array([[float(p.input_gain(o, i, 0.0)) for o, i in pairs] for p in self.plants],
                                   dtype=float).reshape(N, len(pairs))
         self.b_true = np.ascontiguousarray(self.lgain[:, :C].T)
+        self.cpl = self._compiled_plant(pairs)
         self.coord = coordination_arrays(chans, q)
         self._laws(specs, cdt)
         self._identification(specs)
@@ -428,13 +430,33 @@ class _Engine:
                 if code:
                     raise floor_error(code)
         self._diag_names = None
-        if self.plants is not None:
+        if self.plants is not None and self.cpl is None:
             # serial: the plant's step holds the GIL (a single run: the per-run function called from Python)
             self.kernel = closed_loop_one if N == 1 else closed_loop_chunk
             self._step_pointer = plant_step_pointer(self._plant_step)    # alive as long as the engine
         else:
             self.kernel = (closed_loop_one if N == 1 else closed_loop_chunk_parallel if _use_parallel(N, parallel)
                            else closed_loop_chunk)
+
+    def _compiled_plant(self, pairs):
+        """The loop's ``cpl`` block when every run's plant offers the same compiled form (``compiled_form()``, the
+        thesis's example systems: :mod:`flightmfsmc.kernels.examples`), its states put in :attr:`X`; else ``None``
+        (a plant stepped through Python, or linear plants)."""
+        if self.plants is None or not all(callable(getattr(p, "compiled_form", None)) for p in self.plants):
+            return None
+        forms = [p.compiled_form() for p in self.plants]     # after reset(): the state at t = 0
+        if any(f is None for f in forms):
+            return None
+        f0 = forms[0]
+        if any((f.kind, f.substeps, f.par.shape, f.x.shape) != (f0.kind, f0.substeps, f0.par.shape, f0.x.shape)
+               for f in forms):
+            return None
+        self.X = np.ascontiguousarray(np.stack([f.x for f in forms]), dtype=float)
+        self.Xn = np.empty_like(self.X)
+        flags = np.array([f0.kind, f0.substeps, int(any(f.varying for f in forms))], dtype=np.int64)
+        gidx = np.array([f0.gain_of.get(pair, -1) for pair in pairs], dtype=np.int64)
+        return (flags, np.ascontiguousarray(np.stack([f.par for f in forms]), dtype=float),
+                np.zeros((self.N, EXAMPLE_WORK * max(1, f0.x.shape[0]))), gidx)
 
     def _plant_step(self, r):
         """Advance run ``r``'s plant stepped through Python from its input (``Dp[r]``, with faults what they leave
@@ -977,11 +999,12 @@ class _Engine:
                 check_block("lqr", self.lqr), check_block("indi", self.indi), check_block("smc", self.smc),
                 self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
                 check_block("coord", self.coord), check_block("ident", self.ident), check_block("flt", self.flt),
-                check_block("sen", self.sen), check_block("gust", self.gust), self.kfrom, self.resume,
+                check_block("sen", self.sen), check_block("gust", self.gust), check_block("cpl", self.cpl),
+                self.kfrom, self.resume,
                 self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.lref, self.lgain,
                 self.history_every, self.dec,
                 self.status, self.stop_k, self.rows, self.bad_which, self.bad_value)
-        if self.plants is None:
+        if self.plants is None or self.cpl is not None:
             self.kernel(None, *args)
             for r in np.flatnonzero(self.status == STOPPED_RAISED):
                 if r not in self.errors:        # a sensor's quantized value that is not finite (math.floor's error)

@@ -253,7 +253,12 @@ def unsupported_external(cfg, plant, controller=None):
     if getattr(inst, "faults", None) is not None and inst.faults.matrix:
         return "an A_step or B_step fault on a plant stepped in Python (its set_matrices is not compiled)"
     if getattr(plant, "gains_time_varying", True):
-        return "a plant whose input gains vary in time (their log column is read at every step)"
+        # the compiled example systems log their varying gains in the loop (flightmfsmc.kernels.examples); the
+        # gains a fault's input factor scales are worked out once per fault step, for constant gains only
+        if not callable(getattr(plant, "compiled_form", None)) or plant.compiled_form() is None:
+            return "a plant whose input gains vary in time (their log column is read at every step)"
+        if cfg.get("faults"):
+            return "faults on a plant whose input gains vary in time (the gains they scale are logged per fault step)"
     dt = cfg.get("run", {}).get("dt_s")
     if getattr(plant, "dt", None) != dt:
         return (f"a plant whose step dt = {getattr(plant, 'dt', None)!r} s is not run.dt_s = {dt!r} s (its actuators, "

@@ -20,7 +20,8 @@ step functions of this package in the order of ``flightmfsmc.simulation.simulate
    ``k`` kept), the first offender recorded (commands first, then outputs);
 4. the faults starting at this step (:func:`~.faults.fault_start` and the changes worked out by the
    caller), the actuators (:func:`~.actuator.actuator_step`), the fault path between them and the plant
-   (:func:`~.faults.fault_transform`), the plant (:func:`~.linear.linear_step`; with turbulence the gusts
+   (:func:`~.faults.fault_transform`), the plant (:func:`~.linear.linear_step`, or a thesis example system's RK4
+   step, :func:`~.examples.example_step`; with turbulence the gusts
    held over the step among its inputs, and the next ones drawn, :func:`~.gust.dryden_next`) and the sensors, which
    form the measured outputs and positions the laws read at the next step (:func:`~.sensors.sensors_measure`).
 
@@ -34,11 +35,12 @@ not a compiled linear one (a JSBSim aircraft, any plant written in Python) is st
 back (:mod:`.external`) in place of the linear plant step.
 
 The optional blocks of arguments (a law over all channels, coordination, identification, faults, sensors,
-Dryden turbulence) are always arrays, with no element for a block not flown (:func:`absent_block`): one build of the loop
-serves every linear-plant scenario and one every plant stepped in Python.  The start of a fault, the
-coordination term and the identification are compiled functions called from the loop, not inlined into it
-(inlined, they added about 9 s to that build); what runs at every step of the common runs stays inlined
-(the actuators, the fault path, the sensors, the filters, the SISO law, the plant step: the sensors as a
+Dryden turbulence, a compiled example plant) are always arrays, with no element for a block not flown
+(:func:`absent_block`): one build of the loop serves every linear-plant scenario and one every plant stepped in
+Python.  The start of a fault, the coordination term, the identification and the example systems' RK4 step
+are compiled functions called from the loop, not inlined into it (inlined, the first three added about 9 s
+to that build, the RK4 step with its equations about 27 s); what runs at every step of the common runs stays
+inlined (the actuators, the fault path, the sensors, the filters, the SISO law, the linear plant step: the sensors as a
 call made a sensor-noise batch about 30 % slower).
 
 Everything a run carries from one step to the next lives in the arrays passed in, so a call
@@ -56,6 +58,7 @@ import numpy as np
 from .actuator import actuator_step
 from .faults import fault_start, fault_transform
 from .filters import first_order_step, second_order_step
+from .examples import coefficient, example_step
 from .gust import dryden_next
 from .jit import inline_kernel, kernel, parallel_kernel, prange
 from .linear import linear_step
@@ -138,6 +141,7 @@ BLOCK_LAYOUTS = {
     "flt": "f2 f2 f2 i2 f2 f3 i2 i2 i2 i1 i2 i2 i2 i2 f2 f3 f3 f3 f3 f4 i2 i4 i4 f4 i4 i4 f4",
     "sen": "f2 f2 i1 i1 i1 i2 f3 i3 f3 f3 f3 f3 i2 i1",
     "gust": "f2 f2 f2 f2 i1 i1",
+    "cpl": "i1 f2 f2 i1",
 }
 _KINDS = {"f": np.float64, "i": np.int64}
 
@@ -356,7 +360,7 @@ def _copy_terms(pc, ps, pf, cnt, src, coef, r, e):
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, kfrom, resume,
+               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, kfrom, resume,
                MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
@@ -373,6 +377,8 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
     has_sen = sen[0].shape[0] != 0
     has_flt = flt[0].shape[0] != 0
     has_gust = gust[0].shape[0] != 0
+    has_cpl = cpl[0].shape[0] != 0
+    cpl_varying = has_cpl and cpl[0][2] != 0
     has_ident = ident[0].shape[0] != 0 and ident[0][0] != ID_NONE
     Yl = sen[0] if has_sen else Y
     Dl = sen[1] if has_sen else Dp
@@ -560,6 +566,14 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 stop_k[r] = k
                 rows[r] = k
                 return
+        if new_ctrl and cpl_varying:
+            # a compiled example plant whose gains vary: the logged ones at t_k, read with the controller's
+            # step (the per-step loop's true_gains(k dt)); here, after the law, a law that failed leaves them
+            cg = cpl[3]
+            tk = k * dt
+            for i in range(cg.shape[0]):
+                if cg[i] >= 0:
+                    lgain[r, i] = coefficient(cpl[1][r], cg[i], tk)
         # ---- metrics of row k
         after = k >= k_after
         late = k >= k_from_lim
@@ -802,7 +816,10 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 Da[r, i] = actuator_step(Da[r, i], U[r, i], alpha[r, i], max_step[r, i], pos_lim[r, i])
             fault_transform(Da, Dp, flt[1], flt[2], flt[3], flt[4], flt[5], flt[6], flt[7], r)
             Din = flt[1]
-        if plant_step is None:      # a linear plant (the other branch compiled only for a plant stepped in Python)
+        if plant_step is None and has_cpl:
+            # a compiled example plant (flightmfsmc.kernels.examples): RK4 from t_k with the input held
+            example_step(cpl[0][0], cpl[1][r], dt, cpl[0][1], k, X[r], Din[r], Y[r], cpl[2][r])
+        elif plant_step is None:    # a linear plant (the other branch compiled only for a plant stepped in Python)
             if has_gust:
                 # Dryden turbulence: the positions and the gusts held over the step are the plant's input, the
                 # new gusts (held over the next step) its last two outputs (TurbulentLinearPlant.step)
@@ -852,7 +869,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                   in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, gust, kfrom, resume,
+                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, gust, cpl, kfrom, resume,
                   MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                   bad_which, bad_value):
     for r in range(X.shape[0]):
@@ -860,7 +877,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                        bad_which, bad_value)
 
@@ -868,7 +885,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
 def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                     in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, gust, kfrom, resume,
+                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, gust, cpl, kfrom, resume,
                     MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                     bad_which, bad_value):
     for i in prange(X.shape[0]):
@@ -877,7 +894,7 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                        bad_which, bad_value)
 
@@ -993,6 +1010,12 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         constants (N, N_GP), standard normal draws (N, n) and the next one's place (N,) int64 (the caller
         fills them from each run's generator between calls), and the places of the two gust outputs (2,) int64,
         written after each plant step with the gusts of the next.
+    cpl : tuple of arrays
+        A plant compiled in :mod:`.examples` in place of the linear one (absent: none; ``plant_step`` is then
+        ``None`` and ``sc .. of`` are not read): its kind, RK4 substeps and whether a logged gain varies in
+        time (3,) int64, the coefficients (N, P), RK4 scratch (N, ``WORK`` n) and, per logged effectiveness
+        value, the coefficient it is (n_gains,) int64 (-1: none, the value stays as given); ``X`` is its
+        state.  Varying gains are logged at ``t_k`` at each controller step.
     kfrom, resume : (N,) int64
         The step each run takes up in this call (``k0``, or a paused run's step) and whether that
         step's references and controller already ran (a resumed engagement: 1, cleared on entry).

@@ -5,7 +5,8 @@ Owns :class:`Example335`, two coupled second-order systems
 ``xddot2 + a2(t) xdot2^2 x2 xdot1 = b21(t) u1 + b22(t) u2`` with
 ``a_i(t) = (a_upp - a_low)/2 sin(t) + (a_upp + a_low)/2`` and every entry of
 ``B`` varied by ``+ sin(3 t)`` (appendix 6.5, ``const_parm_sw = 0``,
-``constant_b = 1``), integrated with RK4 with the input held over each step.
+``constant_b = 1``), integrated with RK4 with the input held over each step (the compiled
+equations and step of ``flightmfsmc.kernels.examples``, as the other examples).
 It must not know about controllers or scenario files beyond its own
 parameters.  Names carry ``_nd`` (non-dimensional), ``ps``/``ps2`` per second.
 """
@@ -13,7 +14,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ..errors import ScenarioError
+from ..kernels.examples import EXAMPLE_335
 from ..schema import Field
 from .examples import ExamplePlant, InputGain
 
@@ -28,9 +32,7 @@ class MatrixEntry(InputGain):
         super().__init__(value=b0)
         self.amp, self.mid, self.w = float(amplitude), float(b0), float(frequency_radps)
         self.varying = amplitude != 0.0
-
-    def __call__(self, t):
-        return self.amp * math.sin(self.w * t) + self.mid
+        self._par = np.array([1.0, self.amp, self.w, self.mid])   # the sine even of amplitude 0, as before
 
 
 class Example335(ExamplePlant):
@@ -56,22 +58,15 @@ class Example335(ExamplePlant):
     gain_map = {("x1ddot_ndps2", "u1_nd"): 0, ("x1ddot_ndps2", "u2_nd"): 1,
                 ("x2ddot_ndps2", "u1_nd"): 2, ("x2ddot_ndps2", "u2_nd"): 3}
     n_gains = 4
+    kind = EXAMPLE_335
 
     def __init__(self, dt, gains, x0, a1, a2, substeps=1):
         self.a1, self.a2 = a1, a2
         super().__init__(dt, gains, x0, substeps)
 
-    def deriv(self, t, x, d):
-        x1, v1, x2, v2 = x
-        g = self.gains
-        u1, u2 = d
-        acc1 = -self.a1(t) * v1 * v1 * math.cos(3.0 * x1) * x2 + g[0](t) * u1 + g[1](t) * u2
-        acc2 = -self.a2(t) * v2 * v2 * x2 * v1 + g[2](t) * u1 + g[3](t) * u2
-        return [v1, acc1, v2, acc2]
-
-    def outputs(self, t, x, d):
-        f = self.deriv(t, x, d)
-        return [x[0], x[1], f[1], x[2], x[3], f[3]]
+    def coefficients(self):
+        """``b11, b12, b21, b22, a1, a2``: the order of :data:`flightmfsmc.kernels.examples.EXAMPLE_335`'s ``par``."""
+        return tuple(self.gains) + (self.a1, self.a2)
 
 
 SCHEMA = {
