@@ -15,7 +15,9 @@ per-step loop), interleaved over the repeats so that machine-speed drift hits bo
 4. row 1 for the degraded runs of ``scenarios/robustness/thesis_roll_*.toml`` the compiled loop flies
    (sensors: gyro noise with each acceleration source's default, a whole sensor chain; faults: an
    aileron loss, a transport delay, limits cut and a stuck rudder, a B entry changed; moderate Dryden
-   turbulence), 8 s each.
+   turbulence), 8 s each;
+5. row 1 for the thesis's example nonlinear systems (``scenarios/thesis/3_3_1_bvar.toml``, ``3_3_2``,
+   ``3_3_3``, ``3_3_5_var_bl``: time-varying gains, RK4, the SISO laws and the MIMO law), 10 s each.
 
 The first in-process call (numba's kernels loaded from the on-disk cache, or compiled) is timed
 apart. Usage: ``python benchmarks/bench_run.py [--repeats 5]``.
@@ -44,6 +46,11 @@ DEGRADED = {name: ROOT / "scenarios" / "robustness" / f"thesis_roll_{key}.toml"
                               ("aileron loss", "aileron_loss"), ("20 ms delay", "delay_20ms"),
                               ("limits cut, stuck", "actuator_faults"), ("B entry changed", "plant_change"),
                               ("turbulence", "turbulence_moderate"))}
+
+# the thesis's example nonlinear systems (their compiled RK4 step, kernels/examples.py)
+EXAMPLES = {name: ROOT / "scenarios" / "thesis" / f"{key}.toml"
+            for name, key in (("3.3.1, varying b", "3_3_1_bvar"), ("3.3.2, coupled pair", "3_3_2"),
+                              ("3.3.3", "3_3_3"), ("3.3.5, MIMO law", "3_3_5_var_bl"))}
 
 
 def in_process(engine, t_final_s=10.0, scenario=SCENARIO):
@@ -110,6 +117,8 @@ def main():
     _rows(CONTROLLERS, 10.0, args.repeats)
     print(f"degraded runs (sensors, faults), in-process run_scenario, 8 s simulated, median of {args.repeats}:")
     _rows(DEGRADED, 8.0, args.repeats)
+    print(f"the thesis's example systems, in-process run_scenario, 10 s simulated, median of {args.repeats}:")
+    _rows(EXAMPLES, 10.0, args.repeats)
     print(f"command line with log and figures, 110 s minus 10 s, median of {len(diff['auto'])}:")
     for e in ENGINES:
         m = statistics.median(diff[e])

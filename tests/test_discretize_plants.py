@@ -200,7 +200,7 @@ def test_example_plants_match_solve_ivp(cls, x0, u, gains, rhs):
 
 @pytest.mark.parametrize("substeps", [1, 3])
 @pytest.mark.parametrize("cls,x0,u,gains,rhs", EXAMPLES, ids=["331", "332", "333", "335"])
-def test_example_plants_are_a_plain_python_rk4_of_the_equations_bit_for_bit(cls, x0, u, gains, rhs, substeps):
+def test_example_plants_are_an_rk4_written_here_of_the_equations_bit_for_bit(cls, x0, u, gains, rhs, substeps):
     """The compiled step against classical RK4 written here over the plain-Python equations, in the order of
     the plant classes before they were compiled: states and outputs bit for bit over 300 steps with an input
     that changes every step (the logs of the thesis cases stayed as they were).  Outputs: the states, then

@@ -625,3 +625,33 @@ def test_the_mimo_law_with_online_B_flies_a_plant_stepped_in_python_as_the_per_s
     assert ref.status == "ok" and got.summary["status"] == "ok"
     _same_log(got.log, ref.log)
     assert np.ptp(ref.log["B_hat_pdot_radps2_by_dr_rad"].to_numpy()) > 1.0      # B_hat moved: it identified
+
+
+# the coupled MIMO law with zero tuning (the fleet's roll step with the law over both channels): the excitation
+# and the identification in the loop, the engagement in Python (MfsmcMimo.engage) at the pause, the law rebuilt
+# and, with zero tuning's adaptation on, B identified online after it
+MIMO_ZT_CASES = [
+    ["plant.aircraft=thesis_lateral", "run.t_final_s=2"],
+    ["plant.aircraft=thesis_lateral", "run.t_final_s=2", "controller.zero_tuning.adapt=false"],
+    ["plant.aircraft=thesis_lateral", "run.t_final_s=2", "run.controller_every=2"],
+    ["plant.aircraft=global5000", "run.t_final_s=2"],
+    # the engagement fails (nothing distinguishable at 1e9 standard errors): a stop with no row k
+    ["plant.aircraft=thesis_lateral", "controller.zero_tuning.sigma_factor=1e9"],
+]
+
+
+@pytest.mark.parametrize("overrides", MIMO_ZT_CASES, ids=lambda v: ",".join(v)[:60])
+def test_mimo_zero_tuning_flies_compiled_as_the_per_step_loop(monkeypatch, overrides):
+    """Oracle: the per-step loop on the same built scenario; every log column bit for bit, the summaries (the
+    zero-tuning record included) as in the other cases."""
+    from flightmfsmc import simulation
+    from flightmfsmc.scenario import apply_overrides, read_scenario, resolve
+
+    monkeypatch.setattr(simulation, "CHUNK_STEPS", 700)
+    doc = read_scenario(ANY_ROLL)
+    doc["controller"] = {"type": "mfsmc_mimo", "zero_tuning": {"enabled": True}}
+    out = run_scenario(doc, overrides, source=ANY_ROLL)
+    cfg = resolve(apply_overrides(doc, overrides, ANY_ROLL), ANY_ROLL)
+    ref = per_step_built(cfg, scn.build(cfg, ANY_ROLL))
+    _assert_same_as_per_step(out, ref)
+    assert out.summary.get("zero_tuning") == ref.meta["oracle_summary"].get("zero_tuning")

@@ -489,7 +489,7 @@ def test_law_tests_pass_without_jit():
     res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                           "tests/test_mfsmc_law.py", "tests/test_actuator.py", "tests/test_commands.py",
                           "tests/test_kernels.py", "tests/test_mimo_kernel.py", "tests/test_baseline_kernels.py",
-                          "tests/test_rls_kernel.py", "-k",
+                          "tests/test_rls_kernel.py", "tests/test_discretize_plants.py", "-k",
                           "not without_jit and not plain_python"],
                          capture_output=True, text=True, env=env, cwd=ROOT, timeout=600)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]

@@ -761,7 +761,7 @@ class _Engine:
             for r, ctrl in enumerate(ctrls):
                 mmat[r], mst[r] = ctrl.law.mat, ctrl.law.state
                 mdiag[r, mimo_kernel.N_DIAG * C:] = ctrl.law.mat[mimo_kernel.M_B].ravel()
-            self.n_id_diag = 2 + m + 1
+            self.n_id_diag = 2 + m + 1 + (1 if zt0 is not None else 0)      # (then zero tuning's excitation flag)
             return
         if self.lkind[0] == LAW_INDI:
             # INDI after the reset (B_hat = the identifier's B_law); logged as the coupled law's is
@@ -779,7 +779,8 @@ class _Engine:
 
     def _engage(self, r):
         """Zero tuning's engagement of run ``r``, paused by the compiled loop at the end of the excitation:
-        the controller's own :meth:`~flightmfsmc.controllers.mfsmc.MfsmcSiso.engage` on the loop's
+        the controller's own ``engage`` (:meth:`~flightmfsmc.controllers.mfsmc.MfsmcSiso.engage`,
+        :meth:`~flightmfsmc.controllers.mfsmc_mimo.MfsmcMimo.engage`) on the loop's
         identification state, whose laws and ``B_hat`` the loop then takes; ``False`` (the error kept in
         :attr:`errors`) when the engagement raises what the per-step loop turns into a stop."""
         ctrl = self.specs[r].controller
@@ -795,12 +796,18 @@ class _Engine:
         except (ArithmeticError, ValueError) as exc:
             self.errors[r] = exc
             return False
+        ident[14][r] = idt.B_law
+        ident[2][r, 3] = idt.min_excitation
+        if self.lkind[0] == LAW_MIMO:
+            # the coupled law rebuilt (MfsmcMimo.engage): its constants and state from the next step on; row k
+            # still logs the excitation's diagnostics (the loop logs the new B_hat after the law's next step)
+            law = ctrl.law
+            self.mimo[0][r], self.mimo[1][r], self.mimo[2][r], self.mimo[3][r] = law.params, law.ch, law.mat, law.state
+            return True
         for c, law in enumerate(ctrl.laws):
             self.lpar[r, c] = law.params
             self.lst[r, c] = law.state
             self.ldiag[r, c] = 0.0           # a new law's diagnostics (MfsmcSiso.diagnostics of this row)
-        ident[14][r] = idt.B_law
-        ident[2][r, 3] = idt.min_excitation
         return True
 
     def _whole_laws(self, specs, cdt):

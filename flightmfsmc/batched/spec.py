@@ -194,8 +194,8 @@ def unsupported_external(cfg, plant, controller=None):
     Python (:func:`external_spec`: any plant object, a JSBSim aircraft for one), or ``None``.
 
     It flies the SISO MFSMC laws (estimator on or off, or online identification of their b_hat, or
-    zero tuning; no dither), the coupled MIMO MFSMC law and INDI with their built constants or with B
-    identified online (no zero tuning, no dither), and the PID, LQR and SMC controllers with their built
+    zero tuning; no dither), the coupled MIMO MFSMC law with its built constants, with B identified online or
+    with zero tuning, INDI with its built constants or with B identified online (no dither), and the PID, LQR and SMC controllers with their built
     constants, turn coordination included, on a plant whose input gains do not vary in
     time, with the scenario's sensors and input faults (no A_step or B_step: the plant's own matrices are
     not the loop's) and no other instrumentation between it and the laws (turbulence a plant models
@@ -222,12 +222,11 @@ def unsupported_external(cfg, plant, controller=None):
     if ctrl.get("type") not in LAW_KINDS:
         return f"controller type {ctrl.get('type')!r} (the compiled loop flies {' and '.join(LAW_KINDS)})"
     online = ctrl.get("identification", {}).get("enabled") or ctrl.get("zero_tuning", {}).get("enabled")
-    whole_online = ((ctrl.get("type") == "mfsmc_mimo" and ctrl.get("identification", {}).get("enabled")
-                     and not ctrl.get("zero_tuning", {}).get("enabled"))
+    whole_online = ((ctrl.get("type") == "mfsmc_mimo" and online)
                     or (ctrl.get("type") == "indi" and ctrl.get("adaptive", "none") == "rls"))
     if ctrl.get("type") != "mfsmc_siso":
         # the laws over all channels and the PID baseline fly with the constants they were built with (the
-        # coupled MIMO law and INDI: or with their online identification of B, without zero tuning)
+        # coupled MIMO law: or with its online identification of B, or zero tuning; INDI: or with B identified)
         if online and not whole_online:
             return (f"controller.identification or zero_tuning enabled with controller type {ctrl.get('type')!r} "
                     "(online identification of that law is not compiled)")

@@ -321,8 +321,10 @@ class MfsmcMimo:
             self.dither.reset(seed)
         self._diag = []
 
-    def _engage(self):
-        """End of the zero-tuning excitation: the law rebuilt with bounds and gains from the identification."""
+    def engage(self):
+        """End of the zero-tuning excitation: the law rebuilt with bounds and gains from the identification
+        (called by :meth:`update` at the last step of the excitation, and by the compiled loop's engine when it
+        pauses there)."""
         zt, idt = self.zt, self.identifier
         B, G, sigma = zt.uncertainty(idt)
         m = B.shape[0]
@@ -354,7 +356,7 @@ class MfsmcMimo:
             B = self.law.B_hat
             self._diag = self.law.diag + [v for row in B for v in row] + idt.diagnostics()[idt.m * idt.m_in:] + [1.0]
             if not zt.exciting:
-                self._engage()
+                self.engage()
             return u
         self._exc = 0.0
         if idt is not None and (zt is None or zt.cfg["adapt"]):

@@ -325,6 +325,46 @@ def _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, i
     return st
 
 
+#: what :func:`_zt_excite` leaves: the run goes on, its RLS went non-finite, the excitation ended (pause)
+ZT_GO_ON, ZT_NOT_FINITE, ZT_ENDED = 0, 1, 2
+
+
+@kernel
+def _zt_excite(r, Y, Dp, q, ident, U, in_idx):
+    """One controller step of zero tuning's excitation of run ``r`` (``ZeroTuning.excitation`` and ``observe``,
+    flightmfsmc.zero_tuning): a doublet on each channel in turn (``+amp`` for a third of the channel's slot,
+    ``-amp`` for the next, then 0) as the commands ``U``, one sample of the identification with every sample
+    counted (dead zone 0), the sample kept when the estimate took it, the step counted and the excitation flag
+    set; ``ZT_ENDED`` at its last step (the caller engages the laws in Python), ``ZT_NOT_FINITE``, or
+    ``ZT_GO_ON``."""
+    (iflags, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg, BL, amp, kzt, smp, nsmp,
+     exc) = ident
+    C = in_idx.shape[0]
+    n_exc = iflags[3]
+    slot_z = n_exc // C
+    i_ch = min(kzt[r] // slot_z, C - 1)
+    jj = kzt[r] - i_ch * slot_z
+    third = max(1, slot_z // 3)
+    for c in range(C):
+        v = 0.0
+        if c == i_ch:
+            if jj < third:
+                v = amp[r, c]
+            elif jj < 2 * third:
+                v = -amp[r, c]
+        U[r, in_idx[c]] = v
+    if _identify(r, Y, Dp, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg, BL, iflags[1],
+                 0.0) == RLS_NOT_FINITE:
+        return ZT_NOT_FINITE
+    if isc[r, S_UPDATED] != 0.0:
+        for i in range(iinc.shape[1]):
+            smp[r, nsmp[r], i] = iinc[r, i]
+        nsmp[r] += 1
+    kzt[r] += 1
+    exc[r] = 1.0
+    return ZT_ENDED if kzt[r] == n_exc else ZT_GO_ON
+
+
 @kernel
 def _identify_B(r, Y, Dp, q, ident, B, Binv, dg, at):
     """One sample of run ``r``'s identification of ``B`` for a law over all channels (:func:`_identify`), then
@@ -422,9 +462,27 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     R[r, c, 0] = R[r, c, 0] + ta
                     R[r, c, 1] = R[r, c, 1] + tb
             failed = False
-            if has_ident and lkind[0] >= LAW_MIMO:
+            exciting = False
+            if has_ident and lkind[0] == LAW_MIMO and ident[0][0] == ID_ZERO_TUNING and ident[16][r] < ident[0][3]:
+                # MfsmcMimo.update during zero tuning's excitation: the doublets, the identification, no law
+                exciting = True
+                code = _zt_excite(r, Yl, Dl, q, ident, U, in_idx)
+                if code == ZT_NOT_FINITE:
+                    status[r] = STOPPED_ID_NOT_FINITE
+                    stop_k[r] = k
+                    rows[r] = k
+                    return
+                if code == ZT_ENDED:        # the engagement (MfsmcMimo.engage) in Python; on from row k
+                    status[r] = PAUSED
+                    stop_k[r] = k
+                    rows[r] = k
+                    return
+            elif has_ident and lkind[0] >= LAW_MIMO and (ident[0][0] == ID_ONLINE or ident[0][2] != 0):
                 # MfsmcMimo.update, IndiController.update: the online identification of B (from the derivatives
-                # the law acts on), then B_hat = B_law and its inverse, every step, before the law
+                # the law acts on), then B_hat = B_law and its inverse, every step, before the law (after zero
+                # tuning's engagement only with its adaptation on)
+                if has_ident and ident[0][0] == ID_ZERO_TUNING:
+                    ident[19][r] = 0.0
                 if lkind[0] == LAW_MIMO:
                     code = _identify_B(r, Yl, Dl, q, ident, mimo[2][r, M_B], mimo[2][r, M_BINV], mimo[7][r],
                                        MIMO_N_DIAG * C)
@@ -435,8 +493,10 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     stop_k[r] = k
                     rows[r] = k
                     return
+            elif has_ident and lkind[0] == LAW_MIMO:
+                ident[19][r] = 0.0          # engaged, not adapting: the law with the identified B_hat
             # a law over all channels: its arrays are passed for the law flown, absent blocks for the others
-            if lkind[0] == LAW_MIMO:
+            if lkind[0] == LAW_MIMO and not exciting:
                 # one coupled law over all channels: its inputs in channel order, its commands to their inputs
                 mpar, mch, mmat, mst, minp, mwork, mu, mdiag = mimo
                 for c in range(C):
@@ -452,6 +512,11 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 else:
                     for c in range(C):
                         U[r, in_idx[c]] = mu[r, c]
+                    # the logged B_hat is the law's (MfsmcMimo.diagnostics: after an engagement, the new law's)
+                    at = MIMO_N_DIAG * C
+                    for i in range(C):
+                        for j in range(C):
+                            mdiag[r, at + i * C + j] = mmat[r, M_B, i, j]
             if lkind[0] == LAW_LQR:
                 # the LQR servo law: the fed-back states z from the measurements (outputs, then positions)
                 F, Kz, Ki, bd, ldt, iz, xi, z, yv, ydv, lu, ldg = lqr
@@ -498,7 +563,6 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                         U[r, in_idx[c]] = acc
                     else:
                         U[r, in_idx[c]] = sw[r, c] / sbown[r, c]
-            exciting = False
             if has_ident:
                 if lkind[0] == LAW_MFSMC:
                     # the online identification of the SISO laws' b_hat, and zero tuning's excitation before it
@@ -507,32 +571,13 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                      nsmp, exc) = ident
                     if iflags[0] == ID_ZERO_TUNING and kzt[r] < iflags[3]:
                         exciting = True
-                        n_exc = iflags[3]
-                        slot_z = n_exc // C                 # ZeroTuning.excitation: a doublet per channel in turn
-                        i_ch = min(kzt[r] // slot_z, C - 1)
-                        jj = kzt[r] - i_ch * slot_z
-                        third = max(1, slot_z // 3)
-                        for c in range(C):
-                            v = 0.0
-                            if c == i_ch:
-                                if jj < third:
-                                    v = amp[r, c]
-                                elif jj < 2 * third:
-                                    v = -amp[r, c]
-                            U[r, in_idx[c]] = v
-                        if _identify(r, Yl, Dl, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg,
-                                     BL, iflags[1], 0.0) == RLS_NOT_FINITE:
+                        code = _zt_excite(r, Yl, Dl, q, ident, U, in_idx)
+                        if code == ZT_NOT_FINITE:
                             status[r] = STOPPED_ID_NOT_FINITE
                             stop_k[r] = k
                             rows[r] = k
                             return
-                        if isc[r, S_UPDATED] != 0.0:        # ZeroTuning.observe: the samples the estimate took
-                            for i in range(iinc.shape[1]):
-                                smp[r, nsmp[r], i] = iinc[r, i]
-                            nsmp[r] += 1
-                        kzt[r] += 1
-                        exc[r] = 1.0
-                        if kzt[r] == n_exc:
+                        if code == ZT_ENDED:
                             # the engagement is the controller's own Python (bounds, gains, laws rebuilt): the
                             # caller does it and resumes at row k with this step's controller done
                             status[r] = PAUSED
@@ -720,6 +765,9 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     p = _log_values(mimo[7], r, logbuf, slot, p, kk)
                     if has_ident:           # the identifier's diagnostics after its B_hat (logged in mimo[7])
                         p = _log_identifier(ident[4], ident[7], ident[8], r, logbuf, slot, p, kk)
+                        if ident[0][0] == ID_ZERO_TUNING:   # then zero tuning's excitation flag
+                            logbuf[slot, p, kk] = ident[19][r]
+                            p += 1
                 if lkind[0] == LAW_LQR:
                     p = _log_values(lqr[11], r, logbuf, slot, p, kk)
                 if lkind[0] == LAW_INDI:
