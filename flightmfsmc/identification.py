@@ -308,7 +308,26 @@ class Dither:
         """The dither of this controller step, one value per input."""
         if self.amplitude == 0.0:
             return self.level
-        if self.k % self.hold == 0:
-            self.level = list(self.amplitude * np.where(self.rng.random(self.m) < 0.5, -1.0, 1.0))
-        self.k += 1
-        return self.level
+        return self.levels(1)[0].tolist()
+
+    def levels(self, n):
+        """The dither of the next ``n`` controller steps, an (n, m) array (what ``n`` calls of :meth:`next`
+        return, from the same stream: a new level per input every ``hold_steps``, ``+-amplitude`` with
+        probability 1/2 each, held in between)."""
+        out = np.empty((n, self.m))
+        if self.amplitude == 0.0:
+            out[:] = self.level
+            return out
+        k0 = self.k
+        starts = [i for i in range(n) if (k0 + i) % self.hold == 0]      # the steps that draw a new level
+        draws = self.amplitude * np.where(self.rng.random((len(starts), self.m)) < 0.5, -1.0, 1.0)
+        level = np.asarray(self.level, dtype=float)
+        j = 0
+        for i in range(n):
+            if j < len(starts) and starts[j] == i:
+                level = draws[j]
+                j += 1
+            out[i] = level
+        self.level = level.tolist()
+        self.k = k0 + n
+        return out

@@ -410,3 +410,20 @@ def test_indi_runs_with_B_identified_online_in_one_batch_equal_their_single_runs
     base = scn.build(*scn.load(scenario, ["run.t_final_s=2"])).plant.B
     for s, res in zip(scales, got):
         assert res.log["B_hat_pdot_radps2_by_da_rad"].iloc[-1] == pytest.approx(base[1, 0] * s[1, 0], rel=0.2)
+
+
+def test_mimo_runs_with_a_dither_of_their_own_seeds_in_one_batch_equal_their_single_runs():
+    """The coupled MIMO law with B identified online and the identification's dither, runs of their own seeds
+    (each run's dither drawn from its own controller's generator, topped up between chunks of 256 steps) and
+    B in one batch.  Oracle: each run on the per-step loop, logs bit for bit; the seed changes the dither."""
+    import json
+
+    scenario = THESIS / "3_3_6_roll_online_B.toml"
+    scales = _scales(3, seed=19)
+    runs = [["run.t_final_s=1.5", "controller.identification.dither_amplitude=0.01",
+             "controller.identification.dither_hold_steps=9", f"run.seed={seed}",
+             f"plant.B_scale={json.dumps(s.tolist())}"] for seed, s in zip((0, 1, 1), scales)]
+    runs[2][-1] = f"plant.B_scale={json.dumps(scales[1].tolist())}"      # run 2: run 1 again
+    got = _one_batch_as_its_single_runs(scenario, runs, chunk_steps=256)
+    u = [res.log["da_rad_cmd"].to_numpy() for res in got]
+    assert not np.array_equal(u[0], u[1]) and np.array_equal(u[1], u[2])

@@ -73,6 +73,14 @@ CASES = [
     (THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=2", "controller.identification.lam_min=1.0",
                                            "controller.identification.min_excitation=0.0"]),
     (THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=2", "run.max_abs_command=1.0"]),
+    # ... with the identification's dither (held 7 steps: levels that change inside a chunk and across one),
+    # on a held command, and INDI's
+    (THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=2", "controller.identification.dither_amplitude=0.01",
+                                           "controller.identification.dither_hold_steps=7", "run.seed=3"]),
+    (THESIS / "3_3_6_yaw_online_B.toml", ["run.t_final_s=2", "controller.identification.dither_amplitude=0.02",
+                                          "run.controller_every=2"]),
+    (SCENARIOS / "baselines/3_3_4_roll_indi.toml", ["run.t_final_s=2", 'controller.adaptive="rls"',
+                                                    "controller.identification.dither_amplitude=0.01"]),
     # INDI with B identified online (adaptive = "rls"): the comparison study's regressors, a guess wrong by
     # half, no state regressors on the yaw case with a held command
     (SCENARIOS / "baselines/3_3_4_roll_indi.toml",

@@ -76,6 +76,14 @@ CASES = [
     # loop refuses and the Python-plant loop flies
     (THESIS / "3_3_4_roll.toml", ["run.t_final_s=3", "controller.identification.enabled=true"]),
     (G5, ["run.t_final_s=3", "controller.identification.enabled=true"]),        # ... and on JSBSim
+    # the identification's dither added to the SISO laws' commands (and held in their memory), on the
+    # thesis model and on JSBSim, and after zero tuning's engagement
+    (THESIS / "3_3_4_roll.toml", ["run.t_final_s=3", "controller.identification.enabled=true",
+                                  "controller.identification.dither_amplitude=0.01", "run.seed=5"]),
+    (G5, ["run.t_final_s=2", "controller.identification.enabled=true",
+          "controller.identification.dither_amplitude=0.005", "controller.identification.dither_hold_steps=3"]),
+    (ANY_ROLL, ["run.t_final_s=2", "plant.aircraft=thesis_lateral",
+                "controller.identification.dither_amplitude=0.01"]),
     # zero tuning on the thesis's linear model, and that model wrapped by the seeded Dryden turbulence (a
     # plant object whose step draws from its own generator)
     (THESIS / "ablation/3_3_4_roll_zero_tuning.toml", ["run.t_final_s=4"]),
@@ -173,15 +181,12 @@ def _per_step_built(cfg, setup):
 
 
 @pytest.mark.parametrize("scenario, overrides, why", [
-    (THESIS / "3_3_4_roll.toml", ["controller.identification.enabled=true",
-                                  "controller.identification.dither_amplitude=0.01"], "dither"),
     (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml",
      ['faults=[{type="A_step", state="p_radps", of="p_radps", t_s=0.5, factor=2.0}]'], "A_step or B_step"),
     (G5, ['run.engine="python"'], "run.engine"),
 ])
 def test_what_the_compiled_loop_does_not_fly_on_a_python_plant_goes_to_the_per_step_loop(scenario, overrides, why):
-    """The identification's dither, a matrix fault on the plant's own model and an explicit ``run.engine =
-    "python"`` keep the per-step loop, with the reason :func:`flightmfsmc.batched.unsupported_external` gives
+    """A matrix fault on the plant's own model and an explicit ``run.engine = "python"`` keep the per-step loop, with the reason :func:`flightmfsmc.batched.unsupported_external` gives
     naming the key (sensors and input faults fly compiled: CASES)."""
     try:
         cfg, path, setup = _built(scenario, overrides)
@@ -451,23 +456,18 @@ def test_jsbsim_turbulence_with_a_non_default_seed_is_the_per_step_loops(monkeyp
     _assert_same_as_per_step(run_scenario(s, ov), ref)
 
 
-# ---- M22, M29: what the compiled loop does not fly on a Python plant keeps the per-step loop (INDI's online
-# identification of B_hat with a dither here; every law with its built constants flies compiled, CASES; INDI's
-# identification without a dither too)
-def test_another_law_identifying_online_on_a_python_plant_keeps_the_per_step_loop(monkeypatch):
-    rls = INDI.replace("model_scale=1.0}", 'model_scale=1.0, adaptive="rls"}')
-    ov = ["run.t_final_s=1", rls, "controller.identification.dither_amplitude=0.001"]
-    cfg, path, setup = _built(G5, ov)
-    reason = batched.unsupported_external(cfg, setup.plant, setup.controller)
-    assert reason is not None and "dither" in reason
-    with pytest.raises(Exception, match="compiled loop can fly"):
-        batched.external_spec(cfg, setup, path)
-    assert run_scenario(G5, ov).engine == "python"
+# ---- M22, M29: INDI's online identification of B_hat on a Python plant, with and without the identification's
+# dither (drawn between chunks, its levels held 7 steps across their ends), flies compiled as the per-step loop
+def test_indi_identifying_online_on_a_python_plant_with_a_dither_flies_compiled(monkeypatch):
     from flightmfsmc import simulation
 
+    rls = INDI.replace("model_scale=1.0}", 'model_scale=1.0, adaptive="rls"}')
     monkeypatch.setattr(simulation, "CHUNK_STEPS", 150)     # several chunks: the estimator carried across them
-    ov = ["run.t_final_s=1", rls]
-    _assert_same_as_per_step(run_scenario(G5, ov), _per_step(G5, ov))
+    for ov in (["run.t_final_s=1", rls, "controller.identification.dither_amplitude=0.001",
+                "controller.identification.dither_hold_steps=7"], ["run.t_final_s=1", rls]):
+        cfg, path, setup = _built(G5, ov)
+        assert batched.unsupported_external(cfg, setup.plant, setup.controller) is None
+        _assert_same_as_per_step(run_scenario(G5, ov), _per_step(G5, ov))
     cfg, path, setup = _built(G5, ["run.t_final_s=1", PID])
     assert batched.unsupported_external(cfg, setup.plant, None) is not None      # constants read from the built one
     assert run_scenario(G5, ["run.t_final_s=1", PID]).engine == "compiled"

@@ -102,3 +102,22 @@ def test_online_identification_recovers_B_from_a_half_size_guess(lateral_B):
     for (o, i), true in zip([("pdot_radps2", "da_rad"), ("pdot_radps2", "dr_rad"), ("rdot_radps2", "da_rad"),
                              ("rdot_radps2", "dr_rad")], lateral_B.ravel()):
         assert abs(log[f"B_hat_{o}_by_{i}"].iloc[-1] - true) <= tol, (o, i)
+
+
+@pytest.mark.parametrize("hold", [1, 5, 7])
+def test_dither_levels_in_blocks_are_the_step_by_step_stream(hold):
+    """``levels(n)`` (what the compiled loop's engine draws between chunks) against the dither written here step
+    by step on its own generator (a new +-amplitude level per input every ``hold`` steps from one uniform draw
+    each, held between): bit for bit over blocks of uneven sizes mixed with ``next()``."""
+    d = Dither(0.02, hold, 2)
+    d.reset(11)
+    rng, level, want = np.random.default_rng(11), [0.0, 0.0], []
+    for k in range(200):
+        if k % hold == 0:
+            level = [0.02 * (-1.0 if u < 0.5 else 1.0) for u in rng.random(2)]
+        want.append(level)
+    got = []
+    for n in (1, 13, 0, 6, 50, 1, 129):
+        got += d.levels(n).tolist() if n != 1 else [d.next()]
+    assert got == want
+    assert Dither(0.0, hold, 2).levels(3).tolist() == [[0.0, 0.0]] * 3      # amplitude 0: no dither

@@ -384,6 +384,7 @@ class _Engine:
         self.coord = coordination_arrays(chans, q)
         self._laws(specs, cdt)
         self._identification(specs)
+        self._dither_block(specs)
         self._refs(specs, cdt)
         self._metrics_init(specs)
         self._faults(specs, pairs)
@@ -777,6 +778,41 @@ class _Engine:
         self.n_id_diag = m * m_in + 2 + m + 1 + (1 if zt0 is not None else 0)
         self._id_names = list(ctrls[0].diagnostic_names)
 
+    def _dither_block(self, specs):
+        """The loop's ``dith`` block (:attr:`dith`) when the runs' controllers carry the identification's
+        dither (``None`` otherwise): each run's ``Dither``, reset with its controller in :meth:`_identification`,
+        draws its levels between calls of the loop (:meth:`_top_up_dither`)."""
+        ctrls = self._whole_ctrls if self.lkind[0] in (LAW_MIMO, LAW_INDI) else [s.controller for s in specs]
+        dithers = [getattr(c, "dither", None) for c in ctrls]
+        self.dith, self._dithers = None, None
+        if dithers[0] is None:
+            return
+        if any(d is None for d in dithers) or any(d.m != self.C for d in dithers):
+            raise ValueError("the runs of one batch differ in their dither")   # pragma: no cover (signature)
+        self._dithers = dithers
+        self._d_fill = np.zeros(self.N, dtype=np.int64)
+        self.dith = (np.zeros((self.N, 1, self.C)), np.zeros(self.N, dtype=np.int64))
+
+    def _top_up_dither(self, steps):
+        """Enough dither levels in each run's buffer for the controller steps of ``steps`` more plant steps,
+        drawn from its ``Dither`` after those left (the stream of the single run's controller)."""
+        lev, pos = self.dith
+        need = steps // self.every + 2
+        if lev.shape[1] < need:
+            grown = np.zeros((self.N, need, self.C))
+            grown[:, :lev.shape[1]] = lev
+            lev = grown
+            self.dith = (lev, pos)
+        for r, d in enumerate(self._dithers):
+            i, f = int(pos[r]), int(self._d_fill[r])
+            if f - i >= need:
+                continue
+            left = f - i
+            lev[r, :left] = lev[r, i:f]
+            lev[r, left:need] = d.levels(need - left)
+            self._d_fill[r] = need
+            pos[r] = 0
+
     def _engage(self, r):
         """Zero tuning's engagement of run ``r``, paused by the compiled loop at the end of the excitation:
         the controller's own ``engage`` (:meth:`~flightmfsmc.controllers.mfsmc.MfsmcSiso.engage`,
@@ -968,6 +1004,8 @@ class _Engine:
                 self._top_up_normals(k1 - k0)
             if self.gust is not None:
                 self._top_up_gust(k1 - k0)
+            if self.dith is not None:
+                self._top_up_dither(k1 - k0)
             self._chunk(k0, k1, kc0, sig)
             while np.any(self.status == PAUSED):      # zero tuning engages: in Python, then on from that row
                 paused = np.flatnonzero(self.status == PAUSED)
@@ -1007,6 +1045,7 @@ class _Engine:
                 self.ref_mode, self.traj, sig, kc0, self.fkind, self.fpar, self.fst, self.R,
                 check_block("coord", self.coord), check_block("ident", self.ident), check_block("flt", self.flt),
                 check_block("sen", self.sen), check_block("gust", self.gust), check_block("cpl", self.cpl),
+                check_block("dith", self.dith),
                 self.kfrom, self.resume,
                 self.MF, self.MI, self.step_t0, self.keep_slot, self.logbuf, self.lref, self.lgain,
                 self.history_every, self.dec,

@@ -132,7 +132,7 @@ def _inactive(top, v):
 def _identification_unsupported(cfg):
     """Why the linear loop cannot fly a scenario's online identification, or ``None``: it flies the coupled MIMO
     law's (``MfsmcMimo``: B identified, ``B_hat`` and its inverse replaced every step) and INDI's (``adaptive =
-    "rls"``, the same) of 1 or 2 channels with fewer than 8 regressors and no dither; the SISO laws'
+    "rls"``, the same) of 1 or 2 channels with fewer than 8 regressors, with or without a dither; the SISO laws'
     identification flies on the loop of a plant stepped in Python (:func:`unsupported_external`), which reads
     its state from the built controller."""
     ctrl = cfg.get("controller", {})
@@ -149,8 +149,6 @@ def _identification_unsupported(cfg):
     if n_par >= 8:
         return (f"online identification with {n_par} regressors (its logged tr P is summed pairwise by numpy "
                 "from 8 on, in another order than the compiled loop's)")
-    if idc.get("dither_amplitude", 0.0) > 0:
-        return "controller.identification.dither_amplitude > 0 (the dither is not compiled)"
     return None
 
 
@@ -194,13 +192,15 @@ def unsupported_external(cfg, plant, controller=None):
     Python (:func:`external_spec`: any plant object, a JSBSim aircraft for one), or ``None``.
 
     It flies the SISO MFSMC laws (estimator on or off, or online identification of their b_hat, or
-    zero tuning; no dither), the coupled MIMO MFSMC law with its built constants, with B identified online or
-    with zero tuning, INDI with its built constants or with B identified online (no dither), and the PID, LQR and SMC controllers with their built
-    constants, turn coordination included, on a plant whose input gains do not vary in
-    time, with the scenario's sensors and input faults (no A_step or B_step: the plant's own matrices are
-    not the loop's) and no other instrumentation between it and the laws (turbulence a plant models
-    inside its own step, as JSBSim does, is the plant's).  Any plant object qualifies, a linear one too
-    (what the linear loop of :func:`unsupported` refuses, zero tuning for one, it flies this way).
+    zero tuning; with or without the identification's dither), the coupled MIMO MFSMC law with its built
+    constants, with B identified online or with zero tuning, INDI with its built constants or with B
+    identified online (a dither in either identification), and the PID, LQR and SMC controllers with their
+    built constants, turn coordination included, on a plant whose input gains do not vary in time (or a
+    compiled example system whose gains do, without faults), with the scenario's sensors and input faults
+    (no A_step or B_step: the plant's own matrices are not the loop's) and no other instrumentation between
+    it and the laws (turbulence a plant models inside its own step, as JSBSim does, is the plant's).  Any
+    plant object qualifies, a linear one too (what the linear loop of :func:`unsupported` refuses, zero
+    tuning for one, it flies this way).
 
     Parameters
     ----------
@@ -236,8 +236,6 @@ def unsupported_external(cfg, plant, controller=None):
         idt = getattr(controller, "identifier", None)
         if idt is None:
             return "online identification or zero tuning without the built controller (its state is read from it)"
-        if getattr(controller, "dither", None) is not None:
-            return "controller.identification.dither_amplitude > 0 (the dither is not compiled)"
         if idt.square and idt.m > 2:
             return f"online identification of {idt.m} channels (the compiled loop's condition check has 1 or 2)"
         if idt.n_par >= 8:

@@ -63,10 +63,11 @@ from .gust import dryden_next
 from .jit import inline_kernel, kernel, parallel_kernel, prange
 from .linear import linear_step
 from .sensors import sensors_measure
-from .mfsmc import D_INSIDE, D_OK, D_PHI, P_C_B, S_G_HAT, STEP_OK, siso_mfsmc_step
+from .mfsmc import D_INSIDE, D_OK, D_PHI, P_C_B, S_G_HAT, S_M2, STEP_OK, siso_mfsmc_step
 from .rls import RLS_NOT_FINITE, RLS_UPDATED, S_LAM, S_UPDATED, rls_update
 from .mimo import (D_INSIDE as MIMO_D_INSIDE, D_OK as MIMO_D_OK, D_PHI as MIMO_D_PHI, I_D, I_Y, I_YD, I_YDDOT,
-                   I_YDDOTD, I_YDOT, I_YDOTD, M_B, M_BINV, N_DIAG as MIMO_N_DIAG, mimo_mfsmc_step)
+                   I_YDDOTD, I_YDOT, I_YDOTD, M_B, M_BINV, N_DIAG as MIMO_N_DIAG, S_U1 as MIMO_S_U1,
+                   mimo_mfsmc_step)
 from .inverse import invert_small
 from .indi import (I_D as INDI_I_D, I_Y as INDI_I_Y, I_YD as INDI_I_YD, I_YDOT as INDI_I_YDOT,
                    I_YDOTD as INDI_I_YDOTD, N_DIAG as INDI_N_DIAG, indi_step)
@@ -142,6 +143,7 @@ BLOCK_LAYOUTS = {
     "sen": "f2 f2 i1 i1 i1 i2 f3 i3 f3 f3 f3 f3 i2 i1",
     "gust": "f2 f2 f2 f2 i1 i1",
     "cpl": "i1 f2 f2 i1",
+    "dith": "f3 i1",
 }
 _KINDS = {"f": np.float64, "i": np.int64}
 
@@ -400,7 +402,7 @@ def _copy_terms(pc, ps, pf, cnt, src, coef, r, e):
 def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, kfrom, resume,
+               sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, dith, kfrom, resume,
                MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                bad_which, bad_value):
     """Plant steps ``k0 .. k1 - 1`` of run ``r`` (see :func:`closed_loop_chunk`)."""
@@ -418,6 +420,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
     has_flt = flt[0].shape[0] != 0
     has_gust = gust[0].shape[0] != 0
     has_cpl = cpl[0].shape[0] != 0
+    has_dith = dith[1].shape[0] != 0
     cpl_varying = has_cpl and cpl[0][2] != 0
     has_ident = ident[0].shape[0] != 0 and ident[0][0] != ID_NONE
     Yl = sen[0] if has_sen else Y
@@ -611,6 +614,20 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 stop_k[r] = k
                 rows[r] = k
                 return
+            if has_dith and not exciting:
+                # the identification's dither (flightmfsmc.identification.Dither) added to each channel's
+                # command, which the law's command memory then holds (MfsmcSiso, MfsmcMimo; INDI has none)
+                dlev = dith[0]
+                i_d = dith[1][r]
+                for c in range(C):
+                    j = in_idx[c]
+                    v = U[r, j] + dlev[r, i_d, c]
+                    U[r, j] = v
+                    if lkind[c] == LAW_MFSMC:
+                        lst[r * C + c, S_M2] = v
+                    elif lkind[0] == LAW_MIMO:
+                        mimo[3][r, MIMO_S_U1, c] = v
+                dith[1][r] = i_d + 1
         if new_ctrl and cpl_varying:
             # a compiled example plant whose gains vary: the logged ones at t_k, read with the controller's
             # step (the per-step loop's true_gains(k dt)); here, after the law, a law that failed leaves them
@@ -917,7 +934,7 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
 def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                   sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                   in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, gust, cpl, kfrom, resume,
+                  sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, gust, cpl, dith, kfrom, resume,
                   MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                   bad_which, bad_value):
     for r in range(X.shape[0]):
@@ -925,7 +942,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, dith, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                        bad_which, bad_value)
 
@@ -933,7 +950,7 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
 def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                     sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                     in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, gust, cpl, kfrom, resume,
+                    sig, sig_kc0, fkind, fpar, fst, R, coord, ident, flt, sen, gust, cpl, dith, kfrom, resume,
                     MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                     bad_which, bad_value):
     for i in prange(X.shape[0]):
@@ -942,7 +959,7 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, kfrom, resume,
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, dith, kfrom, resume,
                        MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
                        bad_which, bad_value)
 
@@ -1064,6 +1081,11 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         time (3,) int64, the coefficients (N, P), RK4 scratch (N, ``WORK`` n) and, per logged effectiveness
         value, the coefficient it is (n_gains,) int64 (-1: none, the value stays as given); ``X`` is its
         state.  Varying gains are logged at ``t_k`` at each controller step.
+    dith : tuple of arrays
+        The identification's dither (absent: none): each run's levels of its next controller steps (N, n_buf,
+        C) -- the caller fills them from each run's ``Dither`` between calls -- and the place of the next one
+        (N,) int64; added to the commands after the law (not during zero tuning's excitation), and held in the
+        SISO or MIMO law's command memory.
     kfrom, resume : (N,) int64
         The step each run takes up in this call (``k0``, or a paused run's step) and whether that
         step's references and controller already ran (a resumed engagement: 1, cleared on entry).
