@@ -252,3 +252,16 @@ def test_unrolled_outputs_with_coefficients_ending_in_one():
                         ["a_nd", "b_nd"], ["u_nd"], ["y1_nd", "y2_nd"], x0=[0.3, -0.7])
     y0 = plant.reset()
     assert y0 == [11.0 * 0.3 - 21.0 * -0.7, 0.3 - -0.7]   # oracle: C x0 in plain arithmetic
+
+
+def test_an_example_plants_compiled_form_holds_copies():
+    """The loop steps its own copy of the state: the form taken at reset keeps x0 while the plant steps on, and
+    changing the form's arrays leaves the plant as it was."""
+    p = Example331(0.01, [InputGain(low=1.0, high=5.0)], [0.1, 0.2])
+    f = p.compiled_form()
+    y = p.step([0.5])
+    assert f.x.tolist() == [0.1, 0.2] and p.x != [0.1, 0.2]
+    f.par[:] = 0.0
+    f.x[:] = 9.0
+    p.reset()
+    assert p.step([0.5]) == y

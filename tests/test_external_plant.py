@@ -655,3 +655,48 @@ def test_mimo_zero_tuning_flies_compiled_as_the_per_step_loop(monkeypatch, overr
     ref = per_step_built(cfg, scn.build(cfg, ANY_ROLL))
     _assert_same_as_per_step(out, ref)
     assert out.summary.get("zero_tuning") == ref.meta["oracle_summary"].get("zero_tuning")
+
+
+def test_an_example_plant_with_one_constant_and_one_varying_gain_logs_the_varying_one_per_controller_step():
+    """3.3.2 built in Python with b1 = 5 and b2(t) = sin(t) + 3 (a mix no [plant] table makes), flown compiled
+    with the controller every 2 steps.  Oracles: the closed form of b2 at each controller step's time, held
+    over the step between (bit for bit: the same sine), the constant b1, and the per-step loop's log."""
+    from flightmfsmc.plants.examples import Example332, InputGain
+
+    ov = ["run.t_final_s=0.5", "run.controller_every=2"]
+    logs = []
+    for engine in ("compiled", "python"):
+        cfg, path, setup = _built(THESIS / "3_3_2.toml", ov)
+        setup.plant = Example332(setup.plant.dt, [InputGain(value=5.0), InputGain(low=2.0, high=4.0)],
+                                 setup.plant.x0)
+        assert setup.plant.compiled_form().varying
+        logs.append(batched.simulate_spec(batched.external_spec(cfg, setup, path)).log if engine == "compiled"
+                    else _per_step_built(cfg, setup).log)
+    _same_log(logs[0], logs[1])
+    log = logs[0]
+    b1 = log[[c for c in log.columns if c.startswith("u1_b_true")][0]].to_numpy()
+    b2 = log[[c for c in log.columns if c.startswith("u2_b_true")][0]].to_numpy()
+    k = log["k"].to_numpy()
+    want = np.array([1.0 * math.sin((kk - kk % 2) * 0.001) + 3.0 for kk in k])
+    assert np.array_equal(b2, want) and np.all(b1 == 5.0)
+
+
+def test_a_subclass_of_an_example_plant_with_its_own_step_is_called_back():
+    """A subclass that replaces ``step`` gets no compiled form: the loop calls its step (every plant step of a
+    0.3 s run) instead of the compiled RK4, which would skip it."""
+    from flightmfsmc.plants.examples import Example331
+
+    calls = [0]
+
+    class Counted(Example331):
+        def step(self, d):
+            calls[0] += 1
+            return super().step(d)
+
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=0.3"])
+    p = setup.plant
+    setup.plant = Counted(p.dt, p.gains, p.x0)
+    setup.plant.gains_time_varying = False          # (as from_config marks a constant b)
+    assert setup.plant.compiled_form() is None
+    got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    assert calls[0] == 300 and got.summary["status"] == "ok"

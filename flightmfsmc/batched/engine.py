@@ -431,6 +431,10 @@ class _Engine:
                 if code:
                     raise floor_error(code)
         self._diag_names = None
+        if self.keep and len(log_columns(self)) != self.width:
+            # before the loop writes a row this wide (a narrower buffer than its row would be overrun)
+            raise RuntimeError(f"the compiled loop's row has {self.width} values, the log {len(log_columns(self))} "
+                               "besides k")
         if self.plants is not None and self.cpl is None:
             # serial: the plant's step holds the GIL (a single run: the per-run function called from Python)
             self.kernel = closed_loop_one if N == 1 else closed_loop_chunk

@@ -942,9 +942,9 @@ def _chunk_serial(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, dith, kfrom, resume,
-                       MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
-                       bad_which, bad_value)
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, dith, kfrom,
+                       resume, MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k,
+                       rows, bad_which, bad_value)
 
 
 def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
@@ -959,9 +959,9 @@ def _chunk_parallel(plant_step, k0, k1, n_steps, every, dt, ev_dt, k_after, k_fr
             _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, lp_b,
                        sc, ss, sf, oc, os_, of, X, Xn, Y, Dp, U, alpha, max_step, pos_lim, max_out, max_cmd,
                        in_idx, iy, iyd, iydd, lkind, ndiag, lpar, lst, ldiag, mimo, lqr, indi, smc, ref_mode, traj,
-                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, dith, kfrom, resume,
-                       MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k, rows,
-                       bad_which, bad_value)
+                       sig, sig_kc0, fkind, fpar, fst, R, coord, plant_step, ident, flt, sen, gust, cpl, dith, kfrom,
+                       resume, MF, MI, step_t0, keep_slot, logbuf, lref, lgain, history_every, dec, status, stop_k,
+                       rows, bad_which, bad_value)
 
 
 _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive); resumable.
