@@ -427,3 +427,15 @@ def test_mimo_runs_with_a_dither_of_their_own_seeds_in_one_batch_equal_their_sin
     got = _one_batch_as_its_single_runs(scenario, runs, chunk_steps=256)
     u = [res.log["da_rad_cmd"].to_numpy() for res in got]
     assert not np.array_equal(u[0], u[1]) and np.array_equal(u[1], u[2])
+
+
+def test_turbulent_runs_with_their_own_matrix_faults_in_one_batch_equal_their_single_runs():
+    """Dryden turbulence with an A_step fault of each run's own factor (and one without): the gust columns of
+    each run's changed model are its own (TurbulentLinearPlant.set_matrices in the single run).  Oracle: each
+    run alone on the per-step loop; logs bit for bit."""
+    fault = 'faults=[{{type="A_step", state="p_radps", of="beta_rad", t_s=0.4, factor={}}}]'
+    runs = [["run.t_final_s=1.2", "run.seed=2", fault.format(f)] for f in ("1.5", "0.5", "1.0")]
+    got = _one_batch_as_its_single_runs(SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml", runs,
+                                        chunk_steps=256)
+    p = [res.log["p_radps"].to_numpy() for res in got]
+    assert not np.array_equal(p[0], p[1])

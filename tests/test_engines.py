@@ -1,7 +1,7 @@
 """The runner's two loops: the compiled closed loop and the per-step loop give the same run.
 
 ``run_scenario`` flies a linear plant with SISO MFSMC, coupled MIMO MFSMC, PID, LQR, INDI (constant B_hat) or
-the model-based SMC, with or without faults and sensors (no turbulence), on the compiled closed loop
+the model-based SMC, with or without faults, sensors and Dryden turbulence, on the compiled closed loop
 (``engine == "compiled"``), everything else on :func:`flightmfsmc.simulation.simulate`.
 Oracle: the per-step loop itself, called directly on the same built scenario: the log must be equal
 bit for bit (every column, the sign of zero included) and the status, reason and stop time equal,
@@ -191,6 +191,13 @@ CASES = [
     (TURB, ["run.t_final_s=2", 'faults=[{type="effectiveness", input="da_rad", t_s=0.5, factor=0.5}, '
             '{type="delay", input="dr_rad", t_s=0.3, samples=2}]']),
     (TURB, ["run.t_final_s=2", "sensors.p_radps={noise_density=1e-3}"]),
+    # ... with matrix faults: the gust columns follow the changed model (a changed beta column of A moves
+    # the side gust's E, a changed p damping the roll gust's), a B entry, and both at one step with a held
+    # command
+    (TURB, ["run.t_final_s=2", 'faults=[{type="A_step", state="p_radps", of="beta_rad", t_s=0.5, factor=1.5}]']),
+    (TURB, ["run.t_final_s=2", 'faults=[{type="A_step", state="p_radps", of="p_radps", t_s=0.7, factor=0.5}, '
+            '{type="B_step", state="r_radps", input="dr_rad", t_s=0.7, factor=0.6}]', "run.controller_every=2"]),
+    (TURB, ["run.t_final_s=2", 'faults=[{type="B_step", state="p_radps", input="da_rad", t_s=1.0, value=-20.0}]']),
     (TURB, ["run.t_final_s=2", 'controller={type="lqr", states=["beta_rad", "p_radps", "r_radps"], '
             'Q_states=[1.0], Q_actuators=[0.0], Q_integrators=[1e4], R=[1.0], model_scale=1.0}']),
 ]

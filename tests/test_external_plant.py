@@ -474,18 +474,25 @@ def test_indi_identifying_online_on_a_python_plant_with_a_dither_flies_compiled(
 
 
 def test_a_matrix_fault_on_a_python_plant_keeps_the_per_step_loop():
-    """A B_step on the turbulent linear plant changes that plant's own matrices and gust columns (its
-    set_matrices, called at the fault's step), which neither compiled loop reproduces: refused by both, and flown
-    by the per-step loop (the same plant without the fault flies the linear loop)."""
-    ov = ["run.t_final_s=1", 'faults=[{type="B_step", state="p_radps", input="da_rad", t_s=0.5, factor=0.5}]']
+    """A B_step changes the plant's own matrices (its set_matrices, at the fault's step), which the loop of a
+    plant stepped in Python does not reproduce: refused there, so zero tuning (which only that loop flies)
+    with a B_step on the turbulent thesis plant keeps the per-step loop.  The linear loop flies the same fault
+    without zero tuning, its gust columns following the changed model as the turbulent plant's set_matrices
+    moves them (oracle: the per-step loop, logs bit for bit)."""
+    bstep = 'faults=[{type="B_step", state="p_radps", input="da_rad", t_s=0.5, factor=0.5}]'
     s = SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml"
+    ov = ["run.t_final_s=1", bstep]
     cfg, path, setup = _built(s, ov)
     reason = batched.unsupported_external(cfg, setup.plant, setup.controller)
     assert reason is not None and "B_step fault on a plant stepped in Python" in reason
-    reason = batched.unsupported(cfg)           # nor the linear loop, which flies the gust without matrix faults
-    assert reason is not None and "B_step fault with [turbulence]" in reason
-    assert run_scenario(s, ov).engine == "python"
-    assert batched.unsupported(_built(s, ["run.t_final_s=1"])[0]) is None
+    assert batched.unsupported(cfg) is None
+    _assert_same_as_per_step(run_scenario(s, ov), _per_step(s, ov))
+    zt = ["plant.aircraft=thesis_lateral", "run.t_final_s=1", bstep,
+          'turbulence={severity="moderate", airspeed_mps=192.0, altitude_m=9144.0, wingspan_m=28.65}']
+    cfg, path, setup = _built(ANY_ROLL, zt)
+    assert "B_step fault on a plant stepped in Python" in batched.unsupported_external(cfg, setup.plant,
+                                                                                         setup.controller)
+    assert run_scenario(ANY_ROLL, zt).engine == "python"
 
 
 # ---- M24, M25: a plant that carries its own sensors or faults (no [sensors]/[faults] table to refuse)

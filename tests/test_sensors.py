@@ -344,6 +344,25 @@ def test_linear_turbulence_enters_through_beta_and_p():
         run_scenario(THESIS / "3_3_3.toml", ["run.t_final_s=0.1", 'turbulence.severity="light"'])
 
 
+def test_the_gust_columns_follow_a_matrix_fault():
+    """After an A_step-like change of the model (the roll equation's sideslip term and roll damping), the two
+    invariants above hold on the new model: a lateral gust of V times the sideslip cancels the sideslip
+    terms, a roll gust equal to p the roll damping (what both loops fly after such a fault)."""
+    out = run_scenario(ROB / "thesis_roll_turbulence_moderate.toml", ["run.t_final_s=0.2"])
+    plant = out.setup.plant
+    A = np.array(plant.A, dtype=float)
+    A[1, 0] *= 1.5          # pdot by beta
+    A[1, 1] *= 0.5          # pdot by p
+    plant.set_matrices(A=A)
+    aug, V = plant.aug, 192.0
+    vg, p0 = 1.3, 0.05
+    y = aug._out_fn([vg / V, 0.0, 0.0, 0.0], [0.0, 0.0, vg, 0.0])
+    assert y[4] == pytest.approx(0.0, abs=1e-15) and y[5] == pytest.approx(0.0, abs=1e-15)
+    y = aug._out_fn([0.0, p0, 0.0, 0.0], [0.0, 0.0, 0.0, p0])
+    assert y[4] == pytest.approx(0.0, abs=1e-15) and y[5] == pytest.approx(A[2, 1] * p0, rel=1e-12)
+    assert np.array_equal(plant.A, A)
+
+
 def test_jsbsim_turbulence_changes_the_trajectory_and_is_seeded():
     f = ROB / "global5000_roll_turbulence_moderate.toml"
     sets = ["run.t_final_s=1.5"]

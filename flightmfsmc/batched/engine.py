@@ -545,6 +545,7 @@ class _Engine:
         :func:`flightmfsmc.metrics.limit_activity`'s rule (the changes in sorted order, from the row after)."""
         from ..metrics import LIMIT_RTOL
         from ..plants.linear import LinearPlant
+        from ..turbulence import TurbulentLinearPlant
 
         self.flt = None
         if not specs[0].faults:
@@ -556,6 +557,13 @@ class _Engine:
             # fault reaches here, unsupported_external): its input gains are the logged effectiveness
             plant = s.plant if s.plant is not None else LinearPlant(s.A, s.B, s.C, s.D, dt, s.state_names,
                                                                     s.input_names, s.output_names, x0=s.x0)
+            if s.gust is not None:
+                # a turbulent linear plant: its matrix faults move the gust columns with the model (the single
+                # run's TurbulentLinearPlant.set_matrices); the loop's model is its augmented one, the gust
+                # outputs' zero rows appended (RunSpec.gust)
+                inner = LinearPlant(s.A, s.B, s.C[:-2], s.D[:-2], dt, s.state_names, s.input_names,
+                                    s.output_names[:-2], x0=s.x0)
+                plant = TurbulentLinearPlant(inner, s.gust[3][0], beta_state=s.gust[3][1], p_state=s.gust[3][2])
             acts = [Actuator(dt, *a) for a in s.actuators]
             fs = FaultSet(s.faults, plant, acts, dt, s.file)
             changes = [sorted((f["t_s"], f["type"], f["rate_limit_ps" if f["type"] == "rate_limit" else
@@ -583,7 +591,12 @@ class _Engine:
                             rate, pos = (v, pos) if kind == "rate_limit" else (rate, v)
                     thr.append(((rate * dt) * (1.0 - LIMIT_RTOL), pos * (1.0 - LIMIT_RTOL)))
                 terms = None
-                if changed:
+                if changed and s.gust is not None:
+                    aug, two = plant.aug, np.zeros((2, plant.aug.D.shape[1]))
+                    terms = (affine_terms(aug.Ad[None], aug.Bd[None]),
+                             affine_terms(np.vstack([aug.C, np.zeros((2, aug.C.shape[1]))])[None],
+                                          np.vstack([aug.D, two])[None]))
+                elif changed:
                     terms = (affine_terms(plant.Ad[None], plant.Bd[None]), affine_terms(plant.C[None], plant.D[None]))
                 steps.append((k, ops, list(fs.gain), [a.max_step for a in acts], [a.position_limit for a in acts],
                               [plant.input_gain(o, i, k * dt) * fs.input_factor(i) for o, i in pairs], thr, terms))

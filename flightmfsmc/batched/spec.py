@@ -179,11 +179,6 @@ def unsupported(cfg):
             return why
     if ctrl.get("zero_tuning", {}).get("enabled"):
         return "controller.zero_tuning.enabled = true (zero tuning identifies online, which is not batched)"
-    if not _inactive("turbulence", cfg.get("turbulence")):
-        for f in cfg.get("faults") or ():
-            if f.get("type") in ("A_step", "B_step"):
-                return (f"an {f['type']} fault with [turbulence] (the gust columns follow the changed model in "
-                        "the turbulent plant's own set_matrices, which the batched engine does not reproduce)")
     return _unknown_key(cfg, ("run", "plant", "actuator"), TOP_KEYS + ("faults", "sensors", "turbulence"))
 
 
@@ -390,8 +385,10 @@ class RunSpec:
         The Dryden turbulence of a linear plant (:class:`flightmfsmc.turbulence.TurbulentLinearPlant`):
         its gust columns ``E`` (n, 2) of the state equation and ``F`` (q, 2) of the outputs (zero rows for
         the two gust outputs, the last two of ``output_names``), and the filters' constants
-        (:meth:`flightmfsmc.turbulence.DrydenGust.parameters`); the gusts are drawn from the run's
-        ``(seed, "turbulence")`` Generator.  ``None``: calm air.
+        (:meth:`flightmfsmc.turbulence.DrydenGust.parameters`), and ``(gust, beta_state, p_state)``: the
+        :class:`~flightmfsmc.turbulence.DrydenGust` and the states it enters by, from which an A_step or
+        B_step fault's new gust columns are made; the gusts are drawn from the run's ``(seed, "turbulence")``
+        Generator.  ``None``: calm air.
     """
 
     dt_s: float
@@ -546,7 +543,10 @@ def run_spec(cfg, file=None, B_scale=None, controller=None):
         tp = apply_turbulence(LinearPlant(A, B, C, D, dt, model["states"], inputs, outputs,
                                           x0=x0 if x0 is not None else model["x0"]), cfg["turbulence"], dt, file)
         F = np.vstack([np.asarray(tp.aug.D, dtype=float)[:, len(inputs):], np.zeros((len(tp.GUST_OUTPUTS), 2))])
-        gust = (np.array(tp.E, dtype=float), F, np.array(tp.gust.parameters(), dtype=float))
+        # (the gust itself and the states it enters by, for an A_step or B_step fault: the gust columns follow
+        # the changed model, flightmfsmc.turbulence.TurbulentLinearPlant.set_matrices)
+        gust = (np.array(tp.E, dtype=float), F, np.array(tp.gust.parameters(), dtype=float),
+                (tp.gust, tp.state_names[tp.ib], tp.state_names[tp.ip]))
         C, D, outputs = tp.C, tp.D, list(tp.output_names)
     act = cfg["actuator"]
     for name in act["per_input"]:
