@@ -466,8 +466,10 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     R[r, c, 1] = R[r, c, 1] + tb
             failed = False
             exciting = False
-            if has_ident and lkind[0] == LAW_MIMO and ident[0][0] == ID_ZERO_TUNING and ident[16][r] < ident[0][3]:
-                # MfsmcMimo.update during zero tuning's excitation: the doublets, the identification, no law
+            if (has_ident and ident[0][0] == ID_ZERO_TUNING and ident[16][r] < ident[0][3]
+                    and (lkind[0] == LAW_MFSMC or lkind[0] == LAW_MIMO)):
+                # zero tuning's excitation (MfsmcSiso.update, MfsmcMimo.update): the doublets, the
+                # identification, no law
                 exciting = True
                 code = _zt_excite(r, Yl, Dl, q, ident, U, in_idx)
                 if code == ZT_NOT_FINITE:
@@ -475,7 +477,9 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                     stop_k[r] = k
                     rows[r] = k
                     return
-                if code == ZT_ENDED:        # the engagement (MfsmcMimo.engage) in Python; on from row k
+                if code == ZT_ENDED:
+                    # the engagement is the controller's own Python (bounds, gains, laws rebuilt): the caller does
+                    # it and resumes at row k with this step's controller done
                     status[r] = PAUSED
                     stop_k[r] = k
                     rows[r] = k
@@ -566,38 +570,21 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                         U[r, in_idx[c]] = acc
                     else:
                         U[r, in_idx[c]] = sw[r, c] / sbown[r, c]
-            if has_ident:
-                if lkind[0] == LAW_MFSMC:
-                    # the online identification of the SISO laws' b_hat, and zero tuning's excitation before it
-                    # engages (flightmfsmc.controllers.mfsmc.MfsmcSiso.update)
-                    (iflags, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg, BL, amp, kzt, smp,
-                     nsmp, exc) = ident
-                    if iflags[0] == ID_ZERO_TUNING and kzt[r] < iflags[3]:
-                        exciting = True
-                        code = _zt_excite(r, Yl, Dl, q, ident, U, in_idx)
-                        if code == ZT_NOT_FINITE:
-                            status[r] = STOPPED_ID_NOT_FINITE
-                            stop_k[r] = k
-                            rows[r] = k
-                            return
-                        if code == ZT_ENDED:
-                            # the engagement is the controller's own Python (bounds, gains, laws rebuilt): the
-                            # caller does it and resumes at row k with this step's controller done
-                            status[r] = PAUSED
-                            stop_k[r] = k
-                            rows[r] = k
-                            return
-                    else:
-                        exc[r] = 0.0
-                        if iflags[0] == ID_ONLINE or iflags[2] != 0:
-                            if _identify(r, Yl, Dl, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax,
-                                         isg, BL, iflags[1], ipar[r, 3]) == RLS_NOT_FINITE:
-                                status[r] = STOPPED_ID_NOT_FINITE
-                                stop_k[r] = k
-                                rows[r] = k
-                                return
-                            for c in range(C):                  # MfsmcSiso._use_identified: b_hat = g_hat c_b
-                                lst[r * C + c, S_G_HAT] = BL[r, c, c] / lpar[r * C + c, P_C_B]
+            if has_ident and lkind[0] == LAW_MFSMC and not exciting:
+                # the online identification of the SISO laws' b_hat (after zero tuning's engagement only with
+                # its adaptation on; flightmfsmc.controllers.mfsmc.MfsmcSiso.update)
+                (iflags, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg, BL, amp, kzt, smp,
+                 nsmp, exc) = ident
+                exc[r] = 0.0
+                if iflags[0] == ID_ONLINE or iflags[2] != 0:
+                    if _identify(r, Yl, Dl, q, iidx, ipar, th, Pm, prv, cur, isc, ierr, iinc, ipp, igain, imax, isg, BL,
+                                 iflags[1], ipar[r, 3]) == RLS_NOT_FINITE:
+                        status[r] = STOPPED_ID_NOT_FINITE
+                        stop_k[r] = k
+                        rows[r] = k
+                        return
+                    for c in range(C):                  # MfsmcSiso._use_identified: b_hat = g_hat c_b
+                        lst[r * C + c, S_G_HAT] = BL[r, c, c] / lpar[r * C + c, P_C_B]
             for c in range(C if lkind[0] < LAW_MIMO and not exciting else 0):
                 j = in_idx[c]
                 if lkind[c] == LAW_MFSMC:
