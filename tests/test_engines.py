@@ -79,6 +79,9 @@ CASES = [
                                            "controller.identification.dither_hold_steps=7", "run.seed=3"]),
     (THESIS / "3_3_6_yaw_online_B.toml", ["run.t_final_s=2", "controller.identification.dither_amplitude=0.02",
                                           "run.controller_every=2"]),
+    (THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=1", "controller.identification.dither_amplitude=0.01",
+                                           "controller.identification.dither_hold_steps=7", "run.seed=3",
+                                           'controller.memory="command1"']),      # a memory the law reads
     (SCENARIOS / "baselines/3_3_4_roll_indi.toml", ["run.t_final_s=2", 'controller.adaptive="rls"',
                                                     "controller.identification.dither_amplitude=0.01"]),
     # INDI with B identified online (adaptive = "rls"): the comparison study's regressors, a guess wrong by
@@ -414,3 +417,23 @@ def _assert_same_run(scenario, overrides):
     out, ref = run_scenario(scenario, overrides), _per_step(scenario, overrides)
     assert ref.status == "ok" and len(ref.log) > 1000    # it flew
     _assert_same_as_per_step(out, ref)
+
+
+def test_a_log_row_width_that_is_not_the_logs_is_refused_before_the_loop_writes(monkeypatch):
+    """The engine compares its row width with the log's columns before any compiled call: a wrong width (here
+    one too many) is a RuntimeError naming both, with the loop never entered (a narrower buffer than the row
+    the loop writes would be overrun)."""
+    from flightmfsmc import batched
+    from flightmfsmc.batched import engine as eng
+
+    width = eng.log_width
+    monkeypatch.setattr(eng, "log_width", lambda *a, **k: width(*a, **k) + 1)
+
+    def never(*a, **k):
+        raise AssertionError("the loop ran")
+
+    for name in ("closed_loop_chunk", "closed_loop_chunk_parallel", "closed_loop_one"):
+        monkeypatch.setattr(eng, name, never)
+    spec = batched.run_spec(*scn.load(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.2"]))
+    with pytest.raises(RuntimeError, match="row has"):
+        batched.simulate_spec(spec)

@@ -76,14 +76,15 @@ CASES = [
     # loop refuses and the Python-plant loop flies
     (THESIS / "3_3_4_roll.toml", ["run.t_final_s=3", "controller.identification.enabled=true"]),
     (G5, ["run.t_final_s=3", "controller.identification.enabled=true"]),        # ... and on JSBSim
-    # the identification's dither added to the SISO laws' commands (and held in their memory), on the
-    # thesis model and on JSBSim, and after zero tuning's engagement
+    # the identification's dither added to the SISO laws' commands, on the thesis model and on JSBSim, and
+    # with a memory the laws read (command1: the dithered command is what they hold)
     (THESIS / "3_3_4_roll.toml", ["run.t_final_s=3", "controller.identification.enabled=true",
                                   "controller.identification.dither_amplitude=0.01", "run.seed=5"]),
     (G5, ["run.t_final_s=2", "controller.identification.enabled=true",
           "controller.identification.dither_amplitude=0.005", "controller.identification.dither_hold_steps=3"]),
-    (ANY_ROLL, ["run.t_final_s=2", "plant.aircraft=thesis_lateral",
-                "controller.identification.dither_amplitude=0.01"]),
+    (THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.25", "controller.identification.enabled=true",
+                                  "controller.identification.dither_amplitude=0.01", "run.seed=5",
+                                  'controller.aileron.memory="command1"', 'controller.rudder.memory="command1"']),
     # zero tuning on the thesis's linear model, and that model wrapped by the seeded Dryden turbulence (a
     # plant object whose step draws from its own generator)
     (THESIS / "ablation/3_3_4_roll_zero_tuning.toml", ["run.t_final_s=4"]),
@@ -707,3 +708,25 @@ def test_a_subclass_of_an_example_plant_with_its_own_step_is_called_back():
     assert setup.plant.compiled_form() is None
     got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
     assert calls[0] == 300 and got.summary["status"] == "ok"
+
+
+def test_a_dither_given_to_a_zero_tuning_controller_waits_for_the_engagement():
+    """A controller built by hand with zero tuning and a dither (no scenario table makes the pair): the dither
+    starts after the excitation, as MfsmcSiso.update adds it only to the laws' commands.  Oracle: the per-step
+    loop on the same controller; logs bit for bit over several chunks."""
+    from flightmfsmc.identification import Dither
+
+    ov = ["plant.aircraft=thesis_lateral", "run.t_final_s=2"]
+    runs = []
+    for _ in range(2):
+        cfg, path, setup = _built(ANY_ROLL, ov)
+        assert setup.controller.zt is not None and setup.controller.dither is None
+        setup.controller.dither = Dither(0.01, 7, 2)
+        runs.append((cfg, path, setup))
+    (cfg, path, setup), (cfg2, _, setup2) = runs
+    got = batched.simulate_spec(batched.external_spec(cfg, setup, path), chunk_steps=70)
+    ref = _per_step_built(cfg2, setup2)
+    _same_log(got.log, ref.log)
+    flag = got.log["zt_excitation_flag"].to_numpy()
+    u = got.log["da_rad_cmd"].to_numpy()
+    assert flag[0] == 1.0 and flag[-1] == 0.0 and np.any(u[flag == 0.0] != 0.0)
