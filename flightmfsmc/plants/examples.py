@@ -146,8 +146,7 @@ class ExamplePlant:
 
     def step(self, d):
         self._d[:] = d
-        example_step(self.kind, self._par, self.dt, self.substeps, self.k, self._x, self._d, self._y,
-                          self._work)
+        example_step(self.kind, self._par, self.dt, self.substeps, self.k, self._x, self._d, self._y, self._work)
         self.k += 1
         self.t = self.k * self.dt
         return self._y.tolist()
