@@ -739,12 +739,17 @@ class _Engine:
                     if int(round(t_s / self.dt)) + 1 <= rows - 1 and math.isfinite(v):
                         (self.m_rate_on if kind == "rate_limit" else self.m_pos_on)[c, r] = True
 
+    def _identifying_controllers(self, specs):
+        """Each run's built controller whose online identification (and dither) the loop reproduces: the law over
+        all channels (MIMO, INDI) of :meth:`_whole_laws`, else the SISO pair the spec carries (``None`` without)."""
+        return self._whole_ctrls if self.lkind[0] in (LAW_MIMO, LAW_INDI) else [s.controller for s in specs]
+
     def _identification(self, specs):
         """The arrays of each run's online identification and zero tuning (:attr:`ident`), from its
         controller reset (:attr:`RunSpec.controller`; placeholders without one), and the laws' states
         after that reset (the identification's initial ``b_hat`` is in them)."""
         N, C = self.N, self.C
-        ctrls = self._whole_ctrls if self.lkind[0] in (LAW_MIMO, LAW_INDI) else [s.controller for s in specs]
+        ctrls = self._identifying_controllers(specs)
         self.n_id_diag = 0
         self._id_names = None
         if getattr(ctrls[0], "identifier", None) is None:      # (a built baseline's: no identification)
@@ -799,7 +804,7 @@ class _Engine:
         """The loop's ``dith`` block (:attr:`dith`) when the runs' controllers carry the identification's
         dither (``None`` otherwise): each run's ``Dither``, reset with its controller in :meth:`_identification`,
         draws its levels between calls of the loop (:meth:`_top_up_dither`)."""
-        ctrls = self._whole_ctrls if self.lkind[0] in (LAW_MIMO, LAW_INDI) else [s.controller for s in specs]
+        ctrls = self._identifying_controllers(specs)
         dithers = [getattr(c, "dither", None) for c in ctrls]
         self.dith, self._dithers = None, None
         if dithers[0] is None:
