@@ -63,6 +63,15 @@ CASES = [
     (THESIS / "3_3_3.toml", ["run.t_final_s=3", "plant.substeps=3"]),
     (THESIS / "3_3_5_var_bl.toml", ["run.t_final_s=4"]),
     (THESIS / "3_3_5_const_bl.toml", ["run.t_final_s=3", "plant.B_variation_amplitude=0.0"]),
+    # input faults on the example systems whose gains vary: the logged gain is b(t_k) times the input's factor
+    # (0 stuck); an effectiveness loss, a stuck surface and a delay, the controller every 1 and 3 steps
+    (THESIS / "3_3_1_bvar.toml", ["run.t_final_s=2", 'faults=[{type="effectiveness", input="u_nd", t_s=0.5, '
+                                  'factor=0.5}, {type="effectiveness", input="u_nd", t_s=1.2, factor=0.6}]']),
+    (THESIS / "3_3_1_bvar.toml", ["run.t_final_s=2", "run.controller_every=3",
+                                  'faults=[{type="stuck", input="u_nd", t_s=1.0}]']),
+    (THESIS / "3_3_5_var_bl.toml", ["run.t_final_s=2", 'faults=[{type="effectiveness", input="u2_nd", t_s=0.4, '
+                                    'factor=0.7}, {type="delay", input="u1_nd", t_s=0.3, samples=4}]']),
+    (THESIS / "3_3_2.toml", ["run.t_final_s=2", 'faults=[{type="stuck", input="u1_nd", t_s=0.7, value=0.1}]']),
     # zero tuning (the excitation, the identification, the engagement in Python, the adaptation after it)
     # on JSBSim: the fleet's three manoeuvres, one on another aircraft, one with the adaptation off
     (ANY / "roll_step.toml", []),
@@ -199,22 +208,16 @@ def test_what_the_compiled_loop_does_not_fly_on_a_python_plant_goes_to_the_per_s
         batched.external_spec(cfg, setup, path)
 
 
-def test_a_plant_whose_gains_vary_in_time_flies_compiled_unless_a_fault_or_its_own_step_needs_python():
+def test_a_plant_whose_gains_vary_in_time_flies_compiled_unless_its_own_step_needs_python():
     """The thesis's example systems fly the compiled loop with gains that vary in time (their logged ``b_true``
-    read at each controller step in the loop: CASES checks the logs).  The per-step loop keeps them, with
-    the reason, under a fault (the loop scales constant gains by a fault's input factor only) and when the
-    plant's step is not the compiled one (replaced on the instance: the gains are then the plant's to log);
-    a plant with constant gains and its step replaced is called back through Python."""
+    read at each controller step in the loop: CASES checks the logs), under input faults too.  The per-step
+    loop keeps them, with the reason, when the plant's step is not the compiled one (replaced on the
+    instance: the gains are then the plant's to log); a plant with constant gains and its step replaced is
+    called back through Python."""
     cfg, path, setup = _built(THESIS / "3_3_1_bvar.toml")
     assert setup.plant.gains_time_varying
     assert batched.unsupported_external(cfg, setup.plant, setup.controller) is None
     assert run_scenario(THESIS / "3_3_1_bvar.toml", ["run.t_final_s=0.5"]).engine == "compiled"
-    fault = ['faults=[{type="effectiveness", input="u_nd", t_s=0.2, factor=0.5}]', "run.t_final_s=0.5"]
-    cfg, path, setup = _built(THESIS / "3_3_1_bvar.toml", fault)
-    assert "faults on a plant whose input gains vary" in batched.unsupported_external(cfg, setup.plant,
-                                                                                        setup.controller)
-    out = run_scenario(THESIS / "3_3_1_bvar.toml", fault)
-    assert out.engine == "python" and out.summary["status"] == "ok"
     cfg, path, setup = _built(THESIS / "3_3_1_bvar.toml")
     setup.plant.step = setup.plant.step         # the bound method, now the instance's own
     assert setup.plant.compiled_form() is None
@@ -687,6 +690,41 @@ def test_an_example_plant_with_one_constant_and_one_varying_gain_logs_the_varyin
     k = log["k"].to_numpy()
     want = np.array([1.0 * math.sin((kk - kk % 2) * 0.001) + 3.0 for kk in k])
     assert np.array_equal(b2, want) and np.all(b1 == 5.0)
+
+
+@pytest.mark.parametrize("every", [1, 2])
+def test_a_varying_gain_under_input_faults_is_logged_as_the_closed_form_times_the_fault_factor(every):
+    """3.3.1 with b(t) = 2 sin(t) + 3 (its [plant] table), an effectiveness factor 0.5 from t = 0.2 s, a second one
+    of 0.6 from 0.3 s (they multiply) and the surface stuck from 0.4 s, flown compiled.  Oracle: the closed form
+    of the logged ``b_true`` column, ``(2 sin(t_c) + 3) f(t)``, with t_c the time of the last controller step
+    (the fault steps' own rows hold the previous value; the row after a fault step the new factor at the fault
+    step's time, as the per-step loop logs it): f = 1, 0.5, 0.3 and 0 when stuck; bit for bit (the same sine,
+    one product)."""
+    ov = ["run.t_final_s=0.5", f"run.controller_every={every}",
+          'faults=[{type="effectiveness", input="u_nd", t_s=0.2, factor=0.5}, {type="effectiveness", input="u_nd", '
+          't_s=0.3, factor=0.6}, {type="stuck", input="u_nd", t_s=0.4}]']
+    out = run_scenario(THESIS / "3_3_1_bvar.toml", ov)
+    assert out.engine == "compiled"
+    log = out.log
+    b = log[[c for c in log.columns if "b_true" in c][0]].to_numpy()
+    dt = 0.001
+
+    def factor(kk):      # what the faults of the steps before row kk leave (a fault fires after its row)
+        f = 1.0
+        if kk > 200:
+            f = f * 0.5
+        if kk > 300:
+            f = f * 0.6
+        return 0.0 if kk > 400 else f
+
+    want = []
+    for kk in log["k"].to_numpy():
+        kc = kk - kk % every                # the last controller step
+        kf = max([k for k in (200, 300, 400) if kc <= k < kk] or [-1])     # a fault step after it, before kk
+        t = (kf if kf >= 0 else kc) * dt
+        want.append((2.0 * math.sin(t) + 3.0) * factor(kk))
+    assert np.array_equal(b, np.array(want))
+    assert b[-1] == 0.0 and b[250] == (2.0 * math.sin((250 - 250 % every) * dt) + 3.0) * 0.5
 
 
 def test_a_subclass_of_an_example_plant_with_its_own_step_is_called_back():

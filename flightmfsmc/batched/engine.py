@@ -460,8 +460,10 @@ class _Engine:
         self.Xn = np.empty_like(self.X)
         flags = np.array([f0.kind, f0.substeps, int(any(f.varying for f in forms))], dtype=np.int64)
         gidx = np.array([f0.gain_of.get(pair, -1) for pair in pairs], dtype=np.int64)
+        # the input of each logged gain: a fault's factor on that input scales it (simulation's true_gains)
+        gin = np.array([list(self.plants[0].input_names).index(i) for _, i in pairs], dtype=np.int64)
         return (flags, np.ascontiguousarray(np.stack([f.par for f in forms]), dtype=float),
-                np.zeros((self.N, EXAMPLE_WORK * max(1, f0.x.shape[0]))), gidx)
+                np.zeros((self.N, EXAMPLE_WORK * max(1, f0.x.shape[0]))), gidx, gin)
 
     def _plant_step(self, r):
         """Advance run ``r``'s plant stepped through Python from its input (``Dp[r]``, with faults what they leave

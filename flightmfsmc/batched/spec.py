@@ -191,7 +191,7 @@ def unsupported_external(cfg, plant, controller=None):
     constants, with B identified online or with zero tuning, INDI with its built constants or with B
     identified online (a dither in either identification), and the PID, LQR and SMC controllers with their
     built constants, turn coordination included, on a plant whose input gains do not vary in time (or a
-    compiled example system whose gains do, without faults), with the scenario's sensors and input faults
+    compiled example system whose gains do), with the scenario's sensors and input faults
     (no A_step or B_step: the plant's own matrices are not the loop's) and no other instrumentation between
     it and the laws (turbulence a plant models inside its own step, as JSBSim does, is the plant's).  Any
     plant object qualifies, a linear one too (what the linear loop of :func:`unsupported` refuses, zero
@@ -245,12 +245,10 @@ def unsupported_external(cfg, plant, controller=None):
     if getattr(inst, "faults", None) is not None and inst.faults.matrix:
         return "an A_step or B_step fault on a plant stepped in Python (its set_matrices is not compiled)"
     if getattr(plant, "gains_time_varying", True):
-        # the compiled example systems log their varying gains in the loop (flightmfsmc.kernels.examples); the
-        # gains a fault's input factor scales are worked out once per fault step, for constant gains only
+        # the compiled example systems log their varying gains in the loop (flightmfsmc.kernels.examples), times
+        # what an input fault leaves of their input
         if not callable(getattr(plant, "compiled_form", None)) or plant.compiled_form() is None:
             return "a plant whose input gains vary in time (their log column is read at every step)"
-        if cfg.get("faults"):
-            return "faults on a plant whose input gains vary in time (the gains they scale are logged per fault step)"
     dt = cfg.get("run", {}).get("dt_s")
     if getattr(plant, "dt", None) != dt:
         return (f"a plant whose step dt = {getattr(plant, 'dt', None)!r} s is not run.dt_s = {dt!r} s (its actuators, "

@@ -142,7 +142,7 @@ BLOCK_LAYOUTS = {
     "flt": "f2 f2 f2 i2 f2 f3 i2 i2 i2 i1 i2 i2 i2 i2 f2 f3 f3 f3 f3 f4 i2 i4 i4 f4 i4 i4 f4",
     "sen": "f2 f2 i1 i1 i1 i2 f3 i3 f3 f3 f3 f3 i2 i1",
     "gust": "f2 f2 f2 f2 i1 i1",
-    "cpl": "i1 f2 f2 i1",
+    "cpl": "i1 f2 f2 i1 i1",
     "dith": "f3 i1",
 }
 _KINDS = {"f": np.float64, "i": np.int64}
@@ -617,12 +617,17 @@ def _run_chunk(r, k0, k1, n_steps, every, dt, ev_dt, k_after, k_from_lim, lp_a, 
                 dith[1][r] = i_d + 1
         if new_ctrl and cpl_varying:
             # a compiled example plant whose gains vary: the logged ones at t_k, read with the controller's
-            # step (the per-step loop's true_gains(k dt)); here, after the law, a law that failed leaves them
-            cg = cpl[3]
+            # step (the per-step loop's true_gains(k dt)); here, after the law, a law that failed leaves them.
+            # With faults, times what they leave of the gain's input (FaultSet.input_factor: 0 when stuck)
+            cg, cin = cpl[3], cpl[4]
             tk = k * dt
             for i in range(cg.shape[0]):
                 if cg[i] >= 0:
-                    lgain[r, i] = coefficient(cpl[1][r], cg[i], tk)
+                    v = coefficient(cpl[1][r], cg[i], tk)
+                    if has_flt:
+                        j = cin[i]
+                        v = v * (0.0 if flt[3][r, j] != 0 else flt[2][r, j])
+                    lgain[r, i] = v
         # ---- metrics of row k
         after = k >= k_after
         late = k >= k_from_lim
@@ -1066,8 +1071,9 @@ _DOC = """Advance every running run from plant step ``k0`` to ``k1`` (exclusive)
         A plant compiled in :mod:`.examples` in place of the linear one (absent: none; ``plant_step`` is then
         ``None`` and ``sc .. of`` are not read): its kind, RK4 substeps and whether a logged gain varies in
         time (3,) int64, the coefficients (N, P), RK4 scratch (N, ``WORK`` n) and, per logged effectiveness
-        value, the coefficient it is (n_gains,) int64 (-1: none, the value stays as given); ``X`` is its
-        state.  Varying gains are logged at ``t_k`` at each controller step.
+        value, the coefficient it is (n_gains,) int64 (-1: none, the value stays as given) and the plant input
+        it is the gain of (n_gains,) int64; ``X`` is its state.  Varying gains are
+        logged at ``t_k`` at each controller step (with faults: times the input's gain factor, 0 when stuck).
     dith : tuple of arrays
         The identification's dither (absent: none): each run's levels of its next controller steps (N, n_buf,
         C) -- the caller fills them from each run's ``Dither`` between calls -- and the place of the next one
