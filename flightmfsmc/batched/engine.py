@@ -14,7 +14,9 @@ run only as that loop would.
 """
 from __future__ import annotations
 
+import ctypes
 import math
+import struct
 import threading
 from dataclasses import dataclass
 
@@ -438,6 +440,12 @@ class _Engine:
         if self.plants is not None and self.cpl is None:
             # serial: the plant's step holds the GIL (a single run: the per-run function called from Python)
             self.kernel = closed_loop_one if N == 1 else closed_loop_chunk
+            # the call back's reads of the inputs and writes of the outputs, through the buffers of the loop's
+            # own arrays (a ctypes view of each run's input row; struct into Y's row): 0.1 and 0.16 us, against
+            # 0.17 us for ndarray.tolist and 0.47 us for Y[r] = y (a list of q floats), at every plant step
+            self._in_rows = [(ctypes.c_double * self.m).from_address(self._plant_in[r].ctypes.data) for r in range(N)]
+            self._put_y = struct.Struct(f"{q}d").pack_into
+            self._y_bytes = memoryview(self.Y).cast("B")
             self._step_pointer = plant_step_pointer(self._plant_step)    # alive as long as the engine
         else:
             self.kernel = (closed_loop_one if N == 1 else closed_loop_chunk_parallel if _use_parallel(N, parallel)
@@ -471,15 +479,16 @@ class _Engine:
         raised kept in :attr:`errors` (called by the compiled loop).  Outputs that are not ``q`` numbers are
         a broken plant, not a diverged run: a TypeError (re-raised, as the per-step loop raises on them)."""
         try:
-            y = self.plants[r].step(self._plant_in[r].tolist())
+            y = self.plants[r].step(self._in_rows[r][:])
         except BaseException as exc:    # carried past the compiled code, judged by run()
             self.errors[r] = exc
             return 1
         try:
-            if len(y) != self.q:
+            q = self.q
+            if len(y) != q:
                 raise ValueError
-            self.Y[r] = y
-        except Exception:           # no length, or not numbers (numpy's conversion)
+            self._put_y(self._y_bytes, 8 * q * r, *y)
+        except Exception:           # no length, or not numbers (struct's conversion to double)
             self.errors[r] = _not_outputs(y, self.q, self.plants[r], "step")
             return 1
         return 0
