@@ -10,6 +10,11 @@
    log apart; the frame takes the block as it is) against row-major (a step writes its values to one
    contiguous row, then one transposed copy makes the frame's columns contiguous), for 10,001 rows of
    about the 3.3.4 roll case's width.
+3. The column stride of that buffer in the engine itself: the 3.3.4 roll case (10 s) through
+   :func:`flightmfsmc.batched.simulate_spec` with the log kept and the command line's chunk of 16,384 steps,
+   its columns padded to one cache line past a multiple of 4 KiB
+   (:func:`flightmfsmc.batched.engine.log_columns_stride`), against columns exactly a chunk long (a power
+   of two: every column of a row in the same cache sets); the two logs are checked equal.
 
 The machine is shared and its speed drifts (about +-30 % between processes), so each pair is timed
 interleaved (``--repeats`` rounds, each round both codes once), and the median of the per-round
@@ -154,6 +159,33 @@ def main(argv=None):
     t_r, t_c, ratio = _interleaved(rows_then_transpose, columns, args.repeats)
     print(f"log of {rows} rows x {width} values: row-major writes + transposed copy {t_r * 1e3:.2f} ms, column-major "
           f"writes {t_c * 1e3:.2f} ms; column-major / row-major median ratio {ratio:.2f}")
+    _stride(args.repeats)
+
+
+def _stride(repeats):
+    from flightmfsmc import batched, scenario as scn
+    from flightmfsmc.batched import engine
+
+    spec = batched.run_spec(*scn.load(ROOT / "scenarios" / "thesis" / "3_3_4_roll.toml"))
+    padded = engine.log_columns_stride
+    logs = {}
+
+    def run(stride, key):
+        def go():
+            engine.log_columns_stride = stride
+            try:
+                logs[key] = batched.simulate_spec(spec, chunk_steps=16384).log
+            finally:
+                engine.log_columns_stride = padded
+        return go
+
+    pad, pow2 = run(padded, "padded"), run(lambda rows: int(rows), "power of two")
+    pad(), pow2()
+    if not logs["padded"].equals(logs["power of two"]):
+        raise SystemExit("the two column strides gave different logs")
+    t_p, t_2, ratio = _interleaved(pad, pow2, repeats)
+    print(f"engine, 3.3.4 roll 10 s with its log, chunk 16384: columns padded to {padded(16384)} values "
+          f"{t_p * 1e3:.2f} ms, columns of 16384 {t_2 * 1e3:.2f} ms; power-of-two / padded median ratio {ratio:.2f}")
 
 
 if __name__ == "__main__":

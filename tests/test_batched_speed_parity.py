@@ -227,6 +227,23 @@ def test_kept_blocks_are_handed_over_as_views_and_a_short_tail_is_copied(chunk, 
     assert all(not b.flags.owndata for b in seen[:-1]) and (not seen[-1].flags.owndata) == tail_is_view
 
 
+@pytest.mark.parametrize("rows", [1, 511, 512, 1001, 10001, 16384, 16385, 65536])
+def test_log_columns_start_one_cache_line_apart_modulo_4_kib(rows):
+    """The log buffer's columns hold at least a chunk's rows and are one 64-byte cache line longer than a
+    multiple of 4 KiB, so that the columns a step writes fall into different cache sets (columns a power of two
+    apart share their sets).  Oracle: the byte arithmetic of the buffer the engine allocates (its strides)."""
+    from flightmfsmc.batched import simulate_spec
+    from flightmfsmc.batched.engine import log_columns_stride
+
+    n = log_columns_stride(rows)
+    assert rows <= n < rows + 512 + 8 and (n * 8) % 4096 == 64
+    bufs = []
+    spec = run_spec(*scn.load(PID_ROLL, ["run.t_final_s=0.05"]))
+    simulate_spec(spec, keep_log=True, chunk_steps=rows, on_chunk=lambda e, k: bufs.append(e.logbuf) and False)
+    assert bufs and all(b.flags.c_contiguous and b.strides[1] % 4096 == 64 and b.shape[2] >= min(rows, 51)
+                        for b in bufs)
+
+
 def test_run_spec_ignores_a_given_controller_when_B_scale_is_given():
     """``run_spec(controller=...)`` takes the controller scenario.build made of the same configuration; with
     an explicit ``B_scale`` that controller belongs to another plant and must not be used (oracle: the same

@@ -58,7 +58,7 @@ from .spec import (AMPLITUDE_FIELDS, LAW_OF_TYPE, ZERO_DIVISION, exact_key, pid_
                    whole_controller)
 
 
-__all__ = ["coordination_arrays", "BatchResult", "simulate_batched", "simulate_spec", "log_columns"]
+__all__ = ["coordination_arrays", "BatchResult", "simulate_batched", "simulate_spec", "log_columns", "log_columns_stride"]
 
 
 def _smc_arrays(ctrls, C):
@@ -495,10 +495,16 @@ class _Engine:
 
     # ------------------------------------------------------------ set-up
     def _new_logbuf(self):
-        """A buffer for one chunk of the kept runs' rows: (n_keep, log width, chunk steps), column-major
-        per run, so a chunk's block of one run is handed to :attr:`hist` as it is (no copy) and each log
-        column of it is contiguous."""
-        return np.empty((max(1, len(self.keep)), self.width, self.chunk_steps if self.keep else 1))
+        """A buffer for one chunk of the kept runs' rows: (n_keep, log width, columns of at least chunk steps),
+        column-major per run, so a chunk's block of one run is handed to :attr:`hist` as it is (no copy) and
+        each log column of it is contiguous.
+
+        Each column is one cache line longer than a multiple of 4 KiB (:func:`log_columns_stride`): each step
+        writes one value into every column, and columns a power of two apart (the default chunk of 16,384
+        steps) all fall into the same cache sets, which evict one another at every step (measured on the
+        thesis 3.3.4 case, 10 s, 48 log columns: the loop 2.7-3.0 ms, against 1.7-2.0 ms padded)."""
+        return np.empty((max(1, len(self.keep)), self.width,
+                         log_columns_stride(self.chunk_steps) if self.keep else 1))
 
     def _laws(self, specs, cdt):
         C, N = self.C, self.N
@@ -1420,6 +1426,12 @@ def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chu
     """
     engine = _Engine([spec], [0] if keep_log else [], history_every, chunk_steps, parallel=False)
     return engine.run(on_chunk)[0]
+
+
+def log_columns_stride(rows):
+    """Values per column of a log buffer of ``rows`` rows: ``rows`` rounded up to a multiple of 512 (4 KiB of
+    float64), plus 8 (one 64-byte cache line), so that consecutive columns start in consecutive cache sets."""
+    return -(-int(rows) // 512) * 512 + 8
 
 
 def log_columns(engine):
