@@ -27,8 +27,8 @@ def test_bench_laws_times_every_law_against_the_code_before_it(capsys):
 
 
 def test_bench_layout_compares_codes_that_compute_the_same_values(capsys):
-    """The layout benchmark's two pairs run and agree (it exits with a message when the previous affine map,
-    rebuilt from today's terms, or the two log layouts give other values: a change of ``affine_terms``'
+    """The layout benchmark's three pairs run and agree (it exits with a message when the previous affine map,
+    rebuilt from today's terms, the two log layouts or the engine's two column strides give other values: a change of ``affine_terms``'
     format that the benchmark's conversion no longer matches fails here); its rows parse, times positive."""
     spec = importlib.util.spec_from_file_location("bench_layout", ROOT / "benchmarks" / "bench_layout.py")
     mod = importlib.util.module_from_spec(spec)
@@ -38,5 +38,7 @@ def test_bench_layout_compares_codes_that_compute_the_same_values(capsys):
     plant = re.search(r"two loops ([\d.]+) ns per step, one loop with a source test ([\d.]+) ns; old / new median "
                       r"ratio ([\d.]+)", out)
     log = re.search(r"row-major writes \+ transposed copy ([\d.]+) ms, column-major writes ([\d.]+) ms", out)
-    assert plant and log, out
-    assert all(float(v) > 0 for v in plant.groups() + log.groups())
+    stride = re.search(r"columns padded to (\d+) values ([\d.]+) ms, columns of 16384 ([\d.]+) ms", out)
+    assert plant and log and stride, out
+    assert all(float(v) > 0 for v in plant.groups() + log.groups() + stride.groups())
+    assert int(stride.group(1)) == 16392       # 32 x 512 + 8: one cache line past 128 KiB
