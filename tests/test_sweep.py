@@ -527,3 +527,48 @@ values = ["none", "rls"]
         'values = ["none", "rls"]', 'values = [[8.8], [12.0]]')
     fixed = Plan(*load_sweep(_write(tmp_path, gains, "gains.toml")))
     assert choose_engine(fixed) == ("batched", "linear plant and indi, every varied key and metric supported")
+
+
+@pytest.mark.parametrize("base, key, low, high", [
+    ("3_3_2.toml", "plant.b_high", 5.0, 7.0),                # the coupled pair, SISO laws, varying gains
+    ("3_3_1_bvar.toml", "controller.u.eta", 0.5, 3.0),       # one channel, varying b
+    ("3_3_5_var_bl.toml", "plant.B_variation_amplitude", 0.0, 0.4)])  # the MIMO law, coupled B(t)
+def test_a_sweep_of_an_example_system_runs_batched_as_its_single_runs(tmp_path, base, key, low, high):
+    """A sweep whose base is one of the thesis's example systems (compiled plants, not linear) takes the batched
+    engine: each run's own plant, built from its own parameters, stepped in the compiled loop, the runs over
+    the cores.  Oracle: the same sweep on single runs of the per-step loop (the plants' Python classes):
+    the same runs and statuses, every metric to 1e-10 relative (the on-the-fly sums), and the runs really
+    differ (the varied key reached each plant or law)."""
+    path = (THESIS / base).resolve()
+    cfg = scn.load(path)[0]
+    if key.startswith("plant.") and key.split(".")[1] not in cfg["plant"]:
+        pytest.fail(f"{base} has no {key}")
+    ch = list(cfg["channels"])
+    text = f'''
+[sweep]
+base = "{path.as_posix()}"
+seed = 3
+runs = 5
+engine = "auto"
+set = ["run.t_final_s=1.0"]
+metrics = ["max_error_pct", "rms_error", "max_abs_u", "chatter_index", "sliding_condition_pct"]
+history_samples = 0
+worst = 0
+[[sweep.params]]
+key = "{key}"
+dist = "uniform"
+low = {low}
+high = {high}
+'''
+    if key == "plant.b_high":
+        text = text.replace(f"low = {low}\nhigh = {high}", f"low = {low}\nhigh = {high}\nshape = [2]")
+    a = run_sweep(_write(tmp_path, text, "a.toml"), tmp_path / "a", progress=False, figures=False)
+    single = text.replace('engine = "auto"', 'engine = "single"').replace("set = [", """set = ['run.engine="python"', """)
+    s = run_sweep(_write(tmp_path, single, "s.toml"), tmp_path / "s", progress=False, figures=False)
+    assert set(a["engine"]) == {"batched"} and set(s["engine"]) == {"single"} and len(a) == 5
+    pd.testing.assert_frame_equal(a[["run", "seed", "status"]], s[["run", "seed", "status"]])
+    outs = [cfg["channels"][c]["y"] for c in ch]
+    cols = [c for c in a.columns if c.startswith(tuple(f"{y}." for y in outs))]
+    assert cols
+    np.testing.assert_allclose(a[cols].to_numpy(float), s[cols].to_numpy(float), rtol=1e-10, atol=0)
+    assert a[f"{outs[0]}.rms_error"].nunique() == 5

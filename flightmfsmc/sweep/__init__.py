@@ -6,7 +6,7 @@ optionally scaling the base value), the deterministic generation of every run's 
 the execution backends (``local``, ``processes``, ``dask``) that send scenario paths and
 ``key=value`` overrides (never plants) to the workers (the ``processes`` pool itself is
 :mod:`flightmfsmc.workerpool`; what becomes of a job whose worker dies is decided here), the choice
-between the batched linear engine (:mod:`flightmfsmc.batched`) and single runs
+between the batched engine (:mod:`flightmfsmc.batched`) and single runs
 (:func:`flightmfsmc.runner.run_scenario`), the rows of runs whose worker process dies (``failed``;
 the sweep goes on), the incremental, resumable results table, the decimated and kept histories, and
 the aggregation (percentiles, failure rate, worst cases with the command that re-runs them,

@@ -1,6 +1,7 @@
 """The engines of a sweep and the job a worker runs: one job's runs in, their table rows and histories out.
 
-Owns the choice between the batched linear engine (:mod:`flightmfsmc.batched`) and single runs
+Owns the choice between the batched engine (:mod:`flightmfsmc.batched`: linear plants, and the compiled
+example systems with each run's own plant) and single runs
 (:func:`flightmfsmc.runner.run_scenario`) (:func:`choose_engine`), :func:`run_job` (the function
 every backend sends to its workers, pickled by reference: it must stay importable as
 ``flightmfsmc.sweep.jobs.run_job``), the rows of a run (:func:`metric_row`) and the decimated
@@ -18,16 +19,42 @@ from .. import batched
 from .. import scenario as scn
 from ..errors import ScenarioError
 
-__all__ = ["KNOWN_TABLES", "choose_engine", "metric_row", "run_job"]
+__all__ = ["KNOWN_TABLES", "choose_engine", "compiled_plant_spec", "metric_row", "run_job"]
 
 
 KNOWN_TABLES = ("meta", "run", "plant", "actuator", "channels", "controller")
+#: plant types not built to look for a compiled form: linear plants (batched as such, or refused for a reason of
+#: their own) and JSBSim aircraft (a trim and linearization per build, and stepped through Python)
+NOT_COMPILED = ("linear", "jsbsim", "aircraft")
+
+
+def compiled_plant_spec(cfg, file):
+    """``(spec, None)`` for a run whose plant is compiled but not linear (the thesis's example systems,
+    ``compiled_form()``), which the batched engine steps in its loop with the run's own plant
+    (:func:`flightmfsmc.batched.external_spec`); else ``(None, why)``.  A plant stepped through Python
+    (a JSBSim aircraft) is not batched: its runs would share one thread."""
+    setup = scn.build(cfg, file)
+    form = getattr(setup.plant, "compiled_form", None)
+    if not callable(form) or form() is None:
+        return None, f"plant type {cfg['plant'].get('type')!r} (neither linear nor compiled)"
+    why = batched.unsupported_external(cfg, setup.plant, setup.controller)
+    if why is not None:
+        return None, why
+    return batched.external_spec(cfg, setup, file), None
 
 
 def choose_engine(plan):
     """``(engine, reason)``: the engine a sweep uses and why, in words."""
     want = plan.cfg["engine"]
     why = batched.unsupported(plan.base_cfg)
+    compiled_plant = False
+    if why is not None and plan.base_cfg.get("plant", {}).get("type") not in NOT_COMPILED:
+        try:
+            spec, _ = compiled_plant_spec(plan.base_cfg, plan.base)
+        except Exception:       # noqa: BLE001  (a base that does not build: single runs report it per run)
+            spec = None
+        if spec is not None:
+            why, compiled_plant = None, True
     if why is None:
         for p in plan.params:
             top = p["key"].split(".", 1)[0]
@@ -45,7 +72,8 @@ def choose_engine(plan):
     if want == "single":
         return "single", "engine = 'single' in the sweep file"
     if why is None:
-        return "batched", (f"linear plant and {plan.base_cfg['controller']['type']}, every varied key and metric "
+        plant = "compiled example plant" if compiled_plant else "linear plant"
+        return "batched", (f"{plant} and {plan.base_cfg['controller']['type']}, every varied key and metric "
                            "supported")
     if want == "batched":
         raise ScenarioError(plan.path, "sweep.engine", "a base scenario and parameters the batched engine can "
@@ -121,9 +149,15 @@ def run_job(job):
             try:
                 cfg = scn.resolve(scn.apply_overrides(doc0, ovr[len(job["set"]):], base), base)
                 if batched.unsupported(cfg):
-                    singles.append((i, seed, ovr))
-                    continue
-                specs.append(batched.run_spec(cfg, base))
+                    spec = None
+                    if cfg.get("plant", {}).get("type") not in NOT_COMPILED:
+                        spec, _ = compiled_plant_spec(cfg, base)       # an example system: its own plant
+                    if spec is None:
+                        singles.append((i, seed, ovr))
+                        continue
+                else:
+                    spec = batched.run_spec(cfg, base)
+                specs.append(spec)
                 who.append((i, seed))
             except Exception as exc:  # a bad run is a row, not the end of the sweep
                 rows.append(_error_row(i, seed, exc, "batched", info))

@@ -51,7 +51,8 @@ SWEEP_SCHEMA = {
     "metrics": Field("strs", list(DEFAULT_METRICS), doc="per-channel summary metrics kept in the table"),
     "set": Field("strs", [], doc="key.path=value overrides applied to every run, before the parameters"),
     "engine": Field("str", "auto", choices=ENGINES,
-                    doc="auto: the batched linear engine when it can run the base and every varied key"),
+                    doc="auto: the batched engine when it can run the base and every varied key (a linear plant or a "
+                        "compiled example system)"),
     "batch_size": Field("int", 1000, low=1, doc="runs per job (batched engine) and per incremental write"),
     "vary_seed": Field("bool", True, doc="give each run its own run.seed drawn from the sweep seed"),
     "keep_histories": Field("any", [], doc="run indices whose full log is written to histories/"),
