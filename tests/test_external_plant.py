@@ -191,13 +191,12 @@ def _per_step_built(cfg, setup):
 
 
 @pytest.mark.parametrize("scenario, overrides, why", [
-    (SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml",
-     ['faults=[{type="A_step", state="p_radps", of="p_radps", t_s=0.5, factor=2.0}]'], "A_step or B_step"),
     (G5, ['run.engine="python"'], "run.engine"),
 ])
 def test_what_the_compiled_loop_does_not_fly_on_a_python_plant_goes_to_the_per_step_loop(scenario, overrides, why):
-    """A matrix fault on the plant's own model and an explicit ``run.engine = "python"`` keep the per-step loop, with the reason :func:`flightmfsmc.batched.unsupported_external` gives
-    naming the key (sensors and input faults fly compiled: CASES)."""
+    """An explicit ``run.engine = "python"`` keeps the per-step loop, with the reason
+    :func:`flightmfsmc.batched.unsupported_external` gives naming the key (sensors, input and matrix faults fly
+    compiled: CASES, test_a_matrix_fault_on_a_python_plant_flies_compiled_as_the_per_step_loop)."""
     try:
         cfg, path, setup = _built(scenario, overrides)
     except Exception as exc:          # an override the scenario refuses is a broken case, not a pass
@@ -477,26 +476,40 @@ def test_indi_identifying_online_on_a_python_plant_with_a_dither_flies_compiled(
     assert run_scenario(G5, ["run.t_final_s=1", PID]).engine == "compiled"
 
 
-def test_a_matrix_fault_on_a_python_plant_keeps_the_per_step_loop():
-    """A B_step changes the plant's own matrices (its set_matrices, at the fault's step), which the loop of a
-    plant stepped in Python does not reproduce: refused there, so zero tuning (which only that loop flies)
-    with a B_step on the turbulent thesis plant keeps the per-step loop.  The linear loop flies the same fault
-    without zero tuning, its gust columns following the changed model as the turbulent plant's set_matrices
-    moves them (oracle: the per-step loop, logs bit for bit)."""
-    bstep = 'faults=[{type="B_step", state="p_radps", input="da_rad", t_s=0.5, factor=0.5}]'
-    s = SCENARIOS / "robustness/thesis_roll_turbulence_moderate.toml"
-    ov = ["run.t_final_s=1", bstep]
-    cfg, path, setup = _built(s, ov)
-    reason = batched.unsupported_external(cfg, setup.plant, setup.controller)
-    assert reason is not None and "B_step fault on a plant stepped in Python" in reason
-    assert batched.unsupported(cfg) is None
-    _assert_same_as_per_step(run_scenario(s, ov), _per_step(s, ov))
-    zt = ["plant.aircraft=thesis_lateral", "run.t_final_s=1", bstep,
-          'turbulence={severity="moderate", airspeed_mps=192.0, altitude_m=9144.0, wingspan_m=28.65}']
-    cfg, path, setup = _built(ANY_ROLL, zt)
-    assert "B_step fault on a plant stepped in Python" in batched.unsupported_external(cfg, setup.plant,
-                                                                                         setup.controller)
-    assert run_scenario(ANY_ROLL, zt).engine == "python"
+BSTEP = 'faults=[{type="B_step", state="p_radps", input="da_rad", t_s=0.5, factor=0.5}]'
+
+
+@pytest.mark.parametrize("scenario, overrides", [
+    # zero tuning on the turbulent thesis plant (which only the loop of a plant stepped in Python flies): its
+    # set_matrices moves the gust columns with the model
+    (ANY_ROLL, ["plant.aircraft=thesis_lateral", "run.t_final_s=1.5", BSTEP,
+                'turbulence={severity="moderate", airspeed_mps=192.0, altitude_m=9144.0, wingspan_m=28.65}']),
+    # online identification of b_hat on the thesis model: an A step and a B value at one step, a B step later
+    (THESIS / "3_3_4_roll.toml", ["run.t_final_s=1.5", "controller.identification.enabled=true",
+                                  'faults=[{type="A_step", state="p_radps", of="p_radps", t_s=0.3, factor=2.0}, '
+                                  '{type="B_step", state="r_radps", input="dr_rad", t_s=0.3, value=1.5}, '
+                                  '{type="B_step", state="p_radps", input="da_rad", t_s=0.9, factor=0.6}]']),
+])
+def test_a_matrix_fault_on_a_python_plant_flies_compiled_as_the_per_step_loop(monkeypatch, scenario, overrides):
+    """A_step and B_step faults change the plant's own matrices: the compiled loop of a plant stepped in Python
+    calls the run's plant's ``set_matrices`` with the matrices the faults leave, from the call back of the
+    fault's step (the faults fired once on a copy of the plant at set-up give them, and the logged
+    effectiveness).  Oracle: the per-step loop, logs bit for bit over several chunks; and the run's plant
+    left with the faulted matrices, which a second run on the same built plant resets first (its logs the
+    first run's)."""
+    from flightmfsmc import simulation
+
+    monkeypatch.setattr(simulation, "CHUNK_STEPS", 700)
+    cfg, path, setup = _built(scenario, overrides)
+    assert batched.unsupported(cfg) is not None          # not the linear loop's: the plant is stepped in Python
+    assert batched.unsupported_external(cfg, setup.plant, setup.controller) is None
+    out = run_scenario(scenario, overrides)
+    _assert_same_as_per_step(out, _per_step(scenario, overrides))
+    spec = batched.external_spec(cfg, setup, path)
+    first = batched.simulate_spec(spec).log
+    assert not np.array_equal(setup.plant.B, scn.build(cfg, path).plant.B)     # the faulted B stays with the plant
+    second = batched.simulate_spec(batched.external_spec(cfg, setup, path)).log
+    _same_log(first, second)
 
 
 # ---- M24, M25: a plant that carries its own sensors or faults (no [sensors]/[faults] table to refuse)

@@ -14,6 +14,7 @@ run only as that loop would.
 """
 from __future__ import annotations
 
+import copy
 import ctypes
 import math
 import struct
@@ -350,6 +351,12 @@ class _Engine:
             if self.plants is None:
                 linear_output(*self.out_terms, self.X, zero, self.Y, r)
             else:
+                if any(f["type"] in ("A_step", "B_step") for f in specs[r].faults):
+                    # the plant back at its nominal matrices first (its own FaultSet's reset, as the per-step
+                    # loop starts): a previous run's matrix faults stay with the plant (_plant_step)
+                    own = getattr(getattr(self.plants[r], "instrumentation", None), "faults", None)
+                    if own is not None:
+                        own.reset()
                 y = self.plants[r].reset(specs[r].seed)
                 try:
                     if len(y) != q:
@@ -444,6 +451,7 @@ class _Engine:
             # own arrays (a ctypes view of each run's input row; struct into Y's row): 0.1 and 0.16 us, against
             # 0.17 us for ndarray.tolist and 0.47 us for Y[r] = y (a list of q floats), at every plant step
             self._in_rows = [(ctypes.c_double * self.m).from_address(self._plant_in[r].ctypes.data) for r in range(N)]
+            self._calls = [0] * N           # plant steps called back per run (matrix faults)
             self._put_y = struct.Struct(f"{q}d").pack_into
             self._y_bytes = memoryview(self.Y).cast("B")
             self._step_pointer = plant_step_pointer(self._plant_step)    # alive as long as the engine
@@ -479,6 +487,13 @@ class _Engine:
         raised kept in :attr:`errors` (called by the compiled loop).  Outputs that are not ``q`` numbers are
         a broken plant, not a diverged run: a TypeError (re-raised, as the per-step loop raises on them)."""
         try:
+            if self._matrix_steps:
+                # the run's own plant stepped from step k (the calls so far): a matrix fault of step k first
+                k = self._calls[r]
+                self._calls[r] = k + 1
+                mats = self._matrix_steps.get(r, {}).get(k)
+                if mats is not None:
+                    self.plants[r].set_matrices(*mats)
             y = self.plants[r].step(self._in_rows[r][:])
         except BaseException as exc:    # carried past the compiled code, judged by run()
             self.errors[r] = exc
@@ -565,15 +580,20 @@ class _Engine:
         from ..turbulence import TurbulentLinearPlant
 
         self.flt = None
+        self._matrix_steps = {}      # run -> {plant step: (A, B)} of a plant stepped through Python
         if not specs[0].faults:
             return
         N, m, C, dt = self.N, self.m, self.C, self.dt
         runs = []
-        for s in specs:
-            # a plant stepped through Python is the run's own (its input faults do not touch it; no matrix
-            # fault reaches here, unsupported_external): its input gains are the logged effectiveness
-            plant = s.plant if s.plant is not None else LinearPlant(s.A, s.B, s.C, s.D, dt, s.state_names,
-                                                                    s.input_names, s.output_names, x0=s.x0)
+        for r, s in enumerate(specs):
+            # a plant stepped through Python: the faults are fired on a copy of the run's own plant (its input
+            # gains the logged effectiveness); the matrices a fault step leaves (FaultSet.A, B) go to the run's
+            # plant through its set_matrices, from the call back of that step (_plant_step)
+            plant = s.plant
+            if plant is None:
+                plant = LinearPlant(s.A, s.B, s.C, s.D, dt, s.state_names, s.input_names, s.output_names, x0=s.x0)
+            elif any(f["type"] in ("A_step", "B_step") for f in s.faults):
+                plant = copy.deepcopy(plant)    # at its nominal matrices (reset in __init__)
             if s.gust is not None:
                 # a turbulent linear plant: its matrix faults move the gust columns with the model (the single
                 # run's TurbulentLinearPlant.set_matrices); the loop's model is its augmented one, the gust
@@ -608,7 +628,9 @@ class _Engine:
                             rate, pos = (v, pos) if kind == "rate_limit" else (rate, v)
                     thr.append(((rate * dt) * (1.0 - LIMIT_RTOL), pos * (1.0 - LIMIT_RTOL)))
                 terms = None
-                if changed and s.gust is not None:
+                if changed and s.plant is not None:
+                    self._matrix_steps.setdefault(r, {})[k] = (fs.A.copy(), fs.B.copy())
+                elif changed and s.gust is not None:
                     aug, two = plant.aug, np.zeros((2, plant.aug.D.shape[1]))
                     terms = (affine_terms(aug.Ad[None], aug.Bd[None]),
                              affine_terms(np.vstack([aug.C, np.zeros((2, aug.C.shape[1]))])[None],

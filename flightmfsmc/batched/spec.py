@@ -191,8 +191,8 @@ def unsupported_external(cfg, plant, controller=None):
     constants, with B identified online or with zero tuning, INDI with its built constants or with B
     identified online (a dither in either identification), and the PID, LQR and SMC controllers with their
     built constants, turn coordination included, on a plant whose input gains do not vary in time (or a
-    compiled example system whose gains do), with the scenario's sensors and input faults
-    (no A_step or B_step: the plant's own matrices are not the loop's) and no other instrumentation between
+    compiled example system whose gains do), with the scenario's sensors and faults (an A_step or
+    B_step through the plant's own ``set_matrices``, called back at the fault's step) and no other instrumentation between
     it and the laws (turbulence a plant models inside its own step, as JSBSim does, is the plant's).  Any
     plant object qualifies, a linear one too (what the linear loop of :func:`unsupported` refuses, zero
     tuning for one, it flies this way).
@@ -242,8 +242,6 @@ def unsupported_external(cfg, plant, controller=None):
     if inst is not None and ((inst.sensors is not None and not cfg.get("sensors"))
                              or (inst.faults is not None and not cfg.get("faults"))):
         return "sensors or faults between the plant and the laws that no [sensors] or [[faults]] table made"
-    if getattr(inst, "faults", None) is not None and inst.faults.matrix:
-        return "an A_step or B_step fault on a plant stepped in Python (its set_matrices is not compiled)"
     if getattr(plant, "gains_time_varying", True):
         # the compiled example systems log their varying gains in the loop (flightmfsmc.kernels.examples), times
         # what an input fault leaves of their input
