@@ -28,8 +28,9 @@ def test_bench_laws_times_every_law_against_the_code_before_it(capsys):
 
 def test_bench_layout_compares_codes_that_compute_the_same_values(capsys):
     """The layout benchmark's three pairs run and agree (it exits with a message when the previous affine map,
-    rebuilt from today's terms, the two log layouts or the engine's two column strides give other values: a change of ``affine_terms``'
-    format that the benchmark's conversion no longer matches fails here); its rows parse, times positive."""
+    rebuilt from today's terms, the two log layouts or the engine's two column strides give other
+    values: a change of ``affine_terms``' format that the benchmark's conversion no longer matches fails
+    here); its rows parse, times positive."""
     spec = importlib.util.spec_from_file_location("bench_layout", ROOT / "benchmarks" / "bench_layout.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)

@@ -563,7 +563,8 @@ high = {high}
     if key == "plant.b_high":
         text = text.replace(f"low = {low}\nhigh = {high}", f"low = {low}\nhigh = {high}\nshape = [2]")
     a = run_sweep(_write(tmp_path, text, "a.toml"), tmp_path / "a", progress=False, figures=False)
-    single = text.replace('engine = "auto"', 'engine = "single"').replace("set = [", """set = ['run.engine="python"', """)
+    single = text.replace('engine = "auto"', 'engine = "single"').replace(
+        "set = [", """set = ['run.engine="python"', """)
     s = run_sweep(_write(tmp_path, single, "s.toml"), tmp_path / "s", progress=False, figures=False)
     assert set(a["engine"]) == {"batched"} and set(s["engine"]) == {"single"} and len(a) == 5
     pd.testing.assert_frame_equal(a[["run", "seed", "status"]], s[["run", "seed", "status"]])

@@ -59,7 +59,8 @@ from .spec import (AMPLITUDE_FIELDS, LAW_OF_TYPE, ZERO_DIVISION, exact_key, pid_
                    whole_controller)
 
 
-__all__ = ["coordination_arrays", "BatchResult", "simulate_batched", "simulate_spec", "log_columns", "log_columns_stride"]
+__all__ = ["coordination_arrays", "BatchResult", "simulate_batched", "simulate_spec", "log_columns",
+           "log_columns_stride"]
 
 
 def _smc_arrays(ctrls, C):

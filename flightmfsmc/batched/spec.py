@@ -192,8 +192,8 @@ def unsupported_external(cfg, plant, controller=None):
     identified online (a dither in either identification), and the PID, LQR and SMC controllers with their
     built constants, turn coordination included, on a plant whose input gains do not vary in time (or a
     compiled example system whose gains do), with the scenario's sensors and faults (an A_step or
-    B_step through the plant's own ``set_matrices``, called back at the fault's step) and no other instrumentation between
-    it and the laws (turbulence a plant models inside its own step, as JSBSim does, is the plant's).  Any
+    B_step through the plant's own ``set_matrices``, called back at the fault's step) and no other
+    instrumentation between it and the laws (turbulence a plant models inside its own step, as JSBSim does, is the plant's).  Any
     plant object qualifies, a linear one too (what the linear loop of :func:`unsupported` refuses, zero
     tuning for one, it flies this way).
 
