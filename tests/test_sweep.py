@@ -573,3 +573,30 @@ high = {high}
     assert cols
     np.testing.assert_allclose(a[cols].to_numpy(float), s[cols].to_numpy(float), rtol=1e-10, atol=0)
     assert a[f"{outs[0]}.rms_error"].nunique() == 5
+
+
+def test_a_sweep_of_an_example_system_the_compiled_loop_refuses_takes_single_runs(tmp_path):
+    """An example system's sweep that asks for the per-step loop (``run.engine = "python"`` in its fixed
+    overrides) takes single runs, the reason naming the key (oracle: the engine choice and the table's
+    engine column); the same sweep without it is batched."""
+    path = (THESIS / "3_3_1_bvar.toml").resolve()
+    text = f'''
+[sweep]
+base = "{path.as_posix()}"
+runs = 2
+set = ["run.t_final_s=0.2", 'run.engine="python"']
+history_samples = 0
+worst = 0
+[[sweep.params]]
+key = "controller.u.eta"
+dist = "uniform"
+low = 0.5
+high = 3.0
+'''
+    p = _write(tmp_path, text, "py.toml")
+    engine, why = choose_engine(Plan(*load_sweep(p)))
+    assert engine == "single" and "run.engine" in why
+    assert set(run_sweep(p, tmp_path / "py", progress=False, figures=False)["engine"]) == {"single"}
+    q = _write(tmp_path, text.replace(''', 'run.engine="python"\'''', ""), "auto.toml")
+    engine, why = choose_engine(Plan(*load_sweep(q)))
+    assert engine == "batched" and "compiled example plant" in why

@@ -50,11 +50,13 @@ def choose_engine(plan):
     compiled_plant = False
     if why is not None and plan.base_cfg.get("plant", {}).get("type") not in NOT_COMPILED:
         try:
-            spec, _ = compiled_plant_spec(plan.base_cfg, plan.base)
+            spec, why_not = compiled_plant_spec(plan.base_cfg, plan.base)
         except Exception:       # noqa: BLE001  (a base that does not build: single runs report it per run)
-            spec = None
+            spec, why_not = None, None
         if spec is not None:
             why, compiled_plant = None, True
+        elif why_not is not None:       # what keeps a compiled plant's runs off the batched engine
+            why = why_not
     if why is None:
         for p in plan.params:
             top = p["key"].split(".", 1)[0]
