@@ -28,7 +28,7 @@ from ..actuators import Actuator
 from ..controllers.mfsmc import SisoMfsmcLaw
 from ..controllers import pid as pid_controller
 from ..discretize import one_blas_thread, zoh
-from ..faults import FaultSet
+from ..faults import MATRIX_FAULTS, FaultSet
 from ..sensors import build_suite, floor_error, refill_normals, signal_rng
 from ..identification import NOT_FINITE
 from ..scenario import build_reference
@@ -61,6 +61,11 @@ from .spec import (AMPLITUDE_FIELDS, LAW_OF_TYPE, ZERO_DIVISION, exact_key, pid_
 
 __all__ = ["coordination_arrays", "BatchResult", "simulate_batched", "simulate_spec", "log_columns",
            "log_columns_stride"]
+
+
+def _matrix_faulted(spec):
+    """Whether run ``spec`` has a fault of the plant's matrices (:data:`flightmfsmc.faults.MATRIX_FAULTS`)."""
+    return any(f["type"] in MATRIX_FAULTS for f in spec.faults)
 
 
 def _smc_arrays(ctrls, C):
@@ -352,7 +357,7 @@ class _Engine:
             if self.plants is None:
                 linear_output(*self.out_terms, self.X, zero, self.Y, r)
             else:
-                if any(f["type"] in ("A_step", "B_step") for f in specs[r].faults):
+                if _matrix_faulted(specs[r]):
                     # the plant back at its nominal matrices first (its own FaultSet's reset, as the per-step
                     # loop starts): a previous run's matrix faults stay with the plant (_plant_step)
                     own = getattr(getattr(self.plants[r], "instrumentation", None), "faults", None)
@@ -593,7 +598,7 @@ class _Engine:
             plant = s.plant
             if plant is None:
                 plant = LinearPlant(s.A, s.B, s.C, s.D, dt, s.state_names, s.input_names, s.output_names, x0=s.x0)
-            elif any(f["type"] in ("A_step", "B_step") for f in s.faults):
+            elif _matrix_faulted(s):
                 plant = copy.deepcopy(plant)    # at its nominal matrices (reset in __init__)
             if s.gust is not None:
                 # a turbulent linear plant: its matrix faults move the gust columns with the model (the single
