@@ -149,3 +149,24 @@ def test_every_registered_controller_says_whether_it_is_model_based():
 
     assert {k: v.model_based for k, v in CONTROLLERS.items()} == {
         "mfsmc_siso": False, "mfsmc_mimo": False, "indi": True, "lqr": True, "pid": True, "smc": True}
+
+
+def test_a_model_based_row_is_tagged_once():
+    """The comparison table tags a model-based controller's rows itself (the registry's ``model_based``), so a
+    row label that already says it would read "(model-based) (model-based)": no shipped comparison's label
+    does, and a table of one model-based and one model-free row tags the first only (oracle: the label
+    cells of :func:`flightmfsmc.compare.markdown`)."""
+    import tomllib
+
+    from flightmfsmc.compare import markdown
+
+    for f in sorted((SCENARIOS / "compare").glob("*.toml")):
+        for r in tomllib.loads(f.read_text()).get("compare", {}).get("runs", []):
+            assert "model-based" not in r.get("label", ""), (f.name, r["label"])
+    row = {"label": "SMC", "model_factor": 1.0, "output": "p_radps", "status": "ok", "max_error_pct": 1.0,
+           **{k: 0.0 for k in ("rms_error", "max_abs_u", "max_abs_u_rate", "chatter_index", "overshoot_pct",
+                               "rise_time_s", "settling_time_s")}}
+    table = markdown([dict(row, model_based=True), dict(row, label="MFSMC", model_based=False)])
+    cells = [line.split(" | ")[0].lstrip("| ") for line in table.splitlines() if line.startswith("| SMC")
+             or line.startswith("| MFSMC")]
+    assert cells == ["SMC (model-based)", "MFSMC"]
