@@ -2,8 +2,8 @@
 
 Owns the one function that turns continuous ``(A, B)`` into discrete
 ``(Ad, Bd)`` for an input held constant over each step, and the context that
-runs such small LAPACK work on one BLAS thread (:func:`one_blas_thread`).
-Plants and command filters call it; it must not know about either.
+runs such small LAPACK work on one BLAS thread (:func:`one_blas_thread`), and the memo of its
+results (:data:`ZOH_MEMO_SIZE`).  Plants and command filters call it; it must not know about either.
 """
 from __future__ import annotations
 
@@ -11,9 +11,14 @@ import numpy as np
 from scipy.linalg import expm
 
 
-__all__ = ["one_blas_thread", "zoh"]
+__all__ = ["one_blas_thread", "zoh", "ZOH_MEMO_SIZE"]
 
 _CONTROLLER = None
+
+#: results of :func:`zoh` kept by their exact inputs (the bytes of ``A`` and ``B``, their shapes, ``dt``); the memo
+#: is emptied when it reaches this many entries
+ZOH_MEMO_SIZE = 512
+_MEMO = {}
 
 
 def one_blas_thread():
@@ -55,6 +60,15 @@ def zoh(A, B, dt):
     -------
     Ad : ndarray, shape (n, n)
     Bd : ndarray, shape (n, m)
+        New arrays at every call (the caller may write into them).
+
+    Notes
+    -----
+    A run's set-up discretizes the same few systems again and again (the plant, each command filter,
+    once when the scenario is built and once more for the compiled loop; every run of a sweep or a
+    notebook loop the same again).  The results are kept by the exact bytes of their inputs, so a
+    repeated call returns copies of the arrays the first computed: the same bits, as ``expm`` on one
+    BLAS thread is deterministic.
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.asarray(B, dtype=float)
@@ -68,9 +82,15 @@ def zoh(A, B, dt):
     if not (dt > 0 and np.isfinite(dt)):
         raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
     m = B.shape[1]
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A
-    M[:n, n:] = B
-    with one_blas_thread():
-        E = expm(M * dt)
-    return E[:n, :n].copy(), E[:n, n:].copy()
+    key = (A.shape, B.shape, A.tobytes(), B.tobytes(), float(dt))
+    hit = _MEMO.get(key)
+    if hit is None:
+        M = np.zeros((n + m, n + m))
+        M[:n, :n] = A
+        M[:n, n:] = B
+        with one_blas_thread():
+            E = expm(M * dt)
+        if len(_MEMO) >= ZOH_MEMO_SIZE:
+            _MEMO.clear()
+        _MEMO[key] = hit = (E[:n, :n].copy(), E[:n, n:].copy())
+    return hit[0].copy(), hit[1].copy()

@@ -30,6 +30,54 @@ def test_zoh_matches_scipy_cont2discrete(dt):
     np.testing.assert_allclose(Bd, Bd2, rtol=0, atol=1e-12)
 
 
+def test_zoh_memo_returns_fresh_copies_of_the_first_result():
+    """A repeated ZOH comes from the memo: the bits of ``expm`` of the Van Loan matrix (the oracle, computed here
+    with scipy directly; exact, as a memo hit is a copy), in new arrays each time, so that a caller writing into
+    its result changes no later call's.  Catches a memo that hands out its own arrays, and one keyed so loosely
+    that another ``dt`` or another ``B`` hits an old entry."""
+    from scipy.linalg import expm
+
+    from flightmfsmc import discretize
+
+    A, B = np.array(MODEL["A"], dtype=float), np.array(MODEL["B"], dtype=float)
+    n, m = B.shape
+
+    def oracle(A, B, dt):
+        M = np.zeros((n + m, n + m))
+        M[:n, :n], M[:n, n:] = A, B
+        with discretize.one_blas_thread():
+            E = expm(M * dt)
+        return E[:n, :n], E[:n, n:]
+
+    first = zoh(A, B, 0.002)
+    first[0][:] = 7.0                   # the caller writes into its result
+    first[1][:] = 7.0
+    again = zoh(A, B, 0.002)
+    for ours, ref in zip(again, oracle(A, B, 0.002)):
+        assert ours.tobytes() == ref.tobytes()
+    assert again[0] is not zoh(A, B, 0.002)[0]
+    for ours, ref in zip(zoh(A, B, 0.004), oracle(A, B, 0.004)):      # another dt
+        assert ours.tobytes() == ref.tobytes()
+    B2 = B.copy()
+    B2[1, 0] *= 1.5
+    for ours, ref in zip(zoh(A, B2, 0.002), oracle(A, B2, 0.002)):    # another B
+        assert ours.tobytes() == ref.tobytes()
+
+
+def test_zoh_memo_is_bounded():
+    """The memo never holds more than ``ZOH_MEMO_SIZE`` entries (a sweep of 10,000 models would otherwise keep
+    them all); after it was emptied a result is computed again, the same bits (oracle: the first result)."""
+    from flightmfsmc import discretize
+
+    A = np.array(MODEL["A"], dtype=float)
+    ref = zoh(A, MODEL["B"], 0.001)
+    for i in range(discretize.ZOH_MEMO_SIZE + 5):
+        zoh(A, np.full((4, 2), 1.0 + i), 0.001)
+        assert len(discretize._MEMO) <= discretize.ZOH_MEMO_SIZE
+    for ours, r in zip(zoh(A, MODEL["B"], 0.001), ref):
+        assert ours.tobytes() == r.tobytes()
+
+
 _SPIN_PROBE = r"""
 import json, time
 import numpy as np
