@@ -1162,9 +1162,11 @@ class _Engine:
         if len(names) != self.width:
             raise RuntimeError(f"the compiled loop's row has {self.width} values, the log {len(names)} besides k")
         # the block is the log's float columns in order (one pandas block, a view: no chunk writes into a block
-        # handed over), then the step index
-        frame = pd.DataFrame(data.T, columns=names, copy=False)
-        frame.insert(1, "k", np.arange(k0, k0 + data.shape[1], dtype=np.int64))
+        # handed over), then the step index, put in under a number and named with the rest: pandas' insert of a
+        # string label into a string Index costs about 90 us more (measured, 53 columns)
+        frame = pd.DataFrame(data.T, copy=False)
+        frame.insert(1, -1, np.arange(k0, k0 + data.shape[1], dtype=np.int64))
+        frame.columns = _column_index([names[0], "k", *names[1:]])
         return frame
 
     def _diagnostic_names(self):
@@ -1454,6 +1456,22 @@ def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chu
     """
     engine = _Engine([spec], [0] if keep_log else [], history_every, chunk_steps, parallel=False)
     return engine.run(on_chunk)[0]
+
+
+_COLUMN_INDEXES = {}
+
+
+def _column_index(names):
+    """``pandas.Index(names)``, made once per list of names (an Index is immutable: frames may share it)."""
+    import pandas as pd
+
+    key = tuple(names)
+    ix = _COLUMN_INDEXES.get(key)
+    if ix is None:
+        if len(_COLUMN_INDEXES) >= 64:
+            _COLUMN_INDEXES.clear()
+        ix = _COLUMN_INDEXES[key] = pd.Index(names)
+    return ix
 
 
 def log_columns_stride(rows):
