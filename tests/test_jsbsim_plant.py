@@ -331,6 +331,31 @@ def test_limits_stop_the_run_with_reason_and_time(tmp_path, old, new, words):
         assert np.max(np.abs(out.log["phi_rad"])) <= 0.2
 
 
+def test_a_limit_property_that_is_no_output_is_read_and_checked(tmp_path, g5k):
+    """Each property is read once per step: the three limit properties are taken from the outputs' raw values
+    where they are outputs, and read beside them where they are not.  Here the load factor is no output.
+    Oracles: the shipped aircraft (which logs it) gives the other outputs bit for bit over the same inputs,
+    and a load-factor floor above level flight (1 g) stops the first step with the load factor JSBSim holds
+    (``fdm[...]``, read directly).  Catches a limit read from the wrong place of the read list, and an extra
+    read left in the outputs."""
+    p = _aircraft_variant(tmp_path, 'nz_g = { property = "accelerations/Nz", doc = "normal load factor, +1 in '
+                          'level flight" }\n', "")
+    lean = JSBSimPlant(p, DT)
+    assert "nz_g" not in lean.output_names and len(lean.output_names) == len(g5k.output_names) - 1
+    inputs = [[0.02 * math.sin(0.05 * k), 0.01] for k in range(60)]
+    full, ours = _run(g5k, inputs), _run(lean, inputs)
+    keep = [g5k.output_names.index(n) for n in lean.output_names]
+    assert ours.tobytes() == full[:, keep].tobytes()
+    tight_file = tmp_path / "tight.toml"
+    tight_file.write_text(p.read_text().replace("min_load_factor = -0.5", "min_load_factor = 1.2"))
+    tight = JSBSimPlant(tight_file, DT)
+    assert "nz_g" not in tight.output_names
+    with pytest.raises(PlantLimit, match="load factor .* g below the limit 1.2 g") as err:
+        tight.step([0.0, 0.0])
+    nz = tight.fdm["accelerations/Nz"]
+    assert nz < 1.2 and f"load factor {nz:.4f} g" in str(err.value)
+
+
 # ---------------------------------------------------------------- closed loop, scenarios
 @pytest.mark.parametrize("path", [ROLL, YAW])
 def test_closed_loop_steps_meet_the_issue_target(path):

@@ -460,7 +460,8 @@ class _Engine:
             self._calls = [0] * N           # plant steps called back per run (matrix faults)
             self._put_y = struct.Struct(f"{q}d").pack_into
             self._y_bytes = memoryview(self.Y).cast("B")
-            self._step_pointer = plant_step_pointer(self._plant_step)    # alive as long as the engine
+            # alive as long as the engine; without matrix faults, the call back with its lookups bound once
+            self._step_pointer = plant_step_pointer(self._plant_step if self._matrix_steps else self._bound_step())
         else:
             self.kernel = (closed_loop_one if N == 1 else closed_loop_chunk_parallel if _use_parallel(N, parallel)
                            else closed_loop_chunk)
@@ -513,6 +514,28 @@ class _Engine:
             self.errors[r] = _not_outputs(y, self.q, self.plants[r], "step")
             return 1
         return 0
+
+    def _bound_step(self):
+        """:meth:`_plant_step` for runs with no matrix fault, each name it reads bound once (it runs at every plant
+        step).  Outputs that are not ``q`` numbers fail in ``struct``'s packing (a wrong count, or values that
+        are not numbers) or in the unpacking of ``y`` (not a sequence), as :meth:`_plant_step` checks them."""
+        steps = [p.step for p in self.plants]
+        rows, errors, put, y_bytes, q = self._in_rows, self.errors, self._put_y, self._y_bytes, self.q
+
+        def step(r):
+            try:
+                y = steps[r](rows[r][:])
+            except BaseException as exc:    # carried past the compiled code, judged by run()
+                errors[r] = exc
+                return 1
+            try:
+                put(y_bytes, 8 * q * r, *y)
+            except Exception:
+                errors[r] = _not_outputs(y, q, self.plants[r], "step")
+                return 1
+            return 0
+
+        return step
 
     # ------------------------------------------------------------ set-up
     def _new_logbuf(self):

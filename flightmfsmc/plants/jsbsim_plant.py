@@ -164,7 +164,7 @@ class JSBSimPlant:
         ac = self.aircraft
         # release the previous instance first (its bound methods would keep it alive during the new build)
         self.fdm = self._run = self._setters = self._read_nodes = None
-        self._in_nodes = self._out_nodes = self._h_node = self._n_node = self._phi_node = None
+        self._in_nodes = self._out_nodes = None
         fdm = new_trimmed_fdm(ac, self.jsbsim_dt, self.output_dir, self.jsbsim_output)
         self.fdm = fdm
         self.trim = trim_values(fdm, ac)
@@ -186,19 +186,24 @@ class JSBSimPlant:
         self._out_nodes = [pm.get_node(o["property"]) for o in ac["outputs"].values()]
         self._out_scale = [o["scale"] for o in ac["outputs"].values()]
         lim = ac["limits"]
-        self._h_node = pm.get_node(lim["altitude_property"])
-        self._n_node = pm.get_node(lim["load_factor_property"])
-        self._phi_node = pm.get_node(lim["bank_property"])
         # looked up once: step() runs at every plant step.  The outputs and the three limit
         # properties are read in one C-level map of the unbound getter over their nodes (measured
-        # 0.4 us for 11 nodes against 1.1 us for a list comprehension of bound methods); only the
-        # outputs with a scale other than 1 are multiplied afterwards.
+        # 0.4 us for 11 nodes against 1.1 us for a list comprehension of bound methods), each property
+        # once: a limit property that is also an output (the shipped aircraft log all three) is taken
+        # from the output's raw value, before any scale; only the outputs with a scale other than 1 are
+        # multiplied afterwards.
         self._setters = tuple(zip([n.set_double_value for n in self._in_nodes], self._in_trim, self._in_sign,
                                   self._in_lo, self._in_hi, self.input_names))
-        self._get = type(self._h_node).get_double_value
-        self._read_nodes = tuple(self._out_nodes) + (self._h_node, self._n_node, self._phi_node)
+        props = [o["property"] for o in ac["outputs"].values()]
+        limit_props = [lim[k] for k in ("altitude_property", "load_factor_property", "bank_property")]
+        extra = [p for p in dict.fromkeys(limit_props) if p not in props]
+        self._read_nodes = tuple(self._out_nodes) + tuple(pm.get_node(p) for p in extra)
+        self._get = type(self._read_nodes[-1]).get_double_value
+        self._limit_at = tuple((props + extra).index(p) for p in limit_props)
+        self._n_read_extra = len(extra)
         self._scaled = tuple((i, s) for i, s in enumerate(self._out_scale) if s != 1.0)
         self._run = fdm.run
+        self._substep_range = range(self.substeps)
         self.k = 0
         self.t = 0.0
         return self._read()
@@ -226,15 +231,16 @@ class JSBSimPlant:
                 c = lo if c < lo else hi
             put(c)
         run = self._run
-        for _ in range(self.substeps):
+        for _ in self._substep_range:
             if not run():
                 raise PlantLimit(f"{self.name}: JSBSim stopped running (run() returned False)", self.t)
         self.k += 1
         self.t = t = self.k * self.dt
         y = list(map(self._get, self._read_nodes))
-        phi = y.pop()
-        n = y.pop()
-        h = y.pop()
+        ih, i_n, iphi = self._limit_at
+        h, n, phi = y[ih], y[i_n], y[iphi]
+        if self._n_read_extra:
+            del y[-self._n_read_extra:]
         for i, s in self._scaled:
             y[i] *= s
         if not (math.isfinite(sum(y)) and h >= self._floor and self._nmin <= n <= self._nmax
