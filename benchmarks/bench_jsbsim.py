@@ -29,6 +29,9 @@ Runs, side by side and interleaved (so machine-speed drift hits all alike):
    comparison;
 7. each baseline of the comparison study (PID, LQR, INDI, SMC) on the same run,
    through ``run_scenario``, on the compiled loop and on the per-step loop;
+8. the testbed's cost paid once per run: 5 and 1 with one plant step, interleaved, so that the
+   testbed's time over bare splits into what each run pays once (set-up, log frame, summary) and
+   what each step pays (printed before 7);
 
 and prints the CPU time of each (``time.process_time``, with one BLAS thread), the ratios of 5 to 1
 and to 2 (and of 4 and 6 to 2), the split of the extra time into the plant layer
@@ -214,7 +217,35 @@ def main(argv=None):
     print(f"  ratio plant layer alone / bare same manoeuvre: {mp / mr:.2f} (the floor of any controller around it)")
     print(f"  target <= 1.2 (same manoeuvre): {'met' if ratio <= 1.2 else 'MISSED'}; "
           f"against hands-off stepping: {'met' if mt / mb <= 1.2 else 'MISSED'}")
+    fixed = one_step(ac, dt, tmp, args.repeats)
+    print(f"  of the testbed's {1e3 * (mt - mr):.1f} ms over bare: {1e3 * fixed:.1f} ms paid once per run (8), "
+          f"{1e6 * (mt - mr - fixed) / n:.2f} us per step")
     controllers(args.repeats)
+
+
+def one_step(ac, dt, out_dir, repeats):
+    """8. The testbed's cost paid once per run: the scenario cut to one plant step, run as in 5, against bare
+    JSBSim trimmed and stepped once (as in 1), interleaved; prints both and returns the median of the paired
+    differences (s of CPU time)."""
+    cfg, path = load(SCENARIO, [f"run.t_final_s={dt!r}"])
+    setup = build(cfg, path)
+
+    def testbed():
+        t0 = time.process_time()
+        batched.simulate_spec(batched.external_spec(cfg, setup, path))
+        return time.process_time() - t0
+
+    testbed()
+    t_bare, t_bed = [], []
+    for _ in range(max(repeats, 10)):
+        tr, st = bare(ac, dt, 1, out_dir)
+        t_bare.append(tr + st)
+        t_bed.append(testbed())
+    diff = statistics.median(b - a for a, b in zip(t_bare, t_bed))
+    print(f"  one plant step (set-up, trim, one step, log and summary): bare {1e3 * statistics.median(t_bare):.1f} ms, "
+          f"testbed {1e3 * statistics.median(t_bed):.1f} ms (median of the {len(t_bed)} paired differences "
+          f"{1e3 * diff:.2f} ms)")
+    return diff
 
 
 # the comparison study's baselines on this aircraft (scenarios/compare/controllers_global5000_roll.toml)
