@@ -194,8 +194,29 @@ class ConformanceError(TypeError):
                          + "; ".join(f"{k} {v}" for k, v in self.problems.items()))
 
 
+_ACCEPTS = {}
+
+
 def _accepts(fn, nargs):
-    """Whether ``fn`` can be called with ``nargs`` positional arguments (``None`` when it cannot be told)."""
+    """Whether ``fn`` can be called with ``nargs`` positional arguments (``None`` when it cannot be told).
+
+    Kept per function (a bound method's function and the fact that it is bound): ``inspect.signature``
+    costs tens of microseconds, and every build checks the same few methods of its plant and controller."""
+    func = getattr(fn, "__func__", None)
+    key = (func, True, nargs) if func is not None and getattr(fn, "__self__", None) is not None else (fn, False, nargs)
+    try:
+        return _ACCEPTS[key]
+    except KeyError:
+        pass
+    except TypeError:                   # an unhashable callable: told every time
+        return _told_accepts(fn, nargs)
+    if len(_ACCEPTS) >= 1024:
+        _ACCEPTS.clear()
+    _ACCEPTS[key] = told = _told_accepts(fn, nargs)
+    return told
+
+
+def _told_accepts(fn, nargs):
     try:
         sig = inspect.signature(fn)
     except (TypeError, ValueError):     # builtins without a signature: give them the benefit of the doubt

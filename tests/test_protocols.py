@@ -199,3 +199,37 @@ def test_every_problem_is_reported_at_once():
     with pytest.raises(ConformanceError) as err:
         check_controller(object())
     assert set(err.value.problems) == {m.name for m in CONTROLLER_REQUIRED}
+
+
+def test_the_kept_signature_answers_are_those_inspect_gives():
+    """``_accepts`` keeps its answer per function: for each callable the answer, asked twice, is what
+    ``inspect.signature(...).bind`` says (the oracle, asked here directly), and a method of the same name on
+    another class, or the same function bound and unbound, is not confused with it.  Catches a key that
+    ignores the function (two ``step`` methods of different arity), or drops whether it is bound."""
+    import inspect
+
+    from flightmfsmc.protocols import _accepts
+
+    class One:
+        def step(self, d):
+            return d
+
+    class Two:
+        def step(self, d, e):
+            return d
+
+    def oracle(fn, n):
+        try:
+            inspect.signature(fn).bind(*([None] * n))
+        except TypeError:
+            return False
+        return True
+
+    cases = [(One().step, 1), (Two().step, 1), (One().step, 2), (Two().step, 2), (One.step, 1), (One.step, 2),
+             (lambda d: d, 1), (lambda: 0, 1)]
+    for _ in range(2):
+        for fn, n in cases:
+            assert _accepts(fn, n) is oracle(fn, n), (fn, n)
+    assert check_plant(GoodPlant()) is not None
+    with pytest.raises(ConformanceError, match="1 positional argument"):
+        check_plant(_spoil(GoodPlant, step=lambda self: [0.0]))
