@@ -274,3 +274,24 @@ def test_a_log_taken_in_part_leaves_its_tail_numbered_after_the_rows_taken():
     assert len(taken[0]) == 100 and res.log is not None and len(res.log) == len(ref.log) - 100 == 301
     assert res.log["k"].iloc[0] == 100 and res.log["t_s"].iloc[0] == ref.log["t_s"].iloc[100]
     _logs_equal(pd.concat([taken[0], res.log], ignore_index=True), ref.log)
+
+
+@pytest.mark.parametrize("blocks_api", [True, False], ids=["from_blocks", "insert"])
+def test_the_compiled_log_frame_is_the_per_step_loops_either_way(monkeypatch, blocks_api):
+    """The compiled loop's log frame is made from its buffer's blocks by pandas' ``create_dataframe_from_blocks``
+    where pandas has it (3.0 on), else by an insert of ``k``: both give the per-step loop's frame (the oracle,
+    :func:`flightmfsmc.simulation.simulate` through ``run.engine = "python"``), values, column order, column
+    dtypes and index, compared exactly, over several chunks (one frame of many blocks).  Catches ``k`` placed
+    elsewhere, a float ``k`` and a column shifted by the placement."""
+    from flightmfsmc.batched import engine
+
+    if not blocks_api:
+        monkeypatch.setattr(engine, "_frame_from_blocks", lambda: None)
+    elif engine._frame_from_blocks() is None:
+        pytest.skip("this pandas has no create_dataframe_from_blocks")
+    ov = ["run.t_final_s=0.3"]
+    ref = run_scenario(THESIS / "3_3_4_roll.toml", ov + ['run.engine="python"']).log
+    monkeypatch.setattr(simulation, "CHUNK_STEPS", 64)
+    ours = run_scenario(THESIS / "3_3_4_roll.toml", ov).log
+    pd.testing.assert_frame_equal(ours, ref, check_exact=True)
+    assert list(ours.columns[:2]) == ["t_s", "k"] and ours["k"].dtype == np.int64

@@ -1185,11 +1185,18 @@ class _Engine:
         if len(names) != self.width:
             raise RuntimeError(f"the compiled loop's row has {self.width} values, the log {len(names)} besides k")
         # the block is the log's float columns in order (one pandas block, a view: no chunk writes into a block
-        # handed over), then the step index, put in under a number and named with the rest: pandas' insert of a
-        # string label into a string Index costs about 90 us more (measured, 53 columns)
+        # handed over), and the step index a block of its own in second place
+        k = np.arange(k0, k0 + data.shape[1], dtype=np.int64)
+        columns = _column_index([names[0], "k", *names[1:]])
+        from_blocks = _frame_from_blocks()
+        if from_blocks is not None:     # pandas >= 3: the two blocks as they are (11 us against 74 us, 53 columns)
+            return from_blocks([(data, np.r_[0, 2:data.shape[0] + 1]), (k.reshape(1, -1), np.array([1]))],
+                                index=pd.RangeIndex(data.shape[1]), columns=columns)
+        # the step index put in under a number and named with the rest: pandas' insert of a string label into a
+        # string Index costs about 90 us more
         frame = pd.DataFrame(data.T, copy=False)
-        frame.insert(1, -1, np.arange(k0, k0 + data.shape[1], dtype=np.int64))
-        frame.columns = _column_index([names[0], "k", *names[1:]])
+        frame.insert(1, -1, k)
+        frame.columns = columns
         return frame
 
     def _diagnostic_names(self):
@@ -1482,6 +1489,16 @@ def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chu
 
 
 _COLUMN_INDEXES = {}
+
+
+
+def _frame_from_blocks():
+    """pandas' ``create_dataframe_from_blocks`` (pandas >= 3.0: a frame made of the blocks given), or ``None``."""
+    try:
+        from pandas.api.internals import create_dataframe_from_blocks
+    except ImportError:  # pragma: no cover  (pandas 2)
+        return None
+    return create_dataframe_from_blocks
 
 
 def _column_index(names):
