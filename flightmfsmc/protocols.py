@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import weakref
 from dataclasses import dataclass
 from numbers import Real
 from typing import Protocol, Sequence, runtime_checkable
@@ -194,26 +195,29 @@ class ConformanceError(TypeError):
                          + "; ".join(f"{k} {v}" for k, v in self.problems.items()))
 
 
-_ACCEPTS = {}
+_ACCEPTS = weakref.WeakKeyDictionary()     # function -> {(bound, nargs): answer}, gone with the function
 
 
 def _accepts(fn, nargs):
     """Whether ``fn`` can be called with ``nargs`` positional arguments (``None`` when it cannot be told).
 
-    Kept per function (a bound method's function and the fact that it is bound): ``inspect.signature``
-    costs tens of microseconds, and every build checks the same few methods of its plant and controller."""
+    Kept per function (a bound method's function, and whether it is bound): ``inspect.signature`` costs
+    tens of microseconds, and every build checks the same few methods of its plant and controller.  The
+    answers are held weakly, so a function (a lambda on an instance, with what its closure holds) is not
+    kept alive by them; a callable that cannot be held weakly is told every time."""
     func = getattr(fn, "__func__", None)
-    key = (func, True, nargs) if func is not None and getattr(fn, "__self__", None) is not None else (fn, False, nargs)
+    bound = func is not None and getattr(fn, "__self__", None) is not None
+    target = func if bound else fn
     try:
-        return _ACCEPTS[key]
-    except KeyError:
-        pass
-    except TypeError:                   # an unhashable callable: told every time
+        answers = _ACCEPTS.get(target)
+        if answers is None:
+            answers = _ACCEPTS[target] = {}
+    except TypeError:                   # not weakly referable, or not hashable
         return _told_accepts(fn, nargs)
-    if len(_ACCEPTS) >= 1024:
-        _ACCEPTS.clear()
-    _ACCEPTS[key] = told = _told_accepts(fn, nargs)
-    return told
+    key = (bound, nargs)
+    if key not in answers:
+        answers[key] = _told_accepts(fn, nargs)
+    return answers[key]
 
 
 def _told_accepts(fn, nargs):

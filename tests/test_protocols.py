@@ -230,6 +230,28 @@ def test_the_kept_signature_answers_are_those_inspect_gives():
     for _ in range(2):
         for fn, n in cases:
             assert _accepts(fn, n) is oracle(fn, n), (fn, n)
-    assert check_plant(GoodPlant()) is not None
     with pytest.raises(ConformanceError, match="1 positional argument"):
         check_plant(_spoil(GoodPlant, step=lambda self: [0.0]))
+
+
+def test_a_kept_signature_answer_does_not_keep_its_function_alive():
+    """The answers are held weakly: a lambda put on a plant instance, whose closure holds a large object (a
+    JSBSim instance, say), is collected with it once nothing else holds it (oracle: a weak reference to the
+    held object, dead after ``gc.collect``).  Catches a memo that holds its functions."""
+    import gc
+    import weakref
+
+    from flightmfsmc.protocols import _accepts
+
+    class Big:
+        pass
+
+    big = Big()
+    alive = weakref.ref(big)
+    plant = GoodPlant()
+    plant.step = lambda d, held=big: [0.0]
+    assert _accepts(plant.step, 1) is True and _accepts(plant.step, 1) is True
+    check_plant(plant)
+    del plant, big
+    gc.collect()
+    assert alive() is None

@@ -1488,10 +1488,6 @@ def simulate_spec(spec, keep_log=True, history_every=0, chunk_steps=None, on_chu
     return engine.run(on_chunk)[0]
 
 
-_COLUMN_INDEXES = {}
-
-
-
 def _frame_from_blocks():
     """pandas' ``create_dataframe_from_blocks`` (pandas >= 3.0: a frame made of the blocks given), or ``None``."""
     try:
@@ -1499,6 +1495,9 @@ def _frame_from_blocks():
     except ImportError:  # pragma: no cover  (pandas 2)
         return None
     return create_dataframe_from_blocks
+
+
+_COLUMN_INDEXES = {}
 
 
 def _column_index(names):
