@@ -232,7 +232,9 @@ def one_step(ac, dt, out_dir, repeats):
 
     def testbed():
         t0 = time.process_time()
-        batched.simulate_spec(batched.external_spec(cfg, setup, path))
+        res = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+        if res.summary["status"] != "ok":
+            raise SystemExit(f"the one-step run stopped: {res.summary['reason']}")
         return time.process_time() - t0
 
     testbed()
