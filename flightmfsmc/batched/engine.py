@@ -1526,4 +1526,3 @@ def log_columns(engine):
     names = column_names(engine.out_names, engine.in_names, engine.specs[0].channels, engine._diagnostic_names(),
                          measured_names=engine.measured_names, faults=engine.flt is not None)
     return [names[0]] + names[2:]
-
