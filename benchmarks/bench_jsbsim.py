@@ -36,7 +36,8 @@ Runs, side by side and interleaved (so machine-speed drift hits all alike):
 and prints the CPU time of each (``time.process_time``, with one BLAS thread), the ratios of 5 to 1
 and to 2 (and of 4 and 6 to 2), the split of the extra time into the plant layer
 (3 - 2) and the rest (5 - 3), and the real-time factors.  Target:
-the testbed costs at most 1.2x bare JSBSim (1.5x before the issue of the compiled laws); the
+the testbed costs at most 1.2x bare JSBSim (1.5x before the issue of the compiled laws), judged on the
+median of the per-repeat ratios of interleaved runs (robust to the machine's drift); the
 like-for-like ratio is 5 / 2 (the testbed's own cost), 5 / 1 is printed beside it, and the plant
 layer's own ratio 3 / 2, which alone bounds what a compiled controller step could reach.
 
@@ -215,8 +216,11 @@ def main(argv=None):
           f"{len(t_bed)} paired ratios {paired:.2f})")
     print(f"  ratio testbed / bare hands off:      {mt / mb:.2f} (best {min(t_bed) / min(t_bare):.2f})")
     print(f"  ratio plant layer alone / bare same manoeuvre: {mp / mr:.2f} (the floor of any controller around it)")
-    print(f"  target <= 1.2 (same manoeuvre): {'met' if ratio <= 1.2 else 'MISSED'}; "
-          f"against hands-off stepping: {'met' if mt / mb <= 1.2 else 'MISSED'}")
+    # judged on the median of the paired ratios: a drift of the machine's speed between the rows moves the ratio
+    # of the medians (one run of 20 repeats gave 1.20 that way against a paired median of 1.27)
+    paired_off = statistics.median(b / r for b, r in zip(t_bed, t_bare))
+    print(f"  target <= 1.2 (same manoeuvre, median of the paired ratios): {'met' if paired <= 1.2 else 'MISSED'}; "
+          f"against hands-off stepping: {'met' if paired_off <= 1.2 else 'MISSED'} (paired median {paired_off:.2f})")
     fixed = one_step(ac, dt, tmp, args.repeats)
     print(f"  of the testbed's {1e3 * (mt - mr):.1f} ms over bare: {1e3 * fixed:.1f} ms paid once per run (8), "
           f"{1e6 * (mt - mr - fixed) / n:.2f} us per step")
