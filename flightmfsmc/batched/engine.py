@@ -457,11 +457,9 @@ class _Engine:
             # own arrays (a ctypes view of each run's input row; struct into Y's row): 0.1 and 0.16 us, against
             # 0.17 us for ndarray.tolist and 0.47 us for Y[r] = y (a list of q floats), at every plant step
             self._in_rows = [(ctypes.c_double * self.m).from_address(self._plant_in[r].ctypes.data) for r in range(N)]
-            self._calls = [0] * N           # plant steps called back per run (matrix faults)
             self._put_y = struct.Struct(f"{q}d").pack_into
             self._y_bytes = memoryview(self.Y).cast("B")
-            # alive as long as the engine; without matrix faults, the call back with its lookups bound once
-            self._step_pointer = plant_step_pointer(self._plant_step if self._matrix_steps else self._bound_step())
+            self._step_pointer = plant_step_pointer(self._plant_step())    # alive as long as the engine
         else:
             self.kernel = (closed_loop_one if N == 1 else closed_loop_chunk_parallel if _use_parallel(N, parallel)
                            else closed_loop_chunk)
@@ -488,42 +486,26 @@ class _Engine:
         return (flags, np.ascontiguousarray(np.stack([f.par for f in forms]), dtype=float),
                 np.zeros((self.N, EXAMPLE_WORK * max(1, f0.x.shape[0]))), gidx, gin)
 
-    def _plant_step(self, r):
-        """Advance run ``r``'s plant stepped through Python from its input (``Dp[r]``, with faults what they leave
-        of it) into ``Y[r]``: 0, or 1 with what it
-        raised kept in :attr:`errors` (called by the compiled loop).  Outputs that are not ``q`` numbers are
-        a broken plant, not a diverged run: a TypeError (re-raised, as the per-step loop raises on them)."""
-        try:
-            if self._matrix_steps:
-                # the run's own plant stepped from step k (the calls so far): a matrix fault of step k first
-                k = self._calls[r]
-                self._calls[r] = k + 1
-                mats = self._matrix_steps.get(r, {}).get(k)
-                if mats is not None:
-                    self.plants[r].set_matrices(*mats)
-            y = self.plants[r].step(self._in_rows[r][:])
-        except BaseException as exc:    # carried past the compiled code, judged by run()
-            self.errors[r] = exc
-            return 1
-        try:
-            q = self.q
-            if len(y) != q:
-                raise ValueError
-            self._put_y(self._y_bytes, 8 * q * r, *y)
-        except Exception:           # no length, or not numbers (struct's conversion to double)
-            self.errors[r] = _not_outputs(y, self.q, self.plants[r], "step")
-            return 1
-        return 0
-
-    def _bound_step(self):
-        """:meth:`_plant_step` for runs with no matrix fault, each name it reads bound once (it runs at every plant
-        step).  Outputs that are not ``q`` numbers fail in ``struct``'s packing (a wrong count, or values that
-        are not numbers) or in the unpacking of ``y`` (not a sequence), as :meth:`_plant_step` checks them."""
+    def _plant_step(self):
+        """The call back of the compiled loop, ``step(r)``: advance run ``r``'s plant stepped through Python from its
+        input (``Dp[r]``, with faults what they leave of it) into ``Y[r]``; 0, or 1 with what it raised kept in
+        :attr:`errors`.  A matrix fault of plant step k reaches the run's own plant (its ``set_matrices``) before
+        that step.  Outputs that are not ``q`` numbers (a wrong count or values that are not numbers, in
+        ``struct``'s packing; not a sequence, in the unpacking of ``y``) are a broken plant, not a diverged run: a
+        TypeError (re-raised, as the per-step loop raises on them).  The names it reads are bound once: it runs
+        at every plant step."""
         steps = [p.step for p in self.plants]
         rows, errors, put, y_bytes, q = self._in_rows, self.errors, self._put_y, self._y_bytes, self.q
+        matrix_steps, calls = self._matrix_steps, [0] * self.N      # plant steps called back per run
 
         def step(r):
             try:
+                if matrix_steps:
+                    k = calls[r]
+                    calls[r] = k + 1
+                    mats = matrix_steps.get(r, {}).get(k)
+                    if mats is not None:
+                        self.plants[r].set_matrices(*mats)
                 y = steps[r](rows[r][:])
             except BaseException as exc:    # carried past the compiled code, judged by run()
                 errors[r] = exc
