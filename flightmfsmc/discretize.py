@@ -7,6 +7,8 @@ results (:data:`ZOH_MEMO_SIZE`).  Plants and command filters call it; it must no
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -15,10 +17,9 @@ __all__ = ["one_blas_thread", "zoh", "ZOH_MEMO_SIZE"]
 
 _CONTROLLER = None
 
-#: results of :func:`zoh` kept by their exact inputs (the bytes of ``A`` and ``B``, their shapes, ``dt``); the memo
-#: is emptied when it reaches this many entries
+#: results of :func:`zoh` kept by their exact inputs (the bytes of ``A`` and ``B``, their shapes, ``dt``), at most
+#: this many (the least recently used dropped first)
 ZOH_MEMO_SIZE = 512
-_MEMO = {}
 
 
 def one_blas_thread():
@@ -81,16 +82,17 @@ def zoh(A, B, dt):
         raise ValueError(f"B must have {n} rows to match A, got shape {B.shape}")
     if not (dt > 0 and np.isfinite(dt)):
         raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
-    m = B.shape[1]
-    key = (A.shape, B.shape, A.tobytes(), B.tobytes(), float(dt))
-    hit = _MEMO.get(key)
-    if hit is None:
-        M = np.zeros((n + m, n + m))
-        M[:n, :n] = A
-        M[:n, n:] = B
-        with one_blas_thread():
-            E = expm(M * dt)
-        if len(_MEMO) >= ZOH_MEMO_SIZE:
-            _MEMO.clear()
-        _MEMO[key] = hit = (E[:n, :n].copy(), E[:n, n:].copy())
-    return hit[0].copy(), hit[1].copy()
+    Ad, Bd = _zoh_kept(A.shape, B.shape, A.tobytes(), B.tobytes(), float(dt))
+    return Ad.copy(), Bd.copy()
+
+
+@functools.lru_cache(maxsize=ZOH_MEMO_SIZE)
+def _zoh_kept(a_shape, b_shape, a_bytes, b_bytes, dt):
+    """:func:`zoh` of the exact ``A`` and ``B`` given as bytes (float64, C order); its arrays are the memo's own."""
+    n, m = b_shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = np.frombuffer(a_bytes).reshape(a_shape)
+    M[:n, n:] = np.frombuffer(b_bytes).reshape(b_shape)
+    with one_blas_thread():
+        E = expm(M * dt)
+    return E[:n, :n].copy(), E[:n, n:].copy()

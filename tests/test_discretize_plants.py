@@ -73,7 +73,7 @@ def test_zoh_memo_is_bounded():
     ref = zoh(A, MODEL["B"], 0.001)
     for i in range(discretize.ZOH_MEMO_SIZE + 5):
         zoh(A, np.full((4, 2), 1.0 + i), 0.001)
-        assert len(discretize._MEMO) <= discretize.ZOH_MEMO_SIZE
+        assert discretize._zoh_kept.cache_info().currsize <= discretize.ZOH_MEMO_SIZE
     for ours, r in zip(zoh(A, MODEL["B"], 0.001), ref):
         assert ours.tobytes() == r.tobytes()
 

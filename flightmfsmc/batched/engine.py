@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import ctypes
+import functools
 import math
 import struct
 import threading
@@ -1169,7 +1170,7 @@ class _Engine:
         # the block is the log's float columns in order (one pandas block, a view: no chunk writes into a block
         # handed over), and the step index a block of its own in second place
         k = np.arange(k0, k0 + data.shape[1], dtype=np.int64)
-        columns = _column_index([names[0], "k", *names[1:]])
+        columns = _column_index((names[0], "k", *names[1:]))
         from_blocks = _frame_from_blocks()
         if from_blocks is not None:     # pandas >= 3: the two blocks as they are (11 us against 74 us, 53 columns)
             return from_blocks([(data, np.r_[0, 2:data.shape[0] + 1]), (k.reshape(1, -1), np.array([1]))],
@@ -1479,20 +1480,13 @@ def _frame_from_blocks():
     return create_dataframe_from_blocks
 
 
-_COLUMN_INDEXES = {}
-
-
+@functools.lru_cache(maxsize=64)
 def _column_index(names):
-    """``pandas.Index(names)``, made once per list of names (an Index is immutable: frames may share it)."""
+    """``pandas.Index(names)`` of a tuple of names, made once per tuple (an Index is immutable: frames may share
+    it)."""
     import pandas as pd
 
-    key = tuple(names)
-    ix = _COLUMN_INDEXES.get(key)
-    if ix is None:
-        if len(_COLUMN_INDEXES) >= 64:
-            _COLUMN_INDEXES.clear()
-        ix = _COLUMN_INDEXES[key] = pd.Index(names)
-    return ix
+    return pd.Index(names)
 
 
 def log_columns_stride(rows):
