@@ -108,6 +108,16 @@ def plant_only(plant, commands):
     return time.process_time() - t0
 
 
+def testbed_cpu(cfg, setup, path, what):
+    """The testbed's run of the built scenario on the compiled loop, as ``run_scenario`` flies it; CPU seconds.
+    A run that does not end ``ok`` ends the benchmark (``what`` names it)."""
+    t0 = time.process_time()
+    res = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    if res.summary["status"] != "ok":
+        raise SystemExit(f"{what} stopped: {res.summary['reason']}")
+    return time.process_time() - t0
+
+
 def hand_loop(setup, n, dt):
     """The least the closed loop can do in Python: the laws, actuators, plant and per-step log appends.
 
@@ -155,11 +165,7 @@ def main(argv=None):
     tmp = tempfile.mkdtemp(prefix="bench_jsbsim_")
 
     def testbed():
-        t0 = time.process_time()
-        res = batched.simulate_spec(batched.external_spec(cfg, setup, path))
-        if res.summary["status"] != "ok":
-            raise SystemExit(f"the benchmark run stopped: {res.summary['reason']}")
-        return time.process_time() - t0
+        return testbed_cpu(cfg, setup, path, "the benchmark run")
 
     def per_step():
         t0 = time.process_time()
@@ -234,19 +240,12 @@ def one_step(ac, dt, out_dir, repeats):
     cfg, path = load(SCENARIO, [f"run.t_final_s={dt!r}"])
     setup = build(cfg, path)
 
-    def testbed():
-        t0 = time.process_time()
-        res = batched.simulate_spec(batched.external_spec(cfg, setup, path))
-        if res.summary["status"] != "ok":
-            raise SystemExit(f"the one-step run stopped: {res.summary['reason']}")
-        return time.process_time() - t0
-
-    testbed()
+    testbed_cpu(cfg, setup, path, "the one-step run")
     t_bare, t_bed = [], []
     for _ in range(max(repeats, 10)):
         tr, st = bare(ac, dt, 1, out_dir)
         t_bare.append(tr + st)
-        t_bed.append(testbed())
+        t_bed.append(testbed_cpu(cfg, setup, path, "the one-step run"))
     diff = statistics.median(b - a for a, b in zip(t_bare, t_bed))
     print(f"  one plant step (set-up, trim, one step, log and summary): bare {1e3 * statistics.median(t_bare):.1f} ms, "
           f"testbed {1e3 * statistics.median(t_bed):.1f} ms (median of the {len(t_bed)} paired differences "
