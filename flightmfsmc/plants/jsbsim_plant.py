@@ -309,7 +309,9 @@ class JSBSimPlant:
         effectiveness varies with the state, this is its value at trim.
         """
         ac = self.aircraft
-        out, inp = ac["outputs"][output], ac["inputs"][input]
+        out = ac["outputs"][output]
+        if input not in ac["inputs"]:
+            raise KeyError(f"{self.name}: no input {input!r} (inputs: {', '.join(ac['inputs'])})")
         state = _LIN_RATE_OF.get(out["property"])
         if state is None:
             return 0.0
