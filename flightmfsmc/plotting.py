@@ -152,7 +152,7 @@ def _mark_excitation(ax, log):
                    color="tab:olive", alpha=0.15, lw=0, label="identification excitation")
 
 
-UNITS = {"radps2": "rad/s²", "radps": "rad/s", "radpss": "rad/s·s", "rad": "rad", "degps": "deg/s", "deg": "deg",
+UNITS = {"radps2": "rad/s²", "radps": "rad/s", "rad": "rad", "degps": "deg/s", "deg": "deg",
          "nd": "-", "ps": "1/s", "mps": "m/s", "mps2": "m/s²", "m": "m", "s": "s", "pct": "%", "kg": "kg",
          "N": "N", "ndps": "1/s", "ndps2": "1/s²"}
 
@@ -163,7 +163,9 @@ NAME_SUFFIXES = {"cmd": "command", "ref": "reference", "meas": "measured", "plan
 def unit_text(tokens):
     """A unit for people from the tokens of a signal name's unit (``["radps2", "per", "rad"]`` -> ``(rad/s²)/rad``).
 
-    ``None`` when the tokens are not a unit (so the name has none).
+    A unit followed by ``s`` is that unit times seconds (``["rad", "s"]`` -> ``rad·s``, the time integral of a
+    unit with no "per second" to remove: :func:`flightmfsmc.units.time_integral`).  ``None`` when the tokens are
+    not a unit (so the name has none).
     """
     if not tokens or tokens[0] == "per" or tokens[-1] == "per":
         return None
@@ -177,9 +179,9 @@ def unit_text(tokens):
         else:
             return None
     parts.append(cur)
-    if any(len(p) != 1 for p in parts):
+    if any(not (len(p) == 1 or (len(p) == 2 and p[1] == "s")) for p in parts):
         return None
-    txt = [UNITS[p[0]] for p in parts]
+    txt = [UNITS[p[0]] + ("·s" if len(p) == 2 else "") for p in parts]
     return txt[0] if len(txt) == 1 else "/".join(f"({t})" if "/" in t else t for t in txt)
 
 

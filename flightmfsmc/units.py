@@ -7,7 +7,7 @@ and diagnostics are built from these suffixes.  It must hold nothing else.
 """
 from __future__ import annotations
 
-__all__ = ["DIMENSIONLESS", "unit_suffix"]
+__all__ = ["DIMENSIONLESS", "time_integral", "unit_suffix"]
 
 DIMENSIONLESS = "nd"
 
@@ -31,3 +31,30 @@ def unit_suffix(name):
     ('radps2', 'rad', 'nd')
     """
     return name.split("_", 1)[1] if "_" in name else DIMENSIONLESS
+
+
+def time_integral(unit):
+    """Unit suffix of the time integral of a signal whose unit suffix is ``unit``.
+
+    One "per second" fewer where the unit has one (``radps`` -> ``rad``, ``radps2`` -> ``radps``,
+    ``ps`` -> ``nd``); else the unit times seconds, ``<unit>_s`` (``rad`` -> ``rad_s``, ``nd`` -> ``s``).
+
+    Parameters
+    ----------
+    unit : str
+        A unit suffix such as ``'radps'`` (:func:`unit_suffix`).
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> time_integral("radps"), time_integral("mps2"), time_integral("rad"), time_integral("nd")
+    ('rad', 'mps', 'rad_s', 's')
+    """
+    if unit.endswith("ps2"):
+        return unit[:-1]
+    if unit.endswith("ps"):
+        return unit[:-2] or DIMENSIONLESS
+    return "s" if unit == DIMENSIONLESS else f"{unit}_s"

@@ -90,3 +90,46 @@ def test_run_writes_the_figure_formats_asked_for(tmp_path):
     assert "p [deg/s]" in (tmp_path / "r" / "tracking.svg").read_text()
     assert main(["run", str(THESIS / "3_3_4_roll.toml"), "--format", "gif", "--out", str(tmp_path / "x")]) == 2
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("unit,expected", [
+    ("radps", "rad"), ("radps2", "radps"), ("mps", "m"), ("ps", "nd"), ("ndps", "nd"), ("rad", "rad_s"),
+    ("nd", "s"), ("m", "m_s"),
+])
+def test_time_integral_unit(unit, expected):
+    """Oracle: dimensional analysis by hand -- the integral over time multiplies by s, which cancels one /s."""
+    from flightmfsmc.units import time_integral
+
+    assert time_integral(unit) == expected
+
+
+def test_integral_of_the_error_is_logged_in_the_unit_of_its_integral():
+    """The first-order law's e0 is the integral of e1 = p - p_d over time: logged as rad (not rad/s), and equal
+    to the running sum of dt (p - p_d) of the logged p and reference (the law reads the true p: no sensors).
+
+    Oracle: the rectangle sum of the log's own columns, e0[k] = dt sum_{j<k} (p_j - p_d,j) (the law integrates
+    after its step, so row k holds the sum up to k - 1); tolerance 1e-12 relative to the largest |e0| (the
+    same additions in the same order but for the reference, summed through the filter's own arithmetic).
+    """
+    import numpy as np
+
+    from flightmfsmc.runner import run_scenario
+
+    log = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.5"]).log
+    assert "aileron_e0_rad" in log.columns and "rudder_e0_rad" in log.columns
+    assert split_name("aileron_e0_rad") == ("aileron e0", "rad")
+    dt = 0.001
+    e1 = (log["p_radps"] - log["p_radps_ref"]).to_numpy()
+    want = np.concatenate([[0.0], np.cumsum(dt * e1)[:-1]])
+    got = log["aileron_e0_rad"].to_numpy()
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    assert np.abs(want).max() > 1e-3     # the integral is not trivially zero over the step's rise
+
+
+def test_mimo_law_logs_its_error_integrals_in_rad():
+    """The coupled law names e0 as the SISO law does (oracle: the same dimensional analysis)."""
+    from flightmfsmc.runner import run_scenario
+
+    log = run_scenario(THESIS / "3_3_6_roll_true_sign_preserving.toml", ["run.t_final_s=0.01"]).log
+    e0 = [c for c in log.columns if "_e0_" in c]
+    assert len(e0) == 2 and all(c.endswith("_e0_rad") for c in e0), e0

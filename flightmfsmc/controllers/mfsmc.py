@@ -27,7 +27,7 @@ import numpy as np
 
 from ..kernels.mfsmc import (N_DIAG, N_PARAMS, N_STATE, P_BETA, P_C_B, S_D_PREV, S_E_INT, S_G_HAT, S_HAS_D_PREV,
                               S_M1, S_M2, S_P, S_PHI, STEP_OK, law_initial_state, law_parameters, siso_mfsmc_step)
-from ..units import unit_suffix
+from ..units import time_integral, unit_suffix
 
 __all__ = ["MEMORY_READINGS", "ESTIMATOR_SIGNS", "INSIDE_LAYER", "SisoMfsmcLaw", "MfsmcSiso", "ESTIMATOR_SCHEMA",
            "CHANNEL_SCHEMA", "layer_starts_at_zero", "LAYER_START", "check_layer_start", "law_kwargs", "SCHEMA",
@@ -211,7 +211,7 @@ class SisoMfsmcLaw:
         """Column names, with units, of :meth:`update`'s diagnostics."""
         e1u = unit_suffix(y_name) if self.order == 1 else unit_suffix(ydot_name)
         e2u = unit_suffix(ydot_name) if self.order == 1 else unit_suffix(yddot_name)
-        e0u = f"{e1u}s" if self.order == 1 else unit_suffix(y_name)
+        e0u = time_integral(e1u) if self.order == 1 else unit_suffix(y_name)   # e0 = integral of e1 dt
         return [f"{prefix}_s_{e1u}", f"{prefix}_sdot_{e2u}", f"{prefix}_phi_{e1u}",
                 f"{prefix}_phidot_{e2u}", f"{prefix}_K_{e2u}", f"{prefix}_Kbar_{e2u}",
                 f"{prefix}_b_hat_{e2u}_per_{unit_suffix(input_name)}", f"{prefix}_P_nd",

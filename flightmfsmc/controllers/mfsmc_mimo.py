@@ -24,7 +24,7 @@ from ..kernels.mimo import (C_BETA_ETA, C_BETA_II, C_ETA, C_LAM, I_D, I_Y, I_YD,
                              N_STATE, N_WORK, S_D_PREV, S_E_INT, S_HAS_D_PREV, S_PHI, S_U1, S_U2,
                              mimo_mfsmc_step, mimo_parameters)
 from ..kernels.inverse import invert_small
-from ..units import unit_suffix
+from ..units import time_integral, unit_suffix
 from .mfsmc import MEMORY_READINGS, check_layer_start, layer_starts_at_zero
 
 
@@ -291,7 +291,7 @@ class MfsmcMimo:
         for ch, dn in zip(channels, deriv):
             e1u = unit_suffix(ch["y"]) if law.order == 1 else unit_suffix(ch["ydot"])
             e2u = unit_suffix(dn)
-            e0u = f"{e1u}s" if law.order == 1 else unit_suffix(ch["y"])
+            e0u = time_integral(e1u) if law.order == 1 else unit_suffix(ch["y"])   # e0 = integral of e1 dt
             p = ch["name"]
             diag += [f"{p}_s_{e1u}", f"{p}_sdot_{e2u}", f"{p}_phi_{e1u}", f"{p}_phidot_{e2u}", f"{p}_K_{e2u}",
                      f"{p}_Kbar_{e2u}", f"{p}_b_hat_{e2u}_per_{unit_suffix(ch['input'])}", f"{p}_sliding_ok_flag",
