@@ -118,9 +118,10 @@ def run_scenario(scenario, overrides=(), out_dir=None, figures=True, source=None
     Notes
     -----
     In the main thread, Ctrl-C and SIGTERM are held back for the whole call:
-    the simulation loop takes them at the next multiple of 1024 steps and ends
-    the run with status ``"interrupted"``, whose log, summary and figures are
-    then written like those of any stopped run.
+    the loop takes them at the end of its current chunk (the compiled loop's
+    chunks are ``flightmfsmc.simulation.CHUNK_STEPS`` controller steps, the per-step loop's 1024
+    steps) and ends the run with status ``"interrupted"``, whose log, summary
+    and figures are then written like those of any stopped run.
     """
     with deferred_interrupts():      # Ctrl-C stops the loop at a step; never half a log on disk
         return _run_scenario(scenario, overrides, out_dir, figures, source, figure_options, keep_log)

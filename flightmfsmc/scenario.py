@@ -56,12 +56,13 @@ RUN_SCHEMA = {
                              doc="the run stops when a command leaves +-this"),
     "log_format": Field("str", "csv", choices=("csv", "parquet"), doc="log file format"),
     "engine": Field("str", "auto", choices=("auto", "python"), doc="which loop runs it: 'auto' takes the compiled "
-                    "closed loop where it applies (a linear plant flown by SISO MFSMC, the coupled MIMO MFSMC law, "
-                    "PID, LQR, INDI or the model-based SMC without online identification, "
-                    "faults and sensors allowed, no turbulence; any other plant, JSBSim included, or a linear one under online "
-                    "identification or zero tuning, flown by SISO MFSMC with no sensors, faults or dither, its "
-                    "step called back from the compiled loop), 'python' "
-                    "the per-step loop always (the same log, bit for bit; for checking and debugging)"),
+                    "closed loop wherever it applies (every shipped controller: SISO or MIMO MFSMC, PID, LQR, INDI, "
+                    "SMC, with online identification or zero tuning where the law has them; the scenario's sensors, "
+                    "faults, dither and turbulence; a linear plant or a thesis example system compiled, any other "
+                    "plant, JSBSim included, its step called back from the compiled loop) and the per-step loop for "
+                    "the rest (a controller from outside the package, a plant whose input gains vary in time, "
+                    "instrumentation a plant carries by itself); 'python' the per-step loop always (the same log, "
+                    "bit for bit; for checking and debugging)"),
     "target_max_error_pct": Field("float", 0.0, low=0.0, doc="largest acceptable max_error_pct of every channel "
                                                          "(the verdict warns above it); 0 for no target"),
 }
