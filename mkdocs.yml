@@ -1,6 +1,5 @@
 site_name: flightmfsmc
 site_description: Model-free sliding mode control (MFSMC) flight-control research testbed
-repo_url: ""
 docs_dir: docs
 strict: true
 theme:

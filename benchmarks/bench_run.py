@@ -1,6 +1,6 @@
 """A whole run of the 3.3.4 roll case, the compiled closed loop beside the per-step loop, measured side by side.
 
-Two rows, each printed for ``run.engine = "auto"`` (the compiled closed loop) and ``"python"`` (the
+Five row groups, each printed for ``run.engine = "auto"`` (the compiled closed loop) and ``"python"`` (the
 per-step loop), interleaved over the repeats so that machine-speed drift hits both alike:
 
 1. in-process: ``run_scenario(scenarios/thesis/3_3_4_roll.toml)`` with no output directory (load,

@@ -1,7 +1,7 @@
 """Draw the README's tracking figure: the thesis's 3.3.4 roll step and the JSBSim global5000 roll pulse.
 
 Run from the repository root: ``python docs/make_figures.py`` (about 15 s); it writes
-``docs/figures/tracking.png`` (README), ``memory.png`` and ``identification.png`` (the method page).
+``docs/figures/tracking.png`` (README), ``memory.png`` (the method page) and ``identification.png`` (the any-aircraft page).
 The fleet figure is ``fleet.png`` of ``flightmfsmc fleet``, copied.
 """
 from pathlib import Path
