@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tomllib
 from pathlib import Path
@@ -20,6 +21,9 @@ __all__ = ["EXIT_OK", "EXIT_BAD_INPUT", "EXIT_STOPPED", "EXIT_INTERRUPTED", "cmd
 
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_STOPPED, EXIT_INTERRUPTED = 0, 2, 3, 130
+# a bug (the traceback written to a file); the reader of the output went away (128 + SIGPIPE, as a pipe's writer
+# killed by the signal ends)
+EXIT_CODE_ERROR, EXIT_BROKEN_PIPE = 1, 141
 
 
 def _print_summary(summary, out_dir, figures=True):
@@ -48,6 +52,8 @@ def cmd_run(args):
         out = run_scenario(args.scenario, args.set or (), out_dir=out_dir, figures=not args.no_figures,
                            figure_options=opts, keep_log=False)   # the log streams: memory bounded
         _print_summary(out.summary, out_dir, figures=not args.no_figures)
+        if out.error is not None:
+            print(f"the traceback of that {type(out.error).__name__}: {out_dir}/error.txt")
     return {"ok": EXIT_OK, "interrupted": EXIT_INTERRUPTED}.get(out.summary["status"], EXIT_STOPPED)
 
 
@@ -345,6 +351,20 @@ def _sigterm_as_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _traceback_file(exc):
+    """Write ``exc``'s traceback to a new file in the temporary directory; ``'traceback in <file>'``, or why not."""
+    import tempfile
+    import traceback
+
+    try:
+        fd, name = tempfile.mkstemp(prefix="flightmfsmc-traceback-", suffix=".txt")
+        with os.fdopen(fd, "w") as f:
+            f.write("".join(traceback.format_exception(exc)))
+        return f"traceback in {name}"
+    except OSError as err:
+        return f"its traceback could not be written: {err}"
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
     import signal
@@ -362,6 +382,12 @@ def main(argv=None):
     except ScenarioError as exc:
         print(f"flightmfsmc: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:      # the reader went away (``flightmfsmc list | head``): nothing to say to it
+        try:
+            sys.stdout = open(os.devnull, "w")     # the interpreter's own flush at exit would fail again
+        except OSError:
+            pass
+        return EXIT_BROKEN_PIPE
     except OSError as exc:       # e.g. a disk that filled up while writing: say which file and why
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(f"flightmfsmc: error: {where}{exc.strerror or exc}", file=sys.stderr)
@@ -369,6 +395,10 @@ def main(argv=None):
     except json.JSONDecodeError as exc:
         print(f"flightmfsmc: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Exception as exc:     # a bug (of the testbed or of a plug-in's code): one line, the traceback to a file
+        print(f"flightmfsmc: error: {type(exc).__name__}: {exc} (an error of the code, not of the input; "
+              f"{_traceback_file(exc)})", file=sys.stderr)
+        return EXIT_CODE_ERROR
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

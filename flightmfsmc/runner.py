@@ -28,8 +28,16 @@ from .metrics import GivenStats, RunStats, summarize
 from . import simulation
 from .simulation import RunResult, log_columns, simulate, stop_reason
 
-__all__ = ["VERSIONED", "ENGINES", "RunOutput", "versions", "run_scenario", "BYTES_PER_VALUE_CSV",
-           "BYTES_PER_VALUE_PARQUET", "write_run", "read_run", "log_completeness"]
+__all__ = ["VERSIONED", "ENGINES", "RUN_FILES", "RUN_FIGURES", "RUN_FIGURE_FORMATS", "RunOutput", "versions", "run_scenario",
+           "BYTES_PER_VALUE_CSV", "BYTES_PER_VALUE_PARQUET", "write_run", "read_run", "log_completeness"]
+
+#: the files a run writes into its directory besides its figures (error.txt: the traceback of an error of the
+#: plant's or controller's code that stopped it)
+RUN_FILES = ("log.csv", "log.parquet", "meta.json", "summary.json", "error.txt")
+#: the stems of the figures a run may write (:func:`flightmfsmc.plotting.write_run_figures`), in any format
+RUN_FIGURES = ("tracking", "control", "attitude", "sliding", "estimator", "bmatrix")
+#: their formats (:data:`flightmfsmc.plotting.FIGURE_FORMATS`; not imported from there, which loads matplotlib)
+RUN_FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
 VERSIONED = ("flightmfsmc", "numpy", "scipy", "control", "pandas", "matplotlib", "jsbsim")
@@ -47,6 +55,7 @@ class RunOutput:
     log_path: Path | None = None     # the log file, once written
     figure_data: object = None       # flightmfsmc.plotting.FigureData gathered while the log streamed
     engine: str = "python"           # which loop ran it: "compiled" or "python" (ENGINES)
+    error: BaseException | None = None   # an error of the plant's or controller's code that stopped the run
 
 
 def versions():
@@ -142,12 +151,12 @@ def _run_scenario(scenario, overrides, out_dir, figures, source, figure_options=
         result, stats, engine = _simulate(cfg, path, setup, None)
         wall = time.perf_counter() - t0
         out = RunOutput(result.log, summarize(result, setup, stats), setup, Path(out_dir) if out_dir else None, wall,
-                        engine=engine)
+                        engine=engine, error=result.error)
         if out_dir:
             write_run(out, overrides, figures, figure_options)
         return out
     d = Path(out_dir)
-    d.mkdir(parents=True, exist_ok=True)
+    _clear_run_dir(d)
     log_path = d / ("log.parquet" if run["log_format"] == "parquet" else "log.csv")
     data = None
     if figures:
@@ -163,9 +172,20 @@ def _run_scenario(scenario, overrides, out_dir, figures, source, figure_options=
 
         result, stats, engine = _simulate(cfg, path, setup, sink)
     wall = time.perf_counter() - t0
-    out = RunOutput(None, summarize(result, setup, stats), setup, d, wall, log_path, data, engine)
+    out = RunOutput(None, summarize(result, setup, stats), setup, d, wall, log_path, data, engine, result.error)
     write_run(out, overrides, figures, figure_options)
     return out
+
+
+def _clear_run_dir(d):
+    """Make the run directory ``d`` and remove what an earlier run wrote there (:data:`RUN_FILES`, the
+    figures of :data:`RUN_FIGURES` in every format), so that no file of another run is left beside this
+    one's; other files are left alone."""
+    d.mkdir(parents=True, exist_ok=True)
+    for name in RUN_FILES + tuple(f"{s}.{f}" for s in RUN_FIGURES for f in RUN_FIGURE_FORMATS):
+        p = d / name
+        if p.is_file() or p.is_symlink():
+            p.unlink()
 
 
 ENGINES = ("compiled", "python")
@@ -217,7 +237,7 @@ def _simulate(cfg, path, setup, sink):
             raise RuntimeError("the compiled loop left log rows that no chunk took")
         s = res.summary
         stats.use(s["channels"])
-        result = RunResult(None, s["status"], s["reason"], s["t_stop_s"])
+        result = RunResult(None, s["status"], s["reason"], s["t_stop_s"], error=res.error)
         engine = "compiled"
     else:
         result = simulate(setup.plant, setup.actuators, setup.controller, setup.channels, run["t_final_s"],
@@ -267,9 +287,9 @@ def write_run(out, overrides=(), figures=True, figure_options=None):
     """Write the log (unless it streamed there already), ``meta.json``, ``summary.json`` and figures of a
     run into ``out.out_dir``."""
     d = out.out_dir
-    d.mkdir(parents=True, exist_ok=True)
     cfg = out.setup.config
     if out.log is not None:
+        _clear_run_dir(d)
         out.log_path = write_log(out.log, d / ("log.parquet" if cfg["run"]["log_format"] == "parquet"
                                                else "log.csv"))
     columns = (list(out.log.columns) if out.log is not None
@@ -284,6 +304,10 @@ def write_run(out, overrides=(), figures=True, figure_options=None):
             "columns": columns}
     (d / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     (d / "summary.json").write_text(json.dumps(_jsonable(out.summary), indent=2) + "\n")
+    if out.error is not None:
+        import traceback
+
+        (d / "error.txt").write_text("".join(traceback.format_exception(out.error)))
     if figures:
         from .plotting import write_run_figures
 

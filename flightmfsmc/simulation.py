@@ -26,8 +26,8 @@ from .interrupts import take_interrupt
 from .units import unit_suffix
 
 
-__all__ = ["CHUNK_STEPS", "Channel", "Instrumentation", "RunResult", "column_names", "gain_columns", "gain_pairs",
-           "log_columns", "simulate", "stop_reason"]
+__all__ = ["CHUNK_STEPS", "Channel", "Instrumentation", "RunResult", "code_error", "column_names", "gain_columns",
+           "gain_pairs", "log_columns", "not_outputs", "simulate", "stop_reason"]
 
 
 # controller steps per log chunk: the rows of a chunk (times controller_every) are the most the loop holds
@@ -75,7 +75,24 @@ def stop_reason(exc, t):
     """
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted", f"interrupted by the user (SIGINT or SIGTERM) at t = {t:.4f} s", t
+    if code_error(exc):
+        return "stopped", (f"{type(exc).__name__}: {exc} at t = {t:.4f} s (raised by the code of the plant or "
+                           "controller, not a result of the flight)"), t
     return "stopped", f"{type(exc).__name__}: {exc} at t = {t:.4f} s", t
+
+
+def code_error(exc):
+    """Whether ``exc``, raised during a run, is an error of the code (a broken plant or controller: a
+    ``TypeError``, ``KeyError``, ...) rather than of the flight (an ``ArithmeticError`` or ``ValueError`` such as
+    a division by a zero ``b_hat``, or an interrupt).  Either stops the run, its log kept; a code error's
+    exception is kept on the result (:attr:`RunResult.error`) with its traceback."""
+    return not isinstance(exc, (ArithmeticError, ValueError, KeyboardInterrupt))
+
+
+def not_outputs(y, q, plant, method):
+    """The TypeError of a plant whose ``method`` returned ``y``, which is not its ``q`` outputs as numbers."""
+    return TypeError(f"{type(plant).__name__}.{method} returned {type(y).__name__} {str(y)[:60]}, expected its "
+                     f"{q} outputs")
 
 
 def _coordinated(channels):
@@ -127,6 +144,7 @@ class RunResult:
     reason: str | None
     t_stop_s: float
     meta: dict = field(default_factory=dict)
+    error: BaseException | None = None   # what the plant's or controller's code raised (code_error), if anything
 
 
 def log_columns(plant, controller, channels, instrumentation=None):
@@ -278,7 +296,12 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
         sensors.reset(seed)
     controller.reset(seed)
     d = [a.d for a in actuators]
-    y = list(y)
+    try:
+        y = list(y)
+    except TypeError:
+        raise not_outputs(y, len(plant.output_names), plant, "reset") from None
+    if len(y) != len(plant.output_names):
+        raise not_outputs(y, len(plant.output_names), plant, "reset")
     true = y + d
     meas = sensors.measure(true) if sensors is not None else true
     u = [0.0] * n_in
@@ -335,6 +358,8 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
     chunk_rows = CHUNK_STEPS * every
     k_flush = chunk_rows
     status, reason, t_stop = "ok", None, n_steps * dt
+    error = None
+    n_cmd, q_out = len(channels), len(plant.output_names)
     diag = []
     k = 0
     # the log keeps one small list per step; the cyclic garbage collector would traverse them all
@@ -352,6 +377,9 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
                     k_flush += chunk_rows
                 if k % every == 0:
                     uc = controller.update(meas, _reference_now(refs_at, (k - k0) // every, coord, per_ref, meas))
+                    if len(uc) != n_cmd:
+                        raise TypeError(f"{type(controller).__name__}.update returned {len(uc)} commands, expected "
+                                        f"{n_cmd} (one per channel)")
                     if identity:
                         u = uc if type(uc) is list else list(uc)
                     else:
@@ -389,11 +417,19 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
                 else:
                     d_plant = d
                 y = plant.step(d_plant)
+                if type(y) is not list or len(y) != q_out:
+                    y = _outputs_list(y, q_out, plant)
                 true = y + d
                 meas = sensors.measure(true) if sensors is not None else true
-        except (ArithmeticError, ValueError, KeyboardInterrupt) as exc:  # e.g. a division by a b_hat at zero
+        except _SinkError:
+            raise
+        except Exception as exc:  # e.g. a division by a b_hat at zero; or a broken plant or controller
             # rows are appended together, so every logged row is complete: a controller that raised at
             # step k left no row k; a plant that raised while advancing from k kept row k (flush trims)
+            status, reason, t_stop = stop_reason(exc, k * dt)
+            if code_error(exc):
+                error = exc
+        except KeyboardInterrupt as exc:
             status, reason, t_stop = stop_reason(exc, k * dt)
         flush(k0, per_ref)
     except _SinkError as exc:
@@ -408,7 +444,19 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
     meta = {}
     if faults is not None:
         meta["faults_fired"] = [(int(kf), t) for kf, t in faults.fired]
-    return RunResult(log=log, status=status, reason=reason, t_stop_s=t_stop, meta=meta)
+    return RunResult(log=log, status=status, reason=reason, t_stop_s=t_stop, meta=meta, error=error)
+
+
+def _outputs_list(y, q, plant):
+    """``y`` as the list of the plant's ``q`` outputs (a tuple or array of them), or the TypeError of
+    :func:`not_outputs` for anything else (a wrong count, not a sequence)."""
+    try:
+        y = list(y)
+    except TypeError:
+        raise not_outputs(y, q, plant, "step") from None
+    if len(y) != q:
+        raise not_outputs(y, q, plant, "step")
+    return y
 
 
 def _chunk_frame(columns, dt, every, k0, channels, per_ref, groups):

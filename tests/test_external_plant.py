@@ -10,9 +10,11 @@ command bound and a stop the plant raises (the bank limit).  The coordination te
 against :meth:`flightmfsmc.coordination.Coordination.term` bit for bit.
 """
 import math
+import re
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from conftest import SCENARIOS, THESIS
@@ -151,10 +153,12 @@ def _built(scenario, overrides=()):
     return cfg, path, scn.build(cfg, path)
 
 
-def test_a_plant_error_that_is_not_a_stop_reaches_the_caller():
-    """What the per-step loop lets through (a TypeError: a broken plant, not a diverged run) the compiled loop
-    re-raises after the step, rather than losing it in the C call back; a ValueError is a stop, worded and
-    timed as the per-step loop words it (oracle: that loop on the same plant, failing at the same step)."""
+def test_a_plant_error_stops_the_run_with_its_log_in_both_loops_alike():
+    """A plant whose step raises stops the run at that step with the rows up to it, in both loops alike: a
+    ValueError as a stop of the flight, a TypeError (a broken plant) as an error of the code, named as such,
+    the exception kept on the result with its traceback rather than lost in the C call back (oracle: the
+    per-step loop on the same plant, failing at the same step; the step count by hand: 100 good steps of
+    1 ms, row 100 kept)."""
     cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
     plant = setup.plant
     step = plant.step
@@ -171,11 +175,18 @@ def test_a_plant_error_that_is_not_a_stop_reaches_the_caller():
         plant.step = failing
 
     arm(TypeError)
-    with pytest.raises(TypeError, match="the plant broke"):
-        batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
     arm(TypeError)
-    with pytest.raises(TypeError, match="the plant broke"):
-        _per_step_built(cfg, setup)
+    ref = _per_step_built(cfg, setup)
+    assert ref.status == "stopped" and ref.reason == ("TypeError: the plant broke at t = 0.1000 s (raised by the code "
+                                                      "of the plant or controller, not a result of the flight)")
+    assert (got.summary["status"], got.summary["reason"], got.summary["t_stop_s"]) == \
+        (ref.status, ref.reason, ref.t_stop_s)
+    assert len(got.log) == len(ref.log) == 101
+    pd.testing.assert_frame_equal(got.log, ref.log)
+    for res in (got, ref):
+        assert isinstance(res.error, TypeError) and "the plant broke" in str(res.error)
+        assert res.error.__traceback__ is not None
     arm(ValueError)
     got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
     arm(ValueError)
@@ -184,6 +195,7 @@ def test_a_plant_error_that_is_not_a_stop_reaches_the_caller():
     assert (got.summary["status"], got.summary["reason"], got.summary["t_stop_s"]) == \
         (ref.status, ref.reason, ref.t_stop_s)
     assert len(got.log) == len(ref.log) == 101
+    assert got.error is None and ref.error is None      # a stop of the flight: no code error kept
 
 
 def _per_step_built(cfg, setup):
@@ -584,10 +596,12 @@ def test_the_compiled_coordination_term_at_index_zero_and_at_the_airspeed_guard(
 
 # ---- two defects the review found, fixed
 @pytest.mark.parametrize("broken", ["step_returns_none", "step_returns_short", "reset_returns_none"])
-def test_a_plant_that_breaks_the_protocol_raises_as_in_the_per_step_loop(broken):
-    """The per-step loop raises (TypeError / IndexError) on a plant returning None or too few outputs: a broken
-    plant, not a diverged run.  The compiled loop raised nothing and reported a stopped run (None became nan,
-    a short list a ValueError worded as a stop); it now raises a TypeError naming the method."""
+def test_a_plant_that_breaks_the_protocol_is_named_as_broken_in_both_loops(broken):
+    """A plant returning None or too few outputs is a broken plant, not a diverged run.  From ``reset`` (before
+    any row) both loops raise a TypeError naming the method; from ``step`` both stop the run at that step with
+    that TypeError as the reason, named an error of the code, and the 101 rows before it (the compiled loop
+    once reported None as nan and a short list as a ValueError stop; the per-step loop once raised an
+    IndexError from its log).  Oracle: the two loops against each other, and the step count by hand."""
     def arm(setup):
         plant, step, calls = setup.plant, setup.plant.step, [0]
         if broken == "reset_returns_none":
@@ -603,15 +617,27 @@ def test_a_plant_that_breaks_the_protocol_raises_as_in_the_per_step_loop(broken)
 
         plant.step = bad
 
-    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
-    arm(setup)
-    with pytest.raises((TypeError, IndexError)):
-        _per_step_built(cfg, setup)                      # the oracle raises
-    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
-    arm(setup)
     method = "reset" if broken == "reset_returns_none" else "step"
-    with pytest.raises(TypeError, match=rf"\.{method} returned .*expected its 3 outputs"):
-        batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    named = rf"\.{method} returned .*expected its 3 outputs"
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
+    arm(setup)
+    if method == "reset":
+        with pytest.raises(TypeError, match=named):
+            _per_step_built(cfg, setup)
+        cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
+        arm(setup)
+        with pytest.raises(TypeError, match=named):
+            batched.simulate_spec(batched.external_spec(cfg, setup, path))
+        return
+    ref = _per_step_built(cfg, setup)
+    cfg, path, setup = _built(THESIS / "3_3_1_b1.toml", ["run.t_final_s=1"])
+    arm(setup)
+    got = batched.simulate_spec(batched.external_spec(cfg, setup, path))
+    assert ref.status == got.summary["status"] == "stopped"
+    assert re.match("TypeError: .*" + named[2:], ref.reason) and "not a result of the flight" in ref.reason
+    assert got.summary["reason"] == ref.reason and got.summary["t_stop_s"] == ref.t_stop_s == 0.1
+    assert len(got.log) == len(ref.log) == 101
+    assert isinstance(got.error, TypeError) and isinstance(ref.error, TypeError)
 
 
 def test_a_plant_whose_dt_is_not_run_dt_keeps_the_per_step_loop(tmp_path, monkeypatch):

@@ -225,3 +225,63 @@ def test_the_key_reference_documents_the_external_form():
     for key in ("plant.type", "controller.type"):
         row = next(line for line in page.splitlines() if line.startswith(f"| `{key}` |"))
         assert "'package.module:Class'" in row and "flightmfsmc.protocols" in row
+
+
+@pytest.mark.parametrize("kind", ["plant_keyerror", "controller_short"])
+def test_a_plug_in_that_breaks_mid_run_stops_cleanly_with_its_log_and_traceback(tmp_path, kind):
+    """A plant whose step raises a KeyError at its 51st step, or a controller returning no command for its one
+    channel: both are errors of the plug-in's code.  The command line prints no traceback: the run
+    stops (exit 3) at that step, says which error and when, and writes its log up to there, with the traceback
+    in error.txt.  Oracle: the step counts by hand (dt 0.01 s: the plant fails advancing from t = 0.50 s, row 50
+    kept; the controller fails at its first update, no row)."""
+    if kind == "plant_keyerror":
+        module, text, key = "brokenplant.py", """
+            from first_order_plant import FirstOrderPlant
+
+
+            class Broken(FirstOrderPlant):
+                def reset(self, seed=None):
+                    self.n = 0
+                    return super().reset(seed)
+
+                def step(self, d):
+                    self.n += 1
+                    if self.n > 50:
+                        raise KeyError("lost a property")
+                    return super().step(d)
+            """, "plant"
+    else:
+        module, text, key = "shortctl.py", """
+            from p_controller import ProportionalController
+
+
+            class Short(ProportionalController):
+                def update(self, y, r):
+                    return []
+            """, "controller"
+    (tmp_path / module).write_text(textwrap.dedent(text))
+    scen = _scenario_with(tmp_path, **{key: f"{Path(module).stem}:{'Broken' if key == 'plant' else 'Short'}"})
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(PLUGINS), os.environ.get("PYTHONPATH", "")]))
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "flightmfsmc", "run", str(scen), "--out", str(out), "--no-figures"],
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 3, proc.stdout + proc.stderr
+    assert "Traceback" not in proc.stdout + proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    log = pd.read_csv(out / "log.csv")
+    assert summary["status"] == "stopped" and "not a result of the flight" in summary["reason"]
+    if kind == "plant_keyerror":
+        assert summary["reason"].startswith("KeyError: 'lost a property' at t = 0.5000 s")
+        assert len(log) == 51 and log["t_s"].iloc[-1] == pytest.approx(0.5, abs=1e-12)
+    else:
+        assert summary["reason"].startswith("TypeError: Short.update returned 0 commands, expected 1 (one per "
+                                            "channel) at t = 0.0000 s")
+        assert len(log) == 0
+    err = (out / "error.txt").read_text()
+    assert err.startswith("Traceback") and ("lost a property" in err or "Short.update" in err)
+    assert f"{out}/error.txt" in proc.stdout
+    # a clean rerun into the same directory leaves no error.txt of the broken run behind
+    proc = subprocess.run([sys.executable, "-m", "flightmfsmc", "run", str(SCENARIO), "--out", str(out),
+                           "--no-figures"], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert not (out / "error.txt").exists()

@@ -33,7 +33,7 @@ from ..faults import MATRIX_FAULTS, FaultSet
 from ..sensors import build_suite, floor_error, refill_normals, signal_rng
 from ..identification import NOT_FINITE
 from ..scenario import build_reference
-from ..simulation import column_names, gain_pairs, stop_reason
+from ..simulation import code_error, column_names, gain_pairs, not_outputs, stop_reason
 from ..kernels.closed_loop import (DONE, FILTER_FIRST, FILTER_NONE, FILTER_SECOND, MF_DU2, MF_HI, MF_LO, MF_MAXDU,
                                   MF_MAXDU_LATE, MF_MAXE, MF_MAXU, MF_PHIMAX, MF_PHIMIN, MF_POS_THR, MF_RATE_THR,
                                   MF_SGN, MF_SUM_E2, MF_TV, MF_TV_AFTER, MF_TV_LP, MF_TV_LPA, MF_Y_OS, MF_YF,
@@ -240,11 +240,15 @@ class BatchResult:
     decimated : dict or None
         ``{signal: ndarray}`` sampled every ``history_every`` plant steps (``t_s`` included), NaN
         after the run stopped.
+    error : BaseException or None
+        What the code of a plant stepped through Python, or a controller's engagement, raised that stopped the
+        run and is not a result of the flight (:func:`flightmfsmc.simulation.code_error`), its traceback kept.
     """
 
     summary: dict
     log: object = None
     decimated: dict | None = None
+    error: BaseException | None = None
 
 
 def _f(x):
@@ -265,12 +269,6 @@ def _widened(buf, width):
     grown = np.zeros(buf.shape[:-1] + (width,))
     grown[..., :buf.shape[-1]] = buf
     return grown
-
-
-def _not_outputs(y, q, plant, method):
-    """The TypeError of a plant whose ``method`` returned ``y``, which is not its ``q`` outputs as numbers."""
-    return TypeError(f"{type(plant).__name__}.{method} returned {type(y).__name__} {str(y)[:60]}, expected its "
-                     f"{q} outputs")
 
 
 _COORD_INDEX = {"phi": CI_PHI, "p": CI_P, "vt": CI_VT, "theta": CI_THETA, "q": CI_Q, "r": CI_R, "beta": CI_BETA,
@@ -370,7 +368,7 @@ class _Engine:
                         raise ValueError
                     self.Y[r] = y
                 except Exception:
-                    raise _not_outputs(y, q, self.plants[r], "reset") from None
+                    raise not_outputs(y, q, self.plants[r], "reset") from None
         # actuators
         act = [[Actuator(dt, *s.actuators[j]) for j in range(m)] for s in specs]
         self.alpha = np.array([[a.alpha for a in row] for row in act]).reshape(N, m)
@@ -514,7 +512,7 @@ class _Engine:
             try:
                 put(y_bytes, 8 * q * r, *y)
             except Exception:
-                errors[r] = _not_outputs(y, q, self.plants[r], "step")
+                errors[r] = not_outputs(y, q, self.plants[r], "step")
                 return 1
             return 0
 
@@ -902,7 +900,7 @@ class _Engine:
         zt.samples = [(row[:m].copy(), row[m:].copy()) for row in ident[17][r, :int(ident[18][r])]]
         try:
             ctrl.engage()
-        except (ArithmeticError, ValueError) as exc:
+        except Exception as exc:        # the per-step loop's stop of a controller that raised
             self.errors[r] = exc
             return False
         ident[14][r] = idt.B_law
@@ -1128,16 +1126,8 @@ class _Engine:
             for r in np.flatnonzero(self.status == STOPPED_RAISED):
                 if r not in self.errors:        # a sensor's quantized value that is not finite (math.floor's error)
                     self.errors[r] = floor_error(int(self.bad_which[r]))
-        else:
+        else:       # what the plant raised stopped its run (kept in errors), as the per-step loop stops it
             self.kernel(self._step_pointer, *args)
-            self._raise_errors()
-
-    def _raise_errors(self):
-        """Re-raise what a plant stepped through Python raised, unless it is what the per-step loop turns into a
-        stop (:func:`flightmfsmc.simulation.simulate`: an ``ArithmeticError``, ``ValueError`` or an interrupt)."""
-        for r, exc in self.errors.items():
-            if not isinstance(exc, (ArithmeticError, ValueError, KeyboardInterrupt)):
-                raise exc
 
     # ------------------------------------------------------------ histories
     def _finish_history(self, r):
@@ -1373,7 +1363,9 @@ class _Engine:
             dec = None
             if self.history_every > 0:
                 dec = {"t_s": self.dec_t, **{name: self.dec[i, :, r] for i, name in enumerate(self._dec_names())}}
-            out.append(BatchResult(summary, self._finish_history(r), dec))
+            exc = self.errors.get(r) if st == STOPPED_RAISED else None
+            out.append(BatchResult(summary, self._finish_history(r), dec, exc if exc is not None and code_error(exc)
+                                   else None))
         return out
 
     def _reason(self, r):
