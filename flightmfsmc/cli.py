@@ -140,7 +140,7 @@ def _figure_options(args):
 
 def cmd_plot(args):
     from .plotting import write_run_figures
-    from .runner import log_completeness, read_run
+    from .runner import figure_channels, log_completeness, read_run
 
     formats, dpi = _figure_options(args)     # before reading anything
     d = Path(args.run_dir)
@@ -154,7 +154,7 @@ def cmd_plot(args):
         raise ScenarioError(d / meta["log_file"], None, "a log with at least one row to draw")
     cfg = meta["scenario_resolved"]
     try:
-        chans = [{"name": n, "y": c["y"], "ydot": c["ydot"]} for n, c in cfg["channels"].items()]
+        chans = figure_channels(cfg)
     except (TypeError, KeyError, AttributeError):
         raise ScenarioError(d / "meta.json", "scenario_resolved.channels", "channels with y and ydot") from None
     missing = [c[k] for c in chans for k in ("y", "ydot") if c[k] and c[k] not in log]

@@ -286,14 +286,17 @@ def control_figure(log, inputs, summary=None, deg=False):
 
 
 def sliding_figure(log, channels, summary=None):
+    """s against its boundary layer and the share of samples meeting the sliding condition, per channel whose
+    law is a sliding-mode one (it logs ``s``); ``None`` when none is (PID, LQR, INDI: no such figure)."""
+    channels = [ch for ch in channels if _col(log, f"{ch['name']}_s_") is not None]
+    if not channels:
+        return None
     n = len(channels)
     fig, axes = plt.subplots(2, n, figsize=(5.2 * n, 5.5), squeeze=False, sharex=True)
     t = log["t_s"]
     for j, ch in enumerate(channels):
         name = ch["name"]
         s_col, phi_col = _col(log, f"{name}_s_"), _col(log, f"{name}_phi_")
-        if s_col is None:
-            continue
         ax = axes[0, j]
         ax.fill_between(t, -log[phi_col], log[phi_col], color="tab:green", alpha=0.2, label="+-phi")
         ax.plot(t, log[s_col], color="tab:blue", lw=1.0, label="s")
@@ -314,7 +317,8 @@ def sliding_figure(log, channels, summary=None):
         ax.set_ylabel("sliding condition met [%]")
         ax.set_xlabel("t [s]")
         ax.legend(loc="best")
-    fig.suptitle("Sliding variable s, its boundary layer, and the sliding condition s sdot <= (phidot - eta)|s|")
+    fig.suptitle("Sliding variable s and its boundary layer;\nthe sliding condition s sdot <= (phidot - eta)|s|",
+                 fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -332,8 +336,10 @@ def estimator_figure(log, channels, summary=None):
             moving.append(ch)
     if not moving:
         return None
-    has_lf = any(_col(log, f"{ch['name']}_lambda_f_") for ch in moving)
-    has_p = any(_col(log, f"{ch['name']}_P_") for ch in moving)
+    # the thesis estimator's state, when it ran (a channel says so; else when the law logs it)
+    ran = [ch for ch in moving if ch.get("estimator", True)]
+    has_lf = any(_col(log, f"{ch['name']}_lambda_f_") for ch in ran)
+    has_p = any(_col(log, f"{ch['name']}_P_") for ch in ran)
     nrows = 1 + has_lf + has_p
     channels = moving
     n = len(channels)
@@ -349,7 +355,8 @@ def estimator_figure(log, channels, summary=None):
         ax.set_title(f"{name}: input-influence gain")
         ax.legend(loc="best")
         _mark_stop(ax, summary)
-        lf, pc = _col(log, f"{name}_lambda_f_"), _col(log, f"{name}_P_")
+        lf, pc = ((_col(log, f"{name}_lambda_f_"), _col(log, f"{name}_P_")) if ch.get("estimator", True)
+                  else (None, None))
         row = 1
         if has_lf:  # the thesis estimator's state (SISO law only)
             if lf is not None:
@@ -443,7 +450,8 @@ def write_run_figures(log, channels, inputs, out_dir, summary=None, title="", fo
         The run's log (decimated here when long), or the series already
         gathered while the log streamed.
     channels : list of dict
-        Each with ``name``, ``y``, ``ydot``.
+        Each with ``name``, ``y``, ``ydot`` and optionally ``estimator`` (whether the thesis estimator ran on it,
+        :func:`flightmfsmc.runner.figure_channels`; absent: when its ``lambda_f`` and ``P`` are logged).
     inputs : list of str
         Plant input names.
     formats : sequence of {"png", "svg", "pdf"}

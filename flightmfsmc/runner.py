@@ -28,7 +28,7 @@ from .metrics import GivenStats, RunStats, summarize
 from . import simulation
 from .simulation import RunResult, log_columns, simulate, stop_reason
 
-__all__ = ["VERSIONED", "ENGINES", "RUN_FILES", "RUN_FIGURES", "RUN_FIGURE_FORMATS", "RunOutput", "versions", "run_scenario",
+__all__ = ["VERSIONED", "ENGINES", "figure_channels", "RUN_FILES", "RUN_FIGURES", "RUN_FIGURE_FORMATS", "RunOutput", "versions", "run_scenario",
            "BYTES_PER_VALUE_CSV", "BYTES_PER_VALUE_PARQUET", "write_run", "read_run", "log_completeness"]
 
 #: the files a run writes into its directory besides its figures (error.txt: the traceback of an error of the
@@ -249,8 +249,23 @@ def _simulate(cfg, path, setup, sink):
     return result, stats, engine
 
 
+def figure_channels(cfg):
+    """The channels of a resolved scenario as :func:`flightmfsmc.plotting.write_run_figures` takes them: ``name``,
+    ``y``, ``ydot`` and ``estimator`` (whether the thesis estimator of b_hat ran on it: its ``lambda_f`` and
+    ``P`` are drawn only then)."""
+    ctrl = cfg.get("controller", {})
+
+    def estimator_on(name):
+        law = ctrl.get(name)
+        return bool(isinstance(law, dict) and isinstance(law.get("estimator"), dict)
+                    and law["estimator"].get("enabled"))
+
+    return [{"name": n, "y": c["y"], "ydot": c["ydot"], "estimator": estimator_on(n)}
+            for n, c in cfg["channels"].items()]
+
+
 def _figure_channels(setup):
-    return [{"name": c.name, "y": c.y, "ydot": c.ydot} for c in setup.channels]
+    return figure_channels(setup.config)
 
 
 # measured on the 3.3.4 roll case: 17-20 bytes per value in the CSV; the estimates round it up

@@ -6,7 +6,7 @@ either a rendered unit or none (no unit token left in a label).
 """
 import pytest
 
-from conftest import THESIS
+from conftest import SCENARIOS, THESIS
 from flightmfsmc.plotting import UNITS, split_name
 
 
@@ -133,3 +133,30 @@ def test_mimo_law_logs_its_error_integrals_in_rad():
     log = run_scenario(THESIS / "3_3_6_roll_true_sign_preserving.toml", ["run.t_final_s=0.01"]).log
     e0 = [c for c in log.columns if "_e0_" in c]
     assert len(e0) == 2 and all(c.endswith("_e0_rad") for c in e0), e0
+
+
+def test_a_run_directory_holds_only_the_figures_of_its_own_run(tmp_path):
+    """A zero-tuning MFSMC run draws the sliding and estimator figures (its b_hat moves; no thesis estimator, so
+    no lambda_f or P rows); the PID baseline then written into the same directory has no sliding variable and
+    no b_hat: its directory holds its own three figures, none of the earlier run's.  Oracle: the laws' own
+    logged signals (which columns each run has), the files on disk."""
+    import matplotlib.pyplot as plt
+
+    from flightmfsmc.plotting import estimator_figure, sliding_figure
+    from flightmfsmc.runner import RUN_FIGURE_FORMATS, RUN_FIGURES, run_scenario
+    from flightmfsmc import plotting
+
+    assert tuple(RUN_FIGURE_FORMATS) == tuple(plotting.FIGURE_FORMATS)
+    d = tmp_path / "run"
+    zt = run_scenario(SCENARIOS / "any" / "roll_step.toml", ["plant.aircraft=thesis_lateral", "run.t_final_s=1.5"],
+                      out_dir=d)
+    first = sorted(p.name for p in d.glob("*.png"))
+    assert {"tracking.png", "control.png", "sliding.png", "estimator.png"} <= set(first)
+    assert {p.rsplit(".", 1)[0] for p in first} <= set(RUN_FIGURES)
+    fig = estimator_figure(zt.log, [{"name": "aileron", "y": "p_radps", "ydot": "pdot_radps2", "estimator": False},
+                                    {"name": "rudder", "y": "r_radps", "ydot": "rdot_radps2", "estimator": False}])
+    assert len(fig.axes) == 2 and "thesis estimator" not in fig._suptitle.get_text()   # b_hat only
+    plt.close(fig)
+    pid = run_scenario(THESIS.parent / "baselines" / "3_3_4_roll_pid.toml", ["run.t_final_s=1.5"], out_dir=d)
+    assert sliding_figure(pid.log, [{"name": "aileron", "y": "p_radps", "ydot": "pdot_radps2"}]) is None
+    assert sorted(p.name for p in d.glob("*.png")) == ["attitude.png", "control.png", "tracking.png"]
