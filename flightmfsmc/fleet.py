@@ -78,6 +78,31 @@ def _scenario_files(scenarios_dir=None):
     return files
 
 
+def _check_overrides(files, controllers, aircraft, overrides):
+    """Refuse, before any run, an override that the fleet's runs would refuse (a ScenarioError naming the file,
+    the key and the expectation, as ``flightmfsmc run`` gives): each scenario and controller is resolved on the
+    first aircraft with and without the overrides; one that fails without them is that aircraft's own
+    problem, left to its row."""
+    if not overrides:
+        return
+    from .scenario import apply_overrides, read_scenario, resolve
+
+    for f in files:
+        path = Path(f)
+        doc = read_scenario(path)
+        for ctrl in controllers:
+            d = copy.deepcopy(doc)
+            table = _controller_table(ctrl, path)
+            if table is not None:
+                d["controller"] = table
+            base = [f"plant.aircraft={aircraft}"]
+            try:
+                resolve(apply_overrides(copy.deepcopy(d), base, path), path)
+            except ScenarioError:
+                continue
+            resolve(apply_overrides(d, base + list(overrides), path), path)
+
+
 def _run_row(doc, path, aircraft_file, controller, overrides):
     """Fly one scenario document on one aircraft file with one controller; return its row fields."""
     from .runner import run_scenario
@@ -259,6 +284,7 @@ def run_fleet(out_dir, aircraft=None, backend="processes", workers=None, resume=
     if unknown_ctrl:
         raise ScenarioError(None, "--controllers", "some of " + ", ".join(CONTROLLERS), unknown_ctrl[0])
     files = [str(p) for p in _scenario_files(scenarios_dir)]
+    _check_overrides(files, controllers, names[0], overrides)
     csv = out / "fleet.csv"
     done = set()
     if resume and csv.is_file():

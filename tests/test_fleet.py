@@ -71,6 +71,15 @@ def test_unknown_aircraft_is_exit_2(tmp_path, capsys):
     assert "--aircraft" in capsys.readouterr().err
 
 
+def test_an_override_no_run_accepts_is_exit_2_before_any_run(tmp_path, capsys):
+    """A mistyped key in --set is refused as `flightmfsmc run` refuses it (it once flew all 12 runs as errors and
+    exited 0).  Oracle: the scenario schema (run has t_final_s, not t_final); nothing was flown (no table)."""
+    assert main(["fleet", "--aircraft", "c172p", "--out", str(tmp_path), "--set", "run.t_final=3"]) == 2
+    err = capsys.readouterr().err
+    assert "key 'run.t_final'" in err and "t_final_s" in err
+    assert not (tmp_path / "fleet.csv").exists()
+
+
 def test_readme_block_counts_what_was_not_flown(fleet):
     """The README block's tallies equal the table's own: the balloon is left out, both aircraft flown."""
     from flightmfsmc.fleet import fleet_summary_markdown
