@@ -356,9 +356,11 @@ def read_run(run_dir):
     flightmfsmc.errors.ScenarioError
         A missing, damaged or inconsistent file, named with what was expected:
         ``meta.json`` or ``summary.json`` that is not JSON or lacks its keys, a
-        log that is empty, has no header, cannot be parsed, or whose columns
-        are not those ``meta.json`` lists.  A log shorter than its summary says
-        is read; :func:`log_completeness` says so.
+        log that is empty, has no header, cannot be parsed, whose columns
+        are not those ``meta.json`` lists, holds a value that is not a number or
+        whose step counter ``k`` does not run 0, 1, 2, ... (rows lost or garbled
+        in the middle).  A log shorter than its summary says is read;
+        :func:`log_completeness` says so.
     """
     d = Path(run_dir)
     meta = _read_json(d / "meta.json", ("log_file", "scenario_resolved", "columns"))
@@ -377,7 +379,24 @@ def read_run(run_dir):
     if list(log.columns) != list(meta["columns"]):
         raise ScenarioError(p, None, f"the columns meta.json lists ({len(meta['columns'])} columns)",
                             f"{len(log.columns)} columns" + (f", first {list(log.columns)[:3]}" if len(log.columns) else ""))
+    _check_rows(log, p)
     return log, meta, summary
+
+
+def _check_rows(log, p):
+    """Refuse a log whose values are not all numbers or whose step counter skips or repeats a step."""
+    bad = [c for c in log.columns if not pd.api.types.is_numeric_dtype(log[c])]
+    if bad:
+        raise ScenarioError(p, None, "a log of numbers, as 'flightmfsmc run' writes it",
+                            f"column {bad[0]!r} holding text (a garbled line)")
+    if "k" in log.columns and len(log):
+        k = log["k"].to_numpy()
+        gap = np.flatnonzero(k != np.arange(len(k)))
+        if gap.size:
+            i = int(gap[0])
+            where = f"row {i} has k = {k[i]:g}" + (f" after k = {k[i - 1]:g}" if i else "")
+            raise ScenarioError(p, None, "a log whose step counter k runs 0, 1, 2, ... (one row per plant step)",
+                                f"{where} (rows lost or garbled)")
 
 
 def log_completeness(log, meta, summary):

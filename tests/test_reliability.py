@@ -129,6 +129,8 @@ def good_run(tmp_path_factory):
 @pytest.mark.parametrize("damage,needle", [
     ("empty", "log.csv"), ("header", "at least one row"), ("garbage", "log.csv"), ("meta", "scenario_resolved"),
     ("cut_mid_row", "log.csv"), ("no_summary", "summary.json"),
+    ("rows_lost_mid_log", "row 300 has k = 400 after k = 299"), ("text_in_a_value", "holding text"),
+    ("quote_swallows_rows", "log.csv"),
 ])
 def test_plot_on_a_damaged_run_directory_exits_2(capsys, tmp_path, good_run, damage, needle):
     d = tmp_path / "d"
@@ -144,6 +146,18 @@ def test_plot_on_a_damaged_run_directory_exits_2(capsys, tmp_path, good_run, dam
         (d / "meta.json").write_text('{"log_file": "log.csv"}')
     elif damage == "cut_mid_row":
         (d / "log.csv").write_bytes(log[: len(log) // 2])
+    elif damage in ("rows_lost_mid_log", "text_in_a_value", "quote_swallows_rows"):
+        # parses as a CSV of the right width: only the rows' content tells (k counts the plant steps)
+        lines = log.split(b"\n")
+        if damage == "rows_lost_mid_log":
+            lines = lines[:301] + lines[401:]          # header + rows 0..299, then 400..
+        elif damage == "text_in_a_value":
+            cells = lines[200].split(b",")
+            lines[200] = b",".join([cells[0], b"xx"] + cells[2:])
+        else:   # a quote opened in one row's last value and closed 100 rows later: those rows become one value
+            lines[200] = lines[200] + b'"'
+            lines[300] = b'"' + lines[300]
+        (d / "log.csv").write_bytes(b"\n".join(lines))
     else:
         (d / "summary.json").unlink()
     code, err = _cli(capsys, "plot", d)
