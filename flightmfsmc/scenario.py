@@ -160,6 +160,15 @@ class Context:
     def resolve(self, rel):
         return (self.base / rel).resolve()
 
+    def cwd_hint(self, ref):
+        """For a relative path ``ref`` that names no file relative to the scenario but one relative to the working
+        directory, a clause saying so (a path typed in ``--set`` is easily meant from there); else ``""``."""
+        here = Path(ref).resolve()
+        if Path(ref).is_absolute() or not here.is_file() or here == self.resolve(ref):
+            return ""
+        return (f"; there is one at {here} relative to the working directory: a path in a scenario, --set included, "
+                "is taken relative to the scenario file, so give that one as an absolute path")
+
     def resolve_aircraft(self, ref, key):
         if ref.endswith(".toml") or "/" in ref:
             p = self.resolve(ref)
@@ -168,7 +177,7 @@ class Context:
             p = d / f"{ref}.toml" if d else Path(ref)
         if not p.is_file():
             raise ScenarioError(self.file, key, "an existing aircraft file (path relative to the scenario, "
-                                "or the name of a shipped aircraft)", ref)
+                                f"or the name of a shipped aircraft{self.cwd_hint(ref)})", ref)
         return p
 
 

@@ -40,12 +40,12 @@ def verdict(summary, cfg):
         out.append(f"the run did not complete: {summary['reason']}")
     target = cfg["run"].get("target_max_error_pct", 0.0)
     for y, m in summary["channels"].items():
-        ci = m.get("chatter_index_after_transient")
-        if ci is None:
-            ci = m.get("chatter_index")
+        ci, when = m.get("chatter_index_after_transient"), "after the transient window"
+        if ci is None:      # nothing after the window (a run that stopped in it, or shorter): the whole run's
+            ci, when = m.get("chatter_index"), "over the whole run, which ended within the transient window"
         if ci is not None and ci > CHATTER_MAX:
-            out.append(f"{y}: the command {m['input']}_cmd chatters (chatter index {ci:.2f} > {CHATTER_MAX:g} after "
-                       "the transient window)")
+            out.append(f"{y}: the command {m['input']}_cmd chatters (chatter index {ci:.2f} > {CHATTER_MAX:g} "
+                       f"{when})")
         for kind in ("position", "rate"):
             pct = m.get(f"{kind}_limited_pct_whole_run")
             if pct is not None and pct > LIMIT_PCT_MAX:

@@ -233,3 +233,18 @@ def test_an_empty_channel_signal_is_refused_naming_the_key(capsys, scenario, key
     code, err = _cli(capsys, "run", THESIS / scenario, "--set", f'channels.aileron.{key}=""', "--no-figures",
                      "--out", "/dev/null/never")
     assert code == 2 and f"channels.aileron.{key}" in err and "a plant output" in err
+
+
+def test_a_set_path_found_only_from_the_working_directory_says_so(capsys, tmp_path, monkeypatch):
+    """`--set plant.aircraft=aircraft/x.toml` is taken relative to the scenario file (like the file's own paths);
+    when that finds nothing but the working directory has the file, the error names both (a tutorial step once
+    failed on this with no hint).  Oracle: the two files' existence, made here."""
+    (tmp_path / "aircraft").mkdir()
+    shutil.copy(AIRCRAFT / "thesis_lateral.toml", tmp_path / "aircraft" / "x.toml")
+    monkeypatch.chdir(tmp_path)
+    code, err = _cli(capsys, "run", ROLL, "--set", "plant.aircraft=aircraft/x.toml", "--out", tmp_path / "o")
+    assert code == 2 and "plant.aircraft" in err and str(tmp_path / "aircraft" / "x.toml") in err
+    assert "absolute path" in err
+    code, err = _cli(capsys, "run", ROLL, "--set", f"plant.aircraft={tmp_path / 'aircraft' / 'x.toml'}", "--set",
+                     "run.t_final_s=0.01", "--out", tmp_path / "o", "--no-figures")
+    assert code == 0, err

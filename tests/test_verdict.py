@@ -47,6 +47,11 @@ def test_at_the_threshold_is_still_clean(over):
 def test_transient_chatter_is_not_judged_when_the_later_index_exists():
     assert verdict(_summary(chatter_index=3.0, chatter_index_after_transient=1.2), CFG)[0] == "clean"
     assert verdict(_summary(chatter_index=3.0, chatter_index_after_transient=None), CFG)[0] == "warnings"
+    # and each sentence says which index it judged (the whole run's, when nothing came after the window)
+    w = verdict(_summary(chatter_index=3.0, chatter_index_after_transient=None), CFG)[1][0]   # (both channels)
+    assert "3.00" in w and "over the whole run" in w and "after the transient window" not in w
+    w = verdict(_summary(chatter_index=1.0, chatter_index_after_transient=1.7), CFG)[1][0]
+    assert "1.70" in w and "after the transient window" in w
 
 
 def test_sideslip_only_on_coordinated_manoeuvres():

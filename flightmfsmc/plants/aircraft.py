@@ -13,7 +13,6 @@ controllers; it builds through the linear and JSBSim plant modules.
 """
 from __future__ import annotations
 
-
 from ..errors import ScenarioError
 from ..textfiles import read_toml_file
 from ..schema import Field
@@ -58,7 +57,8 @@ def resolve(ref, ctx, key="plant.aircraft", condition=0):
             p = d / f"{ref}.toml"
     if p is not None:
         if not p.is_file():
-            raise ScenarioError(ctx.file, key, "an existing aircraft file (relative to the scenario)", ref)
+            raise ScenarioError(ctx.file, key, f"an existing aircraft file (relative to the scenario"
+                                f"{ctx.cwd_hint(ref)})", ref)
         doc = read_toml_file(p, "aircraft file")
         if set(doc) == {"model"}:
             return "linear", p
