@@ -145,6 +145,8 @@ def _run_scenario(scenario, overrides, out_dir, figures, source, figure_options=
     setup = scn.build(cfg, path)
     run = cfg["run"]
     stream = bool(out_dir) and not keep_log
+    if out_dir:
+        _check_out_dir(Path(out_dir))
     _check_fits(setup, run, out_dir, path, in_memory=not stream)
     if not stream:
         t0 = time.perf_counter()
@@ -270,6 +272,21 @@ def _figure_channels(setup):
 
 # measured on the 3.3.4 roll case: 17-20 bytes per value in the CSV; the estimates round it up
 BYTES_PER_VALUE_CSV, BYTES_PER_VALUE_PARQUET = 24, 10
+
+
+def _check_out_dir(d):
+    """Refuse, before the run, an output directory that is a file or cannot be made or written."""
+    import tempfile
+
+    if d.exists() and not d.is_dir():
+        raise ScenarioError(None, "out_dir (--out)", "a directory for the run's files", f"{d}, an existing file")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=d):
+            pass
+    except OSError as exc:
+        raise ScenarioError(None, "out_dir (--out)", "a directory the run's files can be written to",
+                            f"{d} ({exc.strerror or exc})") from None
 
 
 def _check_fits(setup, run, out_dir, file, in_memory=True):

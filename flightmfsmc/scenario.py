@@ -379,10 +379,15 @@ def _check_run(run, file):
     if not n <= MAX_STEPS:
         raise ScenarioError(file, "run.t_final_s", f"at most {MAX_STEPS:.0e} plant steps (t_final_s / dt_s with "
                             f"dt_s = {run['dt_s']:g} s)", f"{n:.3g} steps")
+    steps = n
     n = int(round(n))
     if n < 1:
         raise ScenarioError(file, "run.t_final_s", f"at least one plant step of dt_s = {run['dt_s']:g} s",
                             run["t_final_s"])
+    if abs(steps - n) > 1e-6:       # a millionth of a step: the rounding of t_final_s / dt_s, not a fraction
+        raise ScenarioError(file, "run.t_final_s", f"a whole number of plant steps of dt_s = {run['dt_s']:g} s "
+                            f"(the run ends at a step: {n * run['dt_s']:g} s is the nearest)",
+                            f"{run['t_final_s']:g} ({steps:.4g} steps)")
     if run["controller_every"] > n:
         raise ScenarioError(file, "run.controller_every", f"at most the run's {n} plant steps (t_final_s / dt_s)",
                             run["controller_every"])

@@ -248,3 +248,24 @@ def test_a_set_path_found_only_from_the_working_directory_says_so(capsys, tmp_pa
     code, err = _cli(capsys, "run", ROLL, "--set", f"plant.aircraft={tmp_path / 'aircraft' / 'x.toml'}", "--set",
                      "run.t_final_s=0.01", "--out", tmp_path / "o", "--no-figures")
     assert code == 0, err
+
+
+def test_an_output_directory_that_is_a_file_or_cannot_be_made_is_exit_2(capsys, tmp_path):
+    """Named as the output directory, not as the disk's size or a bare 'File exists'.  Oracle: the paths made here
+    (a file; a directory under a file, which no system can make)."""
+    f = tmp_path / "afile"
+    f.write_text("")
+    code, err = _cli(capsys, "run", ROLL, "--out", f)
+    assert code == 2 and "--out" in err and "an existing file" in err
+    code, err = _cli(capsys, "run", ROLL, "--out", f / "sub")
+    assert code == 2 and "--out" in err and "can be written" in err and "t_final_s" not in err
+
+
+def test_a_final_time_between_two_steps_is_refused_naming_the_nearest(capsys, tmp_path):
+    """t_final_s = 0.0015 at dt_s = 0.001 is 1.5 steps: it ran 2 (half-to-even rounding) and ended past its own
+    t_final_s.  Oracle: the arithmetic (1.5 steps; the nearest whole step 0.002 s); 0.002 itself runs."""
+    code, err = _cli(capsys, "run", ROLL, "--set", "run.t_final_s=0.0015", "--out", tmp_path / "o")
+    assert code == 2 and "run.t_final_s" in err and "whole number of plant steps" in err and "1.5 steps" in err
+    code, err = _cli(capsys, "run", ROLL, "--set", "run.t_final_s=0.002", "--set", "run.transient_s=0",
+                     "--out", tmp_path / "o", "--no-figures")
+    assert code == 0, err
