@@ -35,6 +35,16 @@ CASES = {
     "bad_channel_signal": (lambda t: t.replace('y = "p_radps"', 'y = "p_degps"'), "channels.aileron.y",
                            "a plant output"),
     "bad_plant_type": (lambda t: t.replace('type = "linear"', 'type = "lineer"'), "plant.type", "one of"),
+    # relations between keys (found untested by mutation: each check could be removed unseen)
+    "unknown_law_key": (lambda t: t.replace("lambda = 15.0", "lamda = 15.0", 1), "controller.aileron.lamda",
+                        "lambda"),
+    "unknown_controller_key": (lambda t: t.replace('type = "mfsmc_siso"', 'type = "mfsmc_siso"\ngain = 2.0'),
+                               "controller.gain", "or a channel name: aileron, rudder"),
+    "two_channels_one_input": (lambda t: t.replace('input = "dr_rad"', 'input = "da_rad"'), "channels.rudder.input",
+                               "an input no other channel drives"),
+    "per_input_not_an_input": (lambda t: t.replace("tau_s = 0.08\n", "tau_s = 0.08\n[actuator.per_input.dx_rad]\n"
+                                                   "rate_limit_ps = 1.0\n", 1),
+                               "actuator.per_input.dx_rad", "a plant input: da_rad, dr_rad"),
 }
 
 
@@ -102,3 +112,22 @@ def test_eta_zero_with_varying_sat_layers_is_refused_for_the_mimo_law():
     with pytest.raises(ScenarioError) as e:
         run_scenario(THESIS / "3_3_6_roll.toml", ["controller.eta=[0.0, 0.1]"])
     assert e.value.key == "controller.eta" and "phi(0)" in str(e.value)
+
+
+def test_a_cycle_of_extends_through_two_files_is_named(tmp_path):
+    """A extends B extends A: a ScenarioError naming the cycle (not a RecursionError).  Oracle: the two files."""
+    _write(tmp_path, 'extends = "b.toml"\n', "a.toml")
+    _write(tmp_path, 'extends = "a.toml"\n', "b.toml")
+    with pytest.raises(ScenarioError, match="cycle"):
+        run_scenario(tmp_path / "a.toml")
+
+
+def test_zero_tuning_uncertainty_bounds_in_the_wrong_order_are_refused():
+    """min_uncertainty above max_uncertainty would be clipped silently to max (np.clip)."""
+    from conftest import SCENARIOS
+
+    with pytest.raises(ScenarioError, match="min_uncertainty = 0.6 must not exceed max_uncertainty = 0.5") as exc:
+        run_scenario(SCENARIOS / "any" / "roll_step.toml", ["plant.aircraft=thesis_lateral",
+                                                            "controller.zero_tuning.min_uncertainty=0.6",
+                                                            "controller.zero_tuning.max_uncertainty=0.5"])
+    assert exc.value.key == "controller.zero_tuning"

@@ -116,3 +116,23 @@ def test_resume_flies_again_an_aircraft_whose_worker_died(tmp_path):
                  "--workers", "1", "--set", "run.t_final_s=2.0"]) == 0
     t = pd.read_csv(out / "fleet.csv")
     assert len(t) == 3 and (t["trimmed"] == True).all() and (t["status"] != "died").all()   # noqa: E712
+
+
+def test_the_pass_rule_of_the_headline_counts_each_criterion():
+    """The README's pass counts: an aircraft passes roll_step when the run completed, p error <= 5 %, chatter
+    <= 1.5 and the verdict is clean.  Oracle: a table built by hand in which aircraft a meets every rule and b-e
+    each break exactly one (chatter 3.0, stopped, warnings, p error 6 %); f passes but only on roll_doublet
+    (another scenario); g did not trim (not counted as flown).  So 5 flown, 1 pass, 20 %."""
+    base = {"trimmed": True, "scenario": "roll_step", "controller": "mfsmc_siso", "status": "ok",
+            "p_max_error_pct": 1.0, "chatter_max": 1.1, "verdict": "clean"}
+    rows = [dict(base, aircraft="a"), dict(base, aircraft="b", chatter_max=3.0),
+            dict(base, aircraft="c", status="stopped"), dict(base, aircraft="d", verdict="warnings"),
+            dict(base, aircraft="e", p_max_error_pct=6.0), dict(base, aircraft="f", scenario="roll_doublet"),
+            dict(base, aircraft="g", trimmed=False)]
+    s = summarize_fleet(pd.DataFrame(rows))
+    assert s["aircraft"] == 7 and s["trimmed"] == 6
+    c = s["controllers"]["mfsmc_siso"]
+    assert (c["flown"], c["pass"], c["pass_pct"], c["failing"]) == (5, 1, 20.0, ["b", "c", "d", "e"])
+    # at the thresholds themselves a run still passes (<=)
+    s = summarize_fleet(pd.DataFrame([dict(base, aircraft="h", p_max_error_pct=5.0, chatter_max=1.5)]))
+    assert s["controllers"]["mfsmc_siso"]["pass"] == 1

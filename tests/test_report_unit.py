@@ -72,6 +72,22 @@ def test_fmt_cell_rules():
     assert fmt_cell(0.0012345, 3) == "0.001" and fmt_cell(0.0012345, 4) == "0.0012"
     assert fmt_cell(0.00012345, 3) == "0.00012"
     assert fmt_cell(0.5, 3) == "0.500"
+    # negative numbers by their magnitude, as their positive twins (a reversed b_hat -2.827 is not -2.8)
+    assert [fmt_cell(v) for v in (-12.345, -12345.6, -2.827, -0.00012345)] == ["-12.35", "-1.23e+04", "-2.83",
+                                                                               "-0.00012"]
+
+
+def test_a_file_with_one_marker_only_is_refused_before_any_run(tmp_path):
+    """check_block needs both markers (a README with only the begin marker failed after the whole report ran)."""
+    from flightmfsmc.tables import check_block
+
+    p = tmp_path / "README.md"
+    for text in ("<!-- report:begin -->\n", "<!-- report:end -->\n", "nothing\n"):
+        p.write_text(text)
+        with pytest.raises(ValueError, match="expected the markers"):
+            check_block(p, "report")
+    p.write_text("a\n<!-- report:begin -->\nold\n<!-- report:end -->\nb\n")
+    assert check_block(p, "report") == p.read_text()
 
 
 def _rows():

@@ -433,3 +433,9 @@ def test_the_sideslip_maximum_of_an_early_chunk_is_kept():
     result = simulation.RunResult(log=None, status="ok", reason=None, t_stop_s=0.3)
     got = summarize(result, whole.setup, stats)["beta_max_deg"]
     assert got == math.degrees(float(np.max(np.abs(log["beta_rad"].to_numpy()))))
+    # a sideslip to the other side: its magnitude counts (max of beta itself would report 0.01 rad)
+    log["beta_rad"] = np.where(t < 0.1, -0.2, 0.01)
+    stats = RunStats(whole.setup)
+    for a, b in ((0, 100), (100, 200), (200, len(log))):
+        stats.feed(log.iloc[a:b])
+    assert summarize(result, whole.setup, stats)["beta_max_deg"] == math.degrees(0.2)

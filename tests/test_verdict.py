@@ -44,6 +44,12 @@ def test_at_the_threshold_is_still_clean(over):
     assert verdict(_summary(**over), CFG)[0] == "clean"
 
 
+def test_sideslip_at_the_threshold_is_still_clean():
+    s = _summary()
+    s["beta_max_deg"] = 5.0
+    assert verdict(s, CFG)[0] == "clean"
+
+
 def test_transient_chatter_is_not_judged_when_the_later_index_exists():
     assert verdict(_summary(chatter_index=3.0, chatter_index_after_transient=1.2), CFG)[0] == "clean"
     assert verdict(_summary(chatter_index=3.0, chatter_index_after_transient=None), CFG)[0] == "warnings"
@@ -109,3 +115,13 @@ def test_swapped_mfsmc_bounds_are_named():
     assert any("[0][1]: 0.2 against 0.1" in x for x in verdict(_summary(), cfg)[1])
     cfg["controller"]["B_low"] = [[1.0, 0.05], [0.1, 1.0]]
     assert verdict(_summary(), cfg)[0] == "clean"
+    # negative bounds (a reversed surface) are judged by magnitude: beta(0) = sqrt(|upp| / |low|)
+    cfg["controller"] = {"type": "mfsmc_siso", "u": {"b_upp0": -3.0, "b_low0": -2.0}}
+    assert verdict(_summary(), cfg)[0] == "clean"
+    cfg["controller"] = {"type": "mfsmc_siso", "u": {"b_upp0": -2.0, "b_low0": -3.0}}
+    assert verdict(_summary(), cfg)[1] == ["controller.u: b_low0 = -3 exceeds b_upp0 = -2 (beta(0) = 0.816 < 1: "
+                                           "the bounds are swapped)"]
+    cfg["controller"] = {"type": "mfsmc_mimo", "B_upp": [[2.0, -9.7], [0.1, 2.0]], "B_low": [[1.0, -6.5], [0.1, 1.0]]}
+    assert verdict(_summary(), cfg)[0] == "clean"
+    cfg["controller"]["B_low"] = [[1.0, -12.0], [0.1, 1.0]]
+    assert any("[0][1]: -12 against -9.7" in x for x in verdict(_summary(), cfg)[1])
