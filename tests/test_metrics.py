@@ -145,3 +145,15 @@ def test_summarize_after_a_run_reads_the_actuator_limits_at_t0_not_the_faulted_o
     assert whole[0] != wrong[0] and whole != swapped and whole[1] > 0
     assert (got["rate_limited_pct_whole_run"], got["rate_limited_pct"]) == (whole[0], after[0])
     assert (got["position_limited_pct_whole_run"], got["position_limited_pct"]) == (whole[1], after[1])
+
+
+@pytest.mark.parametrize("f_hz", [2.0, 5.0, 20.0])
+def test_chatter_index_of_a_sine_is_the_inverse_gain_of_the_5_hz_low_pass(f_hz):
+    """For a steady sine the low-pass scales the amplitude by |H| (H(z) = (1 - a)/(1 - a z^-1), a = exp(-2 pi 5 Hz
+    dt): the documented 5 Hz cut-off), so TV(u)/TV(lp(u)) = 1/|H(e^{j w dt})| (sqrt(2) near 5 Hz).  Oracle: that
+    closed form; tolerance 1 % for the filter's start-up (0.03 s of 20 s) and the sampling of the peaks."""
+    t = np.arange(0, 20.0, DT)
+    a = math.exp(-2 * math.pi * 5.0 * DT)
+    w = 2 * math.pi * f_hz * DT
+    H = abs((1 - a) / (1 - a * complex(math.cos(w), -math.sin(w))))
+    assert chatter_index(np.sin(2 * np.pi * f_hz * t), DT) == pytest.approx(1 / H, rel=0.01)
