@@ -178,3 +178,33 @@ def test_settings_zero_tuning_would_ignore_are_refused():
     cfg, path = load(roll, ["plant.aircraft=thesis_lateral", "run.t_final_s=0.1",
                             'controller.zero_tuning.states=["beta_rad", "phi_rad"]'])
     assert build(cfg, path).controller is not None        # measured names are fine
+
+
+def test_bounds_are_k_standard_errors_and_the_forgetting_horizon_is_memory_s():
+    """G = clip(k sigma/|B|, g_min, g_max) with sigma the least-squares standard errors (n - p degrees of
+    freedom): noisy enough on one output that one entry lies inside (g_min, g_max), so the factor k and the
+    clip are both seen.  Oracle: numpy's lstsq on the same samples; tolerance 1e-4 relative (RLS from P0 = 1e8
+    is least squares to rounding; the n - p correction alone is 5e-3).  The forgetting factor forgets a sample
+    to 1/e after memory_s (oracle: that definition)."""
+    rng = np.random.default_rng(2)
+    dt, n = 0.01, 400
+    B = np.array([[3.0, 0.4], [0.1, -1.2]])
+    A = np.array([[-2.0, 0.5], [0.3, -0.4]])
+    idt = IncrementalRLS(dt, np.zeros((2, 2)), n_states=2, P0=1e8, lam_min=1.0, trace_max=1e12, min_excitation=0.0)
+    cfg = {k: v.default for k, v in ZT_SCHEMA.items()}
+    zt = ZeroTuning(cfg, dt, [0.03, 0.03], [3.0, 2.0], [1.0, 1.0], ["u1", "u2"], ["y1", "y2"])
+    X = rng.normal(size=(n, 4))
+    Z = X @ np.hstack([B, A]).T + rng.normal(scale=[0.05, 0.3], size=(n, 2))
+    cum = np.vstack([np.zeros((1, 6)), np.cumsum(np.hstack([Z, X]) * dt, axis=0)])
+    for row in cum:
+        idt.update(row[:2], row[2:4], row[4:])
+        zt.observe(idt)
+    Bhat, G, sigma = zt.uncertainty(idt)
+    coef, res, *_ = np.linalg.lstsq(X, Z, rcond=None)
+    se = np.sqrt(np.outer(res / (n - 4), np.diag(np.linalg.inv(X.T @ X))))[:, :2]
+    np.testing.assert_allclose(sigma, se, rtol=1e-4)
+    want = np.clip(cfg["sigma_factor"] * se / np.abs(coef[:2].T), cfg["min_uncertainty"], cfg["max_uncertainty"])
+    inside = (want > cfg["min_uncertainty"]) & (want < cfg["max_uncertainty"])
+    assert inside.sum() >= 1          # the test sees k, not only the clip
+    np.testing.assert_allclose(G, want, rtol=1e-4)
+    assert zt.forgetting() ** (cfg["memory_s"] / dt) == pytest.approx(math.exp(-1.0), rel=1e-9)
