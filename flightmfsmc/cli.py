@@ -29,7 +29,8 @@ EXIT_CODE_ERROR, EXIT_BROKEN_PIPE = 1, 141
 def _print_summary(summary, out_dir, figures=True):
     print(f"status: {summary['status']}" + (f" ({summary['reason']})" if summary["reason"] else ""))
     if "verdict" in summary:
-        print(f"verdict: {summary['verdict']}" + "".join(f"\n  warning: {w}" for w in summary["warnings"]))
+        print(f"verdict: {summary['verdict']}" + "".join(f"\n  warning: {w}" for w in summary["warnings"])
+              + "".join(f"\n  note: {w}" for w in summary.get("notes", ())))
     for name, m in summary["channels"].items():
         err = m["max_error_pct"]
         print(f"  {name:>14s}: max error {'-' if err is None else f'{err:.3f}'} %, "

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from .kernels.filters import lowpass_run
-from .verdict import verdict
+from .verdict import notes, verdict
 
 __all__ = ["CHATTER_CUTOFF_HZ", "EMPTY_LOG_METRICS", "lowpass_first_order", "total_variation", "chatter_index",
            "step_figures", "LIMIT_RTOL", "limit_activity", "ChannelStats", "channel_metrics", "RunStats", "GivenStats",
@@ -616,6 +616,7 @@ def summarize(result, setup, stats=None):
     if stats.has_beta:
         out["beta_max_deg"] = _f(math.degrees(stats.beta_max)) if stats.beta_max is not None else None
     out["verdict"], out["warnings"] = verdict(out, cfg)
+    out["notes"] = notes(out, cfg)
     record = getattr(setup.controller, "zero_tuning_record", None)
     if record is not None or getattr(setup.controller, "zt", None) is not None:
         out["zero_tuning"] = record   # None: the run stopped before the law was engaged

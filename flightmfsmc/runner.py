@@ -275,14 +275,18 @@ BYTES_PER_VALUE_CSV, BYTES_PER_VALUE_PARQUET = 24, 10
 
 
 def _check_out_dir(d):
-    """Refuse, before the run, an output directory that is a file or cannot be made or written."""
+    """Refuse, before the run, an output directory that is a file or that cannot be made or written: a file is
+    made and removed in ``d``, or in the nearest directory above it that exists (``d`` itself is made later)."""
     import tempfile
 
-    if d.exists() and not d.is_dir():
-        raise ScenarioError(None, "out_dir (--out)", "a directory for the run's files", f"{d}, an existing file")
+    a = d.resolve()
+    while not a.exists() and a != a.parent:
+        a = a.parent
+    if not a.is_dir():
+        raise ScenarioError(None, "out_dir (--out)", "a directory for the run's files",
+                            f"{d}" + (", an existing file" if a == d.resolve() else f" (below the file {a})"))
     try:
-        d.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=d):
+        with tempfile.TemporaryFile(dir=a):
             pass
     except OSError as exc:
         raise ScenarioError(None, "out_dir (--out)", "a directory the run's files can be written to",

@@ -8,16 +8,23 @@ sideslip above :data:`BETA_MAX_DEG` on a coordinated manoeuvre, a channel's
 error above the scenario's ``run.target_max_error_pct``, a run that
 stopped early, a transient window as long as the run (nothing measured) and a
 fault that starts after the run's end, and MFSMC bounds given the wrong way
-round (lower above upper, as the 3.3.3 appendix has them).  It reads only a summary dictionary (:mod:`flightmfsmc.metrics`)
-and the resolved scenario; it must not compute metrics or run anything.
+round (lower above upper, as the 3.3.3 appendix has them).  Its :func:`notes` name what a run did that is
+not judged but that a reader of its numbers must know: a large sideslip on an uncoordinated manoeuvre
+(commanded by the scenario, as the thesis's r = 0 during a roll) and a command in radians beyond any
+surface's travel where no position limit stops it.  It reads only a summary dictionary
+(:mod:`flightmfsmc.metrics`) and the resolved scenario; it must not compute metrics or run anything.
 """
 from __future__ import annotations
 
-__all__ = ["BETA_MAX_DEG", "CHATTER_MAX", "LIMIT_PCT_MAX", "verdict"]
+import math
+
+__all__ = ["BETA_MAX_DEG", "CHATTER_MAX", "LIMIT_PCT_MAX", "TRAVEL_MAX_RAD", "notes", "verdict"]
 
 CHATTER_MAX = 1.5
 LIMIT_PCT_MAX = 5.0
 BETA_MAX_DEG = 5.0
+#: a surface command above this (rad, 90 deg) is beyond any control surface's travel
+TRAVEL_MAX_RAD = math.pi / 2
 
 
 def verdict(summary, cfg):
@@ -67,6 +74,37 @@ def verdict(summary, cfg):
     if coordinated and beta is not None and beta > BETA_MAX_DEG:
         out.append(f"sideslip reached {beta:.1f} deg on a coordinated manoeuvre (> {BETA_MAX_DEG:g} deg)")
     return ("warnings" if out else "clean"), out
+
+
+def notes(summary, cfg):
+    """Sentences on what the run did that the verdict does not judge but its numbers depend on.
+
+    Parameters
+    ----------
+    summary, cfg
+        As for :func:`verdict`.
+
+    Returns
+    -------
+    list of str
+        A sideslip above :data:`BETA_MAX_DEG` on a manoeuvre with no coordination (the scenario commands
+        it), and each channel whose command in radians exceeded :data:`TRAVEL_MAX_RAD` with no position
+        limit on its input.
+    """
+    out = []
+    coordinated = any(ch["command"].get("coordination", "none") != "none" for ch in cfg["channels"].values())
+    beta = summary.get("beta_max_deg")
+    if not coordinated and beta is not None and beta > BETA_MAX_DEG:
+        out.append(f"sideslip reached {beta:.1f} deg (> {BETA_MAX_DEG:g} deg) on an uncoordinated manoeuvre: not "
+                   "judged, the scenario commands the yaw rate without the coordinated-turn term")
+    act = cfg.get("actuator", {})
+    for y, m in summary["channels"].items():
+        name, u = m.get("input", ""), m.get("max_abs_u")
+        limit = act.get("per_input", {}).get(name, {}).get("position_limit", act.get("position_limit", math.inf))
+        if name.endswith("_rad") and u is not None and u > TRAVEL_MAX_RAD and not limit < math.inf:
+            out.append(f"{name}_cmd reached {u:.3g} rad ({math.degrees(u):.0f} deg) with no position limit: beyond "
+                       "any control surface's travel (actuator.position_limit sets one)")
+    return out
 
 
 def _swapped_bounds(ctrl):

@@ -251,14 +251,15 @@ def test_a_set_path_found_only_from_the_working_directory_says_so(capsys, tmp_pa
 
 
 def test_an_output_directory_that_is_a_file_or_cannot_be_made_is_exit_2(capsys, tmp_path):
-    """Named as the output directory, not as the disk's size or a bare 'File exists'.  Oracle: the paths made here
-    (a file; a directory under a file, which no system can make)."""
+    """Named as the output directory, not as the disk's size or a bare 'File exists', and refused before any work
+    (nothing made).  Oracle: the paths made here (a file; a directory under a file, which no system can make)."""
     f = tmp_path / "afile"
     f.write_text("")
     code, err = _cli(capsys, "run", ROLL, "--out", f)
     assert code == 2 and "--out" in err and "an existing file" in err
     code, err = _cli(capsys, "run", ROLL, "--out", f / "sub")
-    assert code == 2 and "--out" in err and "can be written" in err and "t_final_s" not in err
+    assert code == 2 and "--out" in err and f"below the file {f}" in err and "t_final_s" not in err
+    assert not (f.parent / "sub").exists()
 
 
 def test_a_final_time_between_two_steps_is_refused_naming_the_nearest(capsys, tmp_path):

@@ -7,7 +7,7 @@ import copy
 
 import pytest
 
-from flightmfsmc.verdict import verdict
+from flightmfsmc.verdict import notes, verdict
 
 CFG = {"run": {"target_max_error_pct": 5.0, "transient_s": 1.0, "t_final_s": 8.0},
        "channels": {"aileron": {"command": {"coordination": "none"}},
@@ -68,6 +68,27 @@ def test_sideslip_only_on_coordinated_manoeuvres():
     flat = copy.deepcopy(CFG)
     flat["channels"]["rudder"]["command"]["coordination"] = "none"
     assert verdict(s, flat) == ("clean", [])
+    # not judged there, but named: the sideslip the uncoordinated command asks for
+    assert notes(s, CFG) == []
+    (n,) = notes(s, flat)
+    assert "sideslip reached 6.0 deg" in n and "uncoordinated" in n
+    s["beta_max_deg"] = 5.0
+    assert notes(s, flat) == []
+
+
+def test_a_radian_command_beyond_any_travel_with_no_limit_is_noted():
+    """Oracle: 90 deg (pi/2 rad) as the travel no surface exceeds; a command in other units (nd), or one with a
+    position limit (which the limit rules judge), is not noted."""
+    cfg = copy.deepcopy(CFG)
+    s = _summary(max_abs_u=2.0, input="da_rad")      # the r channel's input stays dr_nd
+    (n,) = notes(s, cfg)
+    assert "da_rad_cmd reached 2 rad (115 deg) with no position limit" in n
+    assert notes(_summary(max_abs_u=1.5, input="da_rad"), cfg) == []
+    assert notes(_summary(max_abs_u=2.0, input="da_nd"), cfg) == []
+    cfg["actuator"] = {"position_limit": 0.4}
+    assert notes(s, cfg) == []
+    cfg["actuator"] = {"position_limit": float("inf"), "per_input": {"da_rad": {"position_limit": 0.4}}}
+    assert notes(s, cfg) == []
 
 
 def test_no_target_no_error_warning_and_a_stopped_run_warns():
