@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from .units import time_derivative, unit_suffix
 from .kernels.rls import N_SCALARS, RLS_NOT_FINITE, RLS_UPDATED, S_HAS_PREV, S_LAM, S_UPDATED, project, rls_update
 
 __all__ = ["NOT_FINITE", "IncrementalRLS", "ID_SCHEMA", "from_config", "Dither"]
@@ -222,7 +223,8 @@ class IncrementalRLS:
         """Column names (with units) of :meth:`diagnostics`."""
         names = [f"{prefix}_B_hat_{yd}_by_{u}" for yd in ydot_names for u in input_names]
         names += [f"{prefix}_P_trace_nd", f"{prefix}_lambda_nd"]
-        names += [f"{prefix}_pred_err_{yd}_ps" for yd in ydot_names]
+        # the error of the increment over the step divided by dt: the derivative's unit per second
+        names += [f"{prefix}_pred_err_{yd.split('_', 1)[0]}_{time_derivative(unit_suffix(yd))}" for yd in ydot_names]
         return names + [f"{prefix}_updated_flag"]
 
 

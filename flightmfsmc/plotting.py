@@ -154,7 +154,8 @@ def _mark_excitation(ax, log):
 
 UNITS = {"radps2": "rad/s²", "radps": "rad/s", "rad": "rad", "degps": "deg/s", "deg": "deg",
          "nd": "-", "ps": "1/s", "mps": "m/s", "mps2": "m/s²", "m": "m", "s": "s", "pct": "%", "kg": "kg",
-         "N": "N", "ndps": "1/s", "ndps2": "1/s²"}
+         "N": "N", "ndps": "1/s", "ndps2": "1/s²", "radps3": "rad/s³", "mps3": "m/s³", "ndps3": "1/s³",
+         "degps2": "deg/s²", "degps3": "deg/s³"}
 
 
 NAME_SUFFIXES = {"cmd": "command", "ref": "reference", "meas": "measured", "plant": "at the plant"}

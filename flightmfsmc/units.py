@@ -7,7 +7,7 @@ and diagnostics are built from these suffixes.  It must hold nothing else.
 """
 from __future__ import annotations
 
-__all__ = ["DIMENSIONLESS", "time_integral", "unit_suffix"]
+__all__ = ["DIMENSIONLESS", "time_derivative", "time_integral", "unit_suffix"]
 
 DIMENSIONLESS = "nd"
 
@@ -53,8 +53,29 @@ def time_integral(unit):
     >>> time_integral("radps"), time_integral("mps2"), time_integral("rad"), time_integral("nd")
     ('rad', 'mps', 'rad_s', 's')
     """
-    if unit.endswith("ps2"):
-        return unit[:-1]
-    if unit.endswith("ps"):
-        return unit[:-2] or DIMENSIONLESS
+    head, sep, power = unit.rpartition("ps")
+    if sep and (power == "" or power.isdigit()):
+        n = int(power or 1) - 1
+        return f"{head}ps{n if n > 1 else ''}" if n else (head or DIMENSIONLESS)
     return "s" if unit == DIMENSIONLESS else f"{unit}_s"
+
+
+def time_derivative(unit):
+    """Unit suffix of the rate of change (per second) of a signal whose unit suffix is ``unit``.
+
+    One "per second" more: ``radps2`` -> ``radps3``, ``radps`` -> ``radps2``, ``rad`` -> ``radps``, ``nd`` ->
+    ``ps``, ``s`` -> ``nd``; the inverse of :func:`time_integral` where that one removes a "per second".
+
+    Examples
+    --------
+    >>> time_derivative("radps2"), time_derivative("mps"), time_derivative("rad"), time_derivative("nd")
+    ('radps3', 'mps2', 'radps', 'ps')
+    """
+    head, sep, power = unit.rpartition("ps")
+    if sep and (power == "" or power.isdigit()):
+        return f"{head}ps{int(power or 1) + 1}"
+    if unit == DIMENSIONLESS:
+        return "ps"
+    if unit == "s":
+        return DIMENSIONLESS
+    return f"{unit}ps"

@@ -160,3 +160,26 @@ def test_a_run_directory_holds_only_the_figures_of_its_own_run(tmp_path):
     pid = run_scenario(THESIS.parent / "baselines" / "3_3_4_roll_pid.toml", ["run.t_final_s=1.5"], out_dir=d)
     assert sliding_figure(pid.log, [{"name": "aileron", "y": "p_radps", "ydot": "pdot_radps2"}]) is None
     assert sorted(p.name for p in d.glob("*.png")) == ["attitude.png", "control.png", "tracking.png"]
+
+
+@pytest.mark.parametrize("unit,expected", [
+    ("radps2", "radps3"), ("radps", "radps2"), ("rad", "radps"), ("nd", "ps"), ("s", "nd"), ("mps2", "mps3"),
+    ("ps", "ps2"),
+])
+def test_time_derivative_unit(unit, expected):
+    """Oracle: dimensional analysis by hand -- a rate of change divides by s."""
+    from flightmfsmc.units import time_derivative, time_integral
+
+    assert time_derivative(unit) == expected
+    assert time_integral(expected) == unit          # the two undo each other
+
+
+def test_the_identifier_logs_its_prediction_errors_in_the_unit_of_the_increment_rate():
+    """The RLS regresses increments over a step divided by dt: a pdot (rad/s^2) error is in rad/s^3, rendered so
+    (it was named pdot_radps2_ps, drawn as 'pdot radps2 [1/s]')."""
+    from flightmfsmc.runner import run_scenario
+
+    log = run_scenario(THESIS / "3_3_6_roll_online_B.toml", ["run.t_final_s=0.01"]).log
+    errs = [c for c in log.columns if c.startswith("id_pred_err_")]
+    assert errs == ["id_pred_err_pdot_radps3", "id_pred_err_rdot_radps3"]
+    assert split_name(errs[0][len("id_pred_err_"):]) == ("pdot", "rad/s³")
