@@ -375,3 +375,42 @@ def test_sweep_amplitude_is_halved_until_no_actuator_saturates():
                                      duration_s=10.0, w_band_radps=(1.0, 10.0), n_freq=12)
     assert res["amplitude_halvings"] == 1 and res["amplitude"] == pytest.approx(2.0)
     assert res["saturated"] is None and res["sweep"]["amplitude"] == pytest.approx(2.0)
+
+
+def test_the_overall_level_is_the_worst_mode_the_spiral_included():
+    """The thesis model with its spiral eigenvalue moved to ln 2 / 6 s (time to double 6 s: Level 3 in Category
+    A, the table's 12 / 8 / 4 s) and its other modes kept: the overall Level is 3, the spiral's.  Oracle: the
+    eigendecomposition of A rebuilt with that one eigenvalue changed (numpy), and the table by hand."""
+    from flightmfsmc.hq.open_loop import open_loop_hq
+
+    model = load_linear_model(ROOT / "aircraft" / "thesis_lateral.toml")
+    A = np.asarray(model["A"], dtype=float)
+    lam, V = np.linalg.eig(A)
+    real = np.flatnonzero(np.abs(lam.imag) < 1e-12)
+    i = real[np.argmin(np.abs(lam[real].real))]          # the spiral: the real root nearest zero
+    lam[i] = math.log(2) / 6.0
+    A2 = (V @ np.diag(lam) @ np.linalg.inv(V)).real
+    base = open_loop_hq(dict(model, A=A), "II", "A")
+    out = open_loop_hq(dict(model, A=A2), "II", "A")
+    assert out["modes"]["spiral_time_to_double_s"] == pytest.approx(6.0, rel=1e-6)
+    assert out["levels"]["spiral"] == 3
+    assert out["levels"]["roll"] == base["levels"]["roll"] and out["levels"]["dutch_roll"] == base["levels"]["dutch_roll"]
+    assert max(base["levels"]["roll"], base["levels"]["dutch_roll"]) < 3 and out["level"] == 3
+
+
+def test_time_to_bank_is_the_same_either_way_of_rolling():
+    """Oracle: symmetry -- a bank ramp to the left reaches a bank change as soon as the same ramp to the right
+    (0.2 + 0.5 t reaches a change of 0.3 rad at 0.6 s, by hand)."""
+    t = np.linspace(0.0, 2.0, 2001)
+    right = hq.time_to_bank(t, 0.2 + 0.5 * t, 0.3)
+    left = hq.time_to_bank(t, 0.2 - 0.5 * t, 0.3)
+    assert right == pytest.approx(0.6, abs=1e-9) and left == pytest.approx(right, abs=1e-12)
+
+
+def test_the_class_iii_frequency_exemption_is_class_iii_only():
+    """w_n 0.39 rad/s is below every Level's 0.4 rad/s: Level 4, unless the Class III exemption applies, which it
+    does for Class III only (the table's footnote)."""
+    from flightmfsmc.hq.criteria import dutch_roll_level
+
+    assert dutch_roll_level(0.9, 0.39, "I", "A", class_iii_wn_exempt=True) == 4
+    assert dutch_roll_level(0.9, 0.39, "III", "A", class_iii_wn_exempt=True) == 1
