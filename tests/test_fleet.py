@@ -136,3 +136,31 @@ def test_the_pass_rule_of_the_headline_counts_each_criterion():
     # at the thresholds themselves a run still passes (<=)
     s = summarize_fleet(pd.DataFrame([dict(base, aircraft="h", p_max_error_pct=5.0, chatter_max=1.5)]))
     assert s["controllers"]["mfsmc_siso"]["pass"] == 1
+
+
+@pytest.mark.parametrize("law", ["siso", "mimo"])
+def test_a_fleet_row_takes_the_worst_channel_and_the_identified_diagonal(monkeypatch, tmp_path, law):
+    """A row's chatter is the larger channel's (after the transient), its limit time the largest position or rate
+    share of any input, and the identified effectiveness b_p (aileron on p) and b_r (rudder on r): the SISO
+    laws' per channel, the MIMO law's diagonal.  Oracle: a summary built by hand, given to the row code in place
+    of a run (each number distinct, so a swap or a min shows)."""
+    import types
+
+    from flightmfsmc import fleet, runner
+
+    chans = {"p_radps": {"max_error_pct": 1.5, "chatter_index_after_transient": 1.2,
+                         "position_limited_pct_whole_run": 1.0, "rate_limited_pct_whole_run": 7.0},
+             "r_radps": {"max_error_pct": 0.5, "chatter_index_after_transient": 3.0,
+                         "position_limited_pct_whole_run": 2.0, "rate_limited_pct_whole_run": None}}
+    zt = ({"channels": {"aileron": {"b_identified": 36.5}, "rudder": {"b_identified": 2.83}}} if law == "siso" else
+          {"B_identified": [[36.5, -8.1], [0.49, 2.83]]})
+    summary = {"status": "ok", "channels": chans, "beta_max_deg": 0.4, "verdict": "warnings", "warnings": ["w1", "w2"],
+               "zero_tuning": zt}
+    log = pd.DataFrame({"t_s": [0.0, 0.01], "p_radps": [0.0, 0.1], "p_radps_ref": [0.0, 0.1]})
+    monkeypatch.setattr(runner, "run_scenario", lambda *a, **k: types.SimpleNamespace(summary=summary, log=log,
+                                                                                       wall_s=0.25))
+    row, _ = fleet._run_row({"run": {}}, tmp_path / "s.toml", "x.toml", "mfsmc_siso", [])
+    assert (row["chatter_max"], row["limit_time_pct"], row["b_p_identified"], row["b_r_identified"]) == \
+        (3.0, 7.0, 36.5, 2.83)
+    assert (row["p_max_error_pct"], row["r_max_error_pct"], row["beta_max_deg"], row["warnings"]) == \
+        (1.5, 0.5, 0.4, "w1; w2")
