@@ -7,7 +7,9 @@ file expected to diverge must stop; one expected to track must complete);
 the B_hat error worked out by hand on a two-row log; and the table cells
 formatted by hand.
 """
+import copy
 import json
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -161,3 +163,42 @@ def test_logs_are_dropped_unless_kept_and_their_size_is_counted(tmp_path):
 
     s = _eta(1, 4, time.perf_counter() - 10.0)          # 10 s for the first of 4: about 30 s left
     assert s.startswith("[1/4, 10 s, about 30 s left]")
+
+
+def test_run_report_rows_take_each_output_its_own_target_and_numbers(monkeypatch, tmp_path):
+    """run_report on two cases with the runs replaced by summaries built by hand: the zero-tuning roll case's per
+    output targets (p 1.02 %, r 0.70 %) judge each output against its own (p 0.9 % met, r 0.9 % a miss), the
+    rows carry the summary's own error figures, and a SISO pair with the thesis estimator on one channel only
+    reads "mixed".  Oracle: the targets as the report's table states them, the constructed numbers."""
+    import types
+
+    from flightmfsmc import scenario as scn
+
+    thesis = Path(report.__file__).resolve().parent.parent / "scenarios" / "thesis"
+    mixed_cfg = {"meta": {"title": "mixed", "expect": "tracks"},
+                 "controller": {"type": "mfsmc_siso", "aileron": {"memory": "actuator1", "estimator": {"enabled": True}},
+                                "rudder": {"memory": "actuator1", "estimator": {"enabled": False}}},
+                 "channels": {"aileron": {"y": "p_radps"}, "rudder": {"y": "r_radps"}}}
+
+    def fake(path, out_dir=None, figures=False):
+        cfg = mixed_cfg if path.name == "3_3_4_roll.toml" else scn.load(path)[0]
+        setup = types.SimpleNamespace(config=cfg, channels=[types.SimpleNamespace(name=n) for n in cfg["channels"]])
+        chans = {cfg["channels"][name]["y"]: {"max_error_pct": 0.9, "rms_error": 0.01 * (j + 1), "max_abs_u": 3.0 + j,
+                                              "chatter_index": 1.1, "sliding_condition_pct": 50.0, "b_hat_final": 2.0,
+                                              "b_true_final": 2.1}
+                 for j, name in enumerate(cfg["channels"])}
+        summary = {"status": "ok", "reason": None, "t_stop_s": 10.0, "t_final_s": 10.0, "channels": chans}
+        return types.SimpleNamespace(summary=summary, setup=setup, log=pd.DataFrame({"t_s": [0.0, 1.0]}), wall_s=0.1)
+
+    monkeypatch.setattr(report, "run_scenario", fake)
+    monkeypatch.setattr(report, "CASES", [c for c in report.CASES if c[0] == "ablation/3_3_4_roll_zero_tuning.toml"]
+                        + [("3_3_4_roll.toml", 1.0, "<= 1 %")])
+    for name in ("MIMO_VARIANTS", "AS_PRINTED", "ABLATION"):
+        monkeypatch.setattr(report, name, [])
+    rows = report.run_report(tmp_path, scenarios_dir=thesis, progress=lambda *_: None)
+    zt = {r["output"]: r for r in rows if r["scenario"].endswith("zero_tuning.toml")}
+    assert zt["p_radps"]["verdict"] == "met" and zt["r_radps"]["verdict"] == "MISS (error)"
+    assert (zt["p_radps"]["max_error_pct"], zt["r_radps"]["rms_error"], zt["r_radps"]["max_abs_u"]) == (0.9, 0.02, 4.0)
+    assert zt["p_radps"]["estimator"] == "zero tuning (online RLS from B = 0)"
+    mixed = [r for r in rows if r["scenario"] == "3_3_4_roll.toml"]
+    assert len(mixed) == 2 and all(r["estimator"] == "mixed" and r["verdict"] == "met" for r in mixed)
