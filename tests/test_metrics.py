@@ -157,3 +157,21 @@ def test_chatter_index_of_a_sine_is_the_inverse_gain_of_the_5_hz_low_pass(f_hz):
     w = 2 * math.pi * f_hz * DT
     H = abs((1 - a) / (1 - a * complex(math.cos(w), -math.sin(w))))
     assert chatter_index(np.sin(2 * np.pi * f_hz * t), DT) == pytest.approx(1 / H, rel=0.01)
+
+
+@pytest.mark.parametrize("filt,numerator", [("second_order", "printed"), ("second_order", "unity"),
+                                            ("first_order", "unity"), ("none", "unity")])
+def test_the_final_value_of_a_step_is_where_the_filter_settles(filt, numerator):
+    """The step figures' final value (metrics.single_step) is the command filter's own steady state: the printed
+    second-order numerator w_n (DC gain K / w_n) included.  Oracle: the filter run to rest on the step (60 s of a
+    2 rad/s, zeta 0.8 filter: settled to rounding); tolerance 1e-9 relative."""
+    from flightmfsmc.commands import FirstOrderFilter, NoFilter, SecondOrderFilter
+    from flightmfsmc.metrics import single_step
+
+    dt, n, amp, K, wn = 0.01, 6000, 0.5, 10.0, 2.0
+    f = {"second_order": lambda: SecondOrderFilter(wn, 0.8, K, numerator, dt),
+         "first_order": lambda: FirstOrderFilter(K, 0.3, dt), "none": lambda: NoFilter(dt)}[filt]()
+    settled = f.run_array(np.full(n, amp), np.zeros(n))[-1, 0] if filt != "none" else amp
+    t0, final = single_step([{"type": "step", "amplitude": amp, "t_start_s": 1.0}], filt,
+                            K if filt != "none" else 1.0, numerator, wn)
+    assert t0 == 1.0 and final == pytest.approx(settled, rel=1e-9)
