@@ -416,3 +416,19 @@ def test_shipped_linearization_file_is_what_linearize_writes_today():
         # for another machine's libm in the trim iterations
         np.testing.assert_allclose(shipped[k], fresh[k], rtol=0, atol=1e-9 * np.abs(shipped[k]).max(), err_msg=k)
     assert shipped["states"] == fresh["states"] and shipped["inputs"] == fresh["inputs"]
+
+
+def test_limit_from_plant_caps_a_limit_at_the_travel_and_keeps_a_tighter_one():
+    """actuator.limit_from_plant caps each position limit at the plant's travel from the trim point: a limit of
+    0.01 (tighter) is kept, one of 10 (looser) becomes the travel.  Oracle: the plant's own input_travel()."""
+    from conftest import SCENARIOS
+    from flightmfsmc import scenario as scn
+
+    for given in (0.01, 10.0):
+        cfg, path = scn.load(SCENARIOS / "jsbsim" / "global5000_roll_step.toml",
+                             ["actuator.limit_from_plant=true", f"actuator.position_limit={given}", "run.t_final_s=0.1"])
+        setup = scn.build(cfg, path)
+        travel = setup.plant.input_travel()
+        assert all(0.01 < v < 10.0 for v in travel.values())
+        for name, a in zip(setup.plant.input_names, setup.actuators):
+            assert a.position_limit == min(given, travel[name])
