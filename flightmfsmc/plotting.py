@@ -286,9 +286,10 @@ def control_figure(log, inputs, summary=None, deg=False):
     return fig
 
 
-def sliding_figure(log, channels, summary=None):
+def sliding_figure(log, channels, summary=None, deg=False):
     """s against its boundary layer and the share of samples meeting the sliding condition, per channel whose
-    law is a sliding-mode one (it logs ``s``); ``None`` when none is (PID, LQR, INDI: no such figure)."""
+    law is a sliding-mode one (it logs ``s``); ``None`` when none is (PID, LQR, INDI: no such figure).  ``deg``:
+    s and phi in degrees when their unit is in radians."""
     channels = [ch for ch in channels if _col(log, f"{ch['name']}_s_") is not None]
     if not channels:
         return None
@@ -299,9 +300,11 @@ def sliding_figure(log, channels, summary=None):
         name = ch["name"]
         s_col, phi_col = _col(log, f"{name}_s_"), _col(log, f"{name}_phi_")
         ax = axes[0, j]
-        ax.fill_between(t, -log[phi_col], log[phi_col], color="tab:green", alpha=0.2, label="+-phi")
-        ax.plot(t, log[s_col], color="tab:blue", lw=1.0, label="s")
-        ax.set_ylabel(_label(s_col[len(name) + 1:]))
+        s_name, phi_name = s_col[len(name) + 1:], phi_col[len(name) + 1:]
+        phi = _shown(log[phi_col], phi_name, deg)
+        ax.fill_between(t, -phi, phi, color="tab:green", alpha=0.2, label="+-phi")
+        ax.plot(t, _shown(log[s_col], s_name, deg), color="tab:blue", lw=1.0, label="s")
+        ax.set_ylabel(_label(s_name, deg))
         ax.set_title(f"{name}: s against the boundary layer")
         ax.legend(loc="best")
         _mark_stop(ax, summary)
@@ -475,7 +478,7 @@ def write_run_figures(log, channels, inputs, out_dir, summary=None, title="", fo
     for fname, make in (("tracking.png", lambda: tracking_figure(log, channels, summary, title, deg)),
                         ("control.png", lambda: control_figure(log, inputs, summary, deg)),
                         ("attitude.png", lambda: attitude_figure(log, summary)),
-                        ("sliding.png", lambda: sliding_figure(log, channels, summary)),
+                        ("sliding.png", lambda: sliding_figure(log, channels, summary, deg)),
                         ("estimator.png", lambda: estimator_figure(log, channels, summary)),
                         ("bmatrix.png", lambda: bmatrix_figure(log, summary))):
         fig = make()

@@ -183,3 +183,23 @@ def test_the_identifier_logs_its_prediction_errors_in_the_unit_of_the_increment_
     errs = [c for c in log.columns if c.startswith("id_pred_err_")]
     assert errs == ["id_pred_err_pdot_radps3", "id_pred_err_rdot_radps3"]
     assert split_name(errs[0][len("id_pred_err_"):]) == ("pdot", "rad/s³")
+
+
+def test_the_sliding_figure_follows_deg():
+    """--deg draws s and its layer in deg/s on a rate channel.  Oracle: numpy's degrees of the logged s."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from flightmfsmc.plotting import sliding_figure
+    from flightmfsmc.runner import run_scenario
+
+    log = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.2"]).log
+    ch = [{"name": "aileron", "y": "p_radps", "ydot": "pdot_radps2"}]
+    fig = sliding_figure(log, ch, deg=True)
+    ax = fig.axes[0]
+    assert ax.get_ylabel() == "s [deg/s]"
+    np.testing.assert_array_equal(ax.lines[0].get_ydata(), np.degrees(log["aileron_s_radps"].to_numpy()))
+    plt.close(fig)
+    fig = sliding_figure(log, ch)
+    assert fig.axes[0].get_ylabel() == "s [rad/s]"
+    plt.close(fig)
