@@ -389,6 +389,22 @@ def declared_all(tree):
     return out
 
 
+def lazy_names(tree):
+    """Names a module serves from a module-level ``__getattr__`` (PEP 562: imported on first use), read as the
+    string constants that function compares its argument with; :func:`test_lazy_public_names_resolve` checks
+    that each one of ``__all__`` really resolves.
+
+    Returns
+    -------
+    set of str
+    """
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef) and node.name == "__getattr__":
+            return {c.value for c in ast.walk(node) if isinstance(c, ast.Constant) and isinstance(c.value, str)
+                    and c.value.isidentifier()}
+    return set()
+
+
 def all_problems(parsed):
     """Modules without ``__all__`` or whose ``__all__`` lists a name they do not define.
 
@@ -406,7 +422,7 @@ def all_problems(parsed):
         if listed is None:
             out.append(f"{path}: no __all__")
             continue
-        missing = sorted(set(listed) - module_level_names(tree))
+        missing = sorted(set(listed) - module_level_names(tree) - lazy_names(tree))
         if missing:
             out.append(f"{path}: __all__ lists undefined {', '.join(missing)}")
         dup = sorted({n for n in listed if listed.count(n) > 1})
@@ -466,6 +482,22 @@ def test_no_private_name_across_modules(parsed):
 def test_every_module_has_an_honest_all(parsed):
     bad = [p for p in all_problems(parsed) if not _allowed_file(p.split(":", 1)[0])]
     assert not bad, "\n".join(bad)
+
+
+def test_lazy_public_names_resolve(parsed):
+    """Every name of ``__all__`` that a module serves lazily (its ``__getattr__``) is there when asked for, and an
+    unknown name is an AttributeError.  Oracle: importlib and getattr on the package itself."""
+    import importlib
+
+    lazy = {name: lazy_names(tree) & set(declared_all(tree) or ()) for name, (tree, _, _) in parsed.items()}
+    lazy = {k: v for k, v in lazy.items() if v}
+    assert lazy, "no module serves a name lazily: the rule is not exercised"
+    for mod, names in lazy.items():
+        m = importlib.import_module(mod)
+        for n in names:
+            assert getattr(m, n) is not None, (mod, n)
+        with pytest.raises(AttributeError):
+            getattr(m, "no_such_name_xyz")
 
 
 def test_allowlist_entries_are_still_needed(parsed):
@@ -547,3 +579,16 @@ def test_all_problems_are_found(tmp_path):
     found = sorted(p.split(": ", 1)[1].split(":", 1)[0] if "line" in p else p.split(": ", 1)[1]
                    for p in all_problems(parsed))
     assert found == ["__all__ lists undefined g", "line 1", "no __all__"]
+
+
+def test_the_linearization_child_imports_no_heavy_library():
+    """The JSBSim linearization runs in a child process per trim condition (a sweep of conditions starts one per
+    run): importing its module must not import the runner's libraries (numba, pandas, scipy: about 0.9 s a
+    child before the package's names were made lazy).  Oracle: sys.modules of a fresh interpreter."""
+    import subprocess
+    import sys
+
+    code = ("import sys, flightmfsmc.plants.jsbsim_trim; "
+            "print(sorted(m for m in ('numba', 'pandas', 'scipy', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -15,7 +15,6 @@ from types import SimpleNamespace
 from ..errors import ScenarioError
 from ..plugins import PluginError, accepts, first_doc_line, is_external, load_object
 from ..schema import Field
-from . import aircraft, example_mimo, examples, jsbsim_plant, linear
 
 __all__ = ["PLANTS", "EXTERNAL_FORM", "plant_entry"]
 
@@ -26,7 +25,12 @@ def _entry(module, doc):
     return SimpleNamespace(schema=module.SCHEMA, build=module.from_config, doc=doc, external=False)
 
 
-PLANTS = {
+def _registry():
+    """The shipped entries, their modules imported on first use (a child process that imports one plant module,
+    the JSBSim linearization's, does not import the linear plants' numba kernels and scipy)."""
+    from . import aircraft, example_mimo, examples, jsbsim_plant, linear
+
+    return {
     "linear": _entry(linear, "linear state-space model from an aircraft file (exact ZOH)"),
     "example_3_3_1": _entry(examples, "thesis 3.3.1: xddot + 3 x xdot + 5 x^2 = b u"),
     "example_3_3_2": _entry(examples, "thesis 3.3.2: two coupled second-order systems"),
@@ -35,7 +39,15 @@ PLANTS = {
     "example_3_3_5": _entry(example_mimo, "thesis 3.3.5: two coupled second-order systems, coupled B(t)"),
     "aircraft": _entry(aircraft, "any aircraft by name: a linear-model file, a JSBSim aircraft file or a model of "
                                  "the installed jsbsim package; the type follows from what it names"),
-}
+    }
+
+
+def __getattr__(name):
+    """:data:`PLANTS`, the registry of shipped plant types (``{type name: entry}``), built on first use."""
+    if name == "PLANTS":
+        plants = globals()["PLANTS"] = _registry()
+        return plants
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def plant_entry(type_name, file=None):
@@ -65,10 +77,11 @@ def plant_entry(type_name, file=None):
         On key ``plant.type``: an unknown name, a module that cannot be imported, a missing attribute, or an
         object without ``SCHEMA`` or ``from_config`` (named).
     """
-    if isinstance(type_name, str) and type_name in PLANTS:
-        return PLANTS[type_name]
+    plants = globals().get("PLANTS") or __getattr__("PLANTS")
+    if isinstance(type_name, str) and type_name in plants:
+        return plants[type_name]
     if not is_external(type_name):
-        raise ScenarioError(file, "plant.type", "one of " + ", ".join(sorted(PLANTS)) + ", or " + EXTERNAL_FORM,
+        raise ScenarioError(file, "plant.type", "one of " + ", ".join(sorted(plants)) + ", or " + EXTERNAL_FORM,
                             type_name, has_got=True)
     try:
         obj = load_object(type_name)
