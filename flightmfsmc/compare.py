@@ -101,8 +101,8 @@ def preset_controller(name, file):
         p = base / PRESET_PATTERN.format(name)
     if not p.is_file():
         shipped = sorted(q.stem.rsplit("_", 1)[-1] for q in base.glob(PRESET_PATTERN.format("*"))) if base else []
-        raise ScenarioError(file, "--controllers", "'scenario' or 'mfsmc' (the scenario's own controller), a shipped preset ("
-                            + ", ".join(shipped) + ") or a TOML file with a [controller] table", name)
+        raise ScenarioError(file, "--controllers", "'scenario' or 'mfsmc' (the scenario's own controller), a shipped "
+                            "preset (" + ", ".join(shipped) + ") or a TOML file with a [controller] table", name)
     doc = scn.read_toml(p)
     if "controller" not in doc or not isinstance(doc["controller"], dict):
         raise ScenarioError(p, "controller", "a [controller] table")

@@ -224,7 +224,8 @@ class IncrementalRLS:
         names = [f"{prefix}_B_hat_{yd}_by_{u}" for yd in ydot_names for u in input_names]
         names += [f"{prefix}_P_trace_nd", f"{prefix}_lambda_nd"]
         # the error of the increment over the step divided by dt: the derivative's unit per second
-        names += [f"{prefix}_pred_err_{yd.split('_', 1)[0]}_{time_derivative(unit_suffix(yd))}" for yd in ydot_names]
+        names += [f"{prefix}_pred_err_{yd.split('_', 1)[0]}_{time_derivative(unit_suffix(yd))}"
+                  for yd in ydot_names]
         return names + [f"{prefix}_updated_flag"]
 
 

@@ -28,8 +28,9 @@ from .metrics import GivenStats, RunStats, summarize
 from . import simulation
 from .simulation import RunResult, log_columns, simulate, stop_reason
 
-__all__ = ["VERSIONED", "ENGINES", "figure_channels", "RUN_FILES", "RUN_FIGURES", "RUN_FIGURE_FORMATS", "RunOutput", "versions", "run_scenario",
-           "BYTES_PER_VALUE_CSV", "BYTES_PER_VALUE_PARQUET", "write_run", "read_run", "log_completeness"]
+__all__ = ["VERSIONED", "ENGINES", "figure_channels", "RUN_FILES", "RUN_FIGURES", "RUN_FIGURE_FORMATS", "RunOutput",
+           "versions", "run_scenario", "BYTES_PER_VALUE_CSV", "BYTES_PER_VALUE_PARQUET", "write_run", "read_run",
+           "log_completeness"]
 
 #: the files a run writes into its directory besides its figures (error.txt: the traceback of an error of the
 #: plant's or controller's code that stopped it)
@@ -324,7 +325,9 @@ def write_run(out, overrides=(), figures=True, figure_options=None):
     run into ``out.out_dir``."""
     d = out.out_dir
     cfg = out.setup.config
-    if out.log is not None:
+    if out.log is None:         # it streamed into d already (which _run_scenario cleared first)
+        d.mkdir(parents=True, exist_ok=True)
+    else:
         _clear_run_dir(d)
         out.log_path = write_log(out.log, d / ("log.parquet" if cfg["run"]["log_format"] == "parquet"
                                                else "log.csv"))

@@ -31,14 +31,14 @@ def _registry():
     from . import aircraft, example_mimo, examples, jsbsim_plant, linear
 
     return {
-    "linear": _entry(linear, "linear state-space model from an aircraft file (exact ZOH)"),
-    "example_3_3_1": _entry(examples, "thesis 3.3.1: xddot + 3 x xdot + 5 x^2 = b u"),
-    "example_3_3_2": _entry(examples, "thesis 3.3.2: two coupled second-order systems"),
-    "example_3_3_3": _entry(examples, "thesis 3.3.3: xdot + 7 x + 5 x^3 = b u"),
-    "jsbsim": _entry(jsbsim_plant, "JSBSim nonlinear aircraft from a [jsbsim] aircraft file, trimmed"),
-    "example_3_3_5": _entry(example_mimo, "thesis 3.3.5: two coupled second-order systems, coupled B(t)"),
-    "aircraft": _entry(aircraft, "any aircraft by name: a linear-model file, a JSBSim aircraft file or a model of "
-                                 "the installed jsbsim package; the type follows from what it names"),
+        "linear": _entry(linear, "linear state-space model from an aircraft file (exact ZOH)"),
+        "example_3_3_1": _entry(examples, "thesis 3.3.1: xddot + 3 x xdot + 5 x^2 = b u"),
+        "example_3_3_2": _entry(examples, "thesis 3.3.2: two coupled second-order systems"),
+        "example_3_3_3": _entry(examples, "thesis 3.3.3: xdot + 7 x + 5 x^3 = b u"),
+        "jsbsim": _entry(jsbsim_plant, "JSBSim nonlinear aircraft from a [jsbsim] aircraft file, trimmed"),
+        "example_3_3_5": _entry(example_mimo, "thesis 3.3.5: two coupled second-order systems, coupled B(t)"),
+        "aircraft": _entry(aircraft, "any aircraft by name: a linear-model file, a JSBSim aircraft file or a model of "
+                                     "the installed jsbsim package; the type follows from what it names"),
     }
 
 
