@@ -7,7 +7,6 @@ file expected to diverge must stop; one expected to track must complete);
 the B_hat error worked out by hand on a two-row log; and the table cells
 formatted by hand.
 """
-import copy
 import json
 from pathlib import Path
 

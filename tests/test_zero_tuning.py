@@ -70,10 +70,10 @@ def test_excitation_amplitude_follows_the_aircrafts_travel():
     assert out.log["da_rad_cmd"].max() == pytest.approx(0.03 * 0.35, rel=1e-12)
 
 
-def test_standard_errors_match_ordinary_least_squares():
-    # noisy samples of a known incremental model; RLS (no forgetting) from B = 0 converges to the LS fit,
-    # and the bounds' sigma must be the LS standard errors sqrt(s^2 (X^T X)^-1_jj)
-    rng = np.random.default_rng(1)
+def _identified(noise, seed):
+    """Noisy samples of a known incremental model fed to the RLS (no forgetting, from B = 0) and to zero tuning:
+    ``(cfg, zt, idt, dt, X, Z)``; ``noise`` the per-output standard deviation."""
+    rng = np.random.default_rng(seed)
     dt, n = 0.01, 400
     B = np.array([[3.0, 0.4], [0.1, -1.2]])
     A = np.array([[-2.0, 0.5], [0.3, -0.4]])
@@ -81,16 +81,28 @@ def test_standard_errors_match_ordinary_least_squares():
     cfg = {k: v.default for k, v in ZT_SCHEMA.items()}
     zt = ZeroTuning(cfg, dt, [0.03, 0.03], [3.0, 2.0], [1.0, 1.0], ["u1", "u2"], ["y1", "y2"])
     X = rng.normal(size=(n, 4))
-    Z = X @ np.hstack([B, A]).T + rng.normal(scale=[0.05, 0.02], size=(n, 2))
+    Z = X @ np.hstack([B, A]).T + rng.normal(scale=noise, size=(n, 2))
     # feed the increments through the identifier's own interface: cumulative sums make the increments X, Z
     cum = np.vstack([np.zeros((1, 6)), np.cumsum(np.hstack([Z, X]) * dt, axis=0)])
     for row in cum:
         idt.update(row[:2], row[2:4], row[4:])
         zt.observe(idt)
-    Bhat, G, sigma = zt.uncertainty(idt)
+    return cfg, zt, idt, dt, X, Z
+
+
+def _ls_standard_errors(X, Z):
+    """numpy's least squares of Z on X: the coefficients and the standard errors of the input columns."""
+    n, p = X.shape
     coef, res, *_ = np.linalg.lstsq(X, Z, rcond=None)
-    s2 = res / (n - 4)
-    se = np.sqrt(np.outer(s2, np.diag(np.linalg.inv(X.T @ X))))[:, :2]
+    return coef, np.sqrt(np.outer(res / (n - p), np.diag(np.linalg.inv(X.T @ X))))[:, :2]
+
+
+def test_standard_errors_match_ordinary_least_squares():
+    # RLS (no forgetting) from B = 0 converges to the LS fit, and the bounds' sigma must be the LS standard
+    # errors sqrt(s^2 (X^T X)^-1_jj)
+    cfg, zt, idt, dt, X, Z = _identified([0.05, 0.02], 1)
+    Bhat, G, sigma = zt.uncertainty(idt)
+    coef, se = _ls_standard_errors(X, Z)
     np.testing.assert_allclose(Bhat, coef[:2].T, rtol=0, atol=1e-4)     # RLS from a huge P0 is LS to rounding
     np.testing.assert_allclose(sigma, se, rtol=0.02)                   # P0 = 1e8 leaves 1e-8 of prior in P
 
@@ -186,22 +198,9 @@ def test_bounds_are_k_standard_errors_and_the_forgetting_horizon_is_memory_s():
     clip are both seen.  Oracle: numpy's lstsq on the same samples; tolerance 1e-4 relative (RLS from P0 = 1e8
     is least squares to rounding; the n - p correction alone is 5e-3).  The forgetting factor forgets a sample
     to 1/e after memory_s (oracle: that definition)."""
-    rng = np.random.default_rng(2)
-    dt, n = 0.01, 400
-    B = np.array([[3.0, 0.4], [0.1, -1.2]])
-    A = np.array([[-2.0, 0.5], [0.3, -0.4]])
-    idt = IncrementalRLS(dt, np.zeros((2, 2)), n_states=2, P0=1e8, lam_min=1.0, trace_max=1e12, min_excitation=0.0)
-    cfg = {k: v.default for k, v in ZT_SCHEMA.items()}
-    zt = ZeroTuning(cfg, dt, [0.03, 0.03], [3.0, 2.0], [1.0, 1.0], ["u1", "u2"], ["y1", "y2"])
-    X = rng.normal(size=(n, 4))
-    Z = X @ np.hstack([B, A]).T + rng.normal(scale=[0.05, 0.3], size=(n, 2))
-    cum = np.vstack([np.zeros((1, 6)), np.cumsum(np.hstack([Z, X]) * dt, axis=0)])
-    for row in cum:
-        idt.update(row[:2], row[2:4], row[4:])
-        zt.observe(idt)
+    cfg, zt, idt, dt, X, Z = _identified([0.05, 0.3], 2)
     Bhat, G, sigma = zt.uncertainty(idt)
-    coef, res, *_ = np.linalg.lstsq(X, Z, rcond=None)
-    se = np.sqrt(np.outer(res / (n - 4), np.diag(np.linalg.inv(X.T @ X))))[:, :2]
+    coef, se = _ls_standard_errors(X, Z)
     np.testing.assert_allclose(sigma, se, rtol=1e-4)
     want = np.clip(cfg["sigma_factor"] * se / np.abs(coef[:2].T), cfg["min_uncertainty"], cfg["max_uncertainty"])
     inside = (want > cfg["min_uncertainty"]) & (want < cfg["max_uncertainty"])
