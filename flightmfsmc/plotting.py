@@ -484,6 +484,9 @@ def write_run_figures(log, channels, inputs, out_dir, summary=None, title="", fo
         fig = make()
         if fig is None:
             continue
+        if title and fname != "tracking.png":     # every figure names its run (the tracking figure's title is it)
+            fig.suptitle(f"{fig.get_suptitle()}\n{title}", fontsize=9)
+            fig.tight_layout()
         for fmt in formats:
             p = out_dir / f"{Path(fname).stem}.{fmt}"
             fig.savefig(p, dpi=dpi)

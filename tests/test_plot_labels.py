@@ -4,6 +4,8 @@ identifier (``[radps]``).
 Oracle: the expected label of each name, written out by hand; and every column of a real run's log gets
 either a rendered unit or none (no unit token left in a label).
 """
+from pathlib import Path
+
 import pytest
 
 from conftest import SCENARIOS, THESIS
@@ -155,7 +157,7 @@ def test_a_run_directory_holds_only_the_figures_of_its_own_run(tmp_path):
     assert {p.rsplit(".", 1)[0] for p in first} <= set(RUN_FIGURES)
     fig = estimator_figure(zt.log, [{"name": "aileron", "y": "p_radps", "ydot": "pdot_radps2", "estimator": False},
                                     {"name": "rudder", "y": "r_radps", "ydot": "rdot_radps2", "estimator": False}])
-    assert len(fig.axes) == 2 and "thesis estimator" not in fig._suptitle.get_text()   # b_hat only
+    assert len(fig.axes) == 2 and "thesis estimator" not in fig.get_suptitle()   # b_hat only
     plt.close(fig)
     pid = run_scenario(THESIS.parent / "baselines" / "3_3_4_roll_pid.toml", ["run.t_final_s=1.5"], out_dir=d)
     assert sliding_figure(pid.log, [{"name": "aileron", "y": "p_radps", "ydot": "pdot_radps2"}]) is None
@@ -203,3 +205,24 @@ def test_the_sliding_figure_follows_deg():
     fig = sliding_figure(log, ch)
     assert fig.axes[0].get_ylabel() == "s [rad/s]"
     plt.close(fig)
+
+
+def test_every_run_figure_names_its_run(tmp_path, monkeypatch):
+    """Each figure of a run carries the scenario's title (a figure lifted out of a run directory still says which
+    run it is).  Oracle: the titles recorded at savefig."""
+    import matplotlib.figure
+
+    from flightmfsmc.runner import run_scenario
+
+    seen = {}
+    real = matplotlib.figure.Figure.savefig
+
+    def record(self, path, *a, **k):
+        seen[Path(path).name] = self.get_suptitle()
+        return real(self, path, *a, **k)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", record)
+    out = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=0.5", "run.transient_s=0.1"], out_dir=tmp_path / "r")
+    title = out.setup.config["meta"]["title"]
+    assert set(seen) == {"tracking.png", "control.png", "attitude.png", "sliding.png"}
+    assert all(title in s for s in seen.values()), seen
