@@ -19,6 +19,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import pandas as pd  # noqa: E402
 
 plt.rcParams.update({"figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3, "font.size": 9,
@@ -569,6 +570,7 @@ def sweep_histogram_figure(hist, metric, path, title=""):
     ax.bar(lo, n, width=hi - lo, align="edge", color="tab:blue", edgecolor="white")
     ax.set_xlabel(metric_label(metric))
     ax.set_ylabel("runs")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))   # counts: whole runs on the axis
     ax.set_title(title or f"{metric} over the sweep")
     fig.tight_layout()
     fig.savefig(path)

@@ -226,3 +226,25 @@ def test_every_run_figure_names_its_run(tmp_path, monkeypatch):
     title = out.setup.config["meta"]["title"]
     assert set(seen) == {"tracking.png", "control.png", "attitude.png", "sliding.png"}
     assert all(title in s for s in seen.values()), seen
+
+
+def test_a_sweep_histogram_counts_whole_runs(tmp_path, monkeypatch):
+    """Oracle: a count is a whole number of runs, so every tick of the count axis is an integer (3 runs in all
+    gave ticks 0.5, 1.5, ...)."""
+    import matplotlib.figure
+    import pandas as pd
+
+    from flightmfsmc.plotting import sweep_histogram_figure
+
+    ticks = []
+    real = matplotlib.figure.Figure.savefig
+
+    def record(self, path, *a, **k):
+        self.canvas.draw()
+        ticks.extend(self.axes[0].get_yticks())
+        return real(self, path, *a, **k)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", record)
+    hist = pd.DataFrame({"bin_low": [0.0, 1.0, 2.0], "bin_high": [1.0, 2.0, 3.0], "count": [1, 3, 2]})
+    sweep_histogram_figure(hist, "p_radps.max_error_pct", tmp_path / "h.png")
+    assert ticks and all(float(t).is_integer() for t in ticks), ticks
