@@ -480,8 +480,11 @@ def _figure_grid(table, out):
         err = r["p_max_error_pct"].iloc[0] if len(r) else float("nan")
         ax.set_title(f"{p.stem}  {_cell(err, 1)} %", fontsize=7)
         ax.tick_params(labelsize=6)
-    for ax in list(axes.flat)[n:]:
-        ax.set_visible(False)
+    for k in range(n, rows * cols):
+        r, c = divmod(k, cols)
+        axes[r, c].set_visible(False)
+        if r > 0:       # the panel above is the bottom of its column: it shows the time axis (shared x)
+            axes[r - 1, c].tick_params(labelbottom=True)
     fig.supxlabel("t [s]", fontsize=8)
     fig.supylabel("roll rate p [deg/s]", fontsize=8)
     fig.suptitle("Zero-tuning SISO MFSMC, coordinated roll-rate pulse (title: p max error)", fontsize=9)
