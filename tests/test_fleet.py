@@ -164,3 +164,33 @@ def test_a_fleet_row_takes_the_worst_channel_and_the_identified_diagonal(monkeyp
         (3.0, 7.0, 36.5, 2.83)
     assert (row["p_max_error_pct"], row["r_max_error_pct"], row["beta_max_deg"], row["warnings"]) == \
         (1.5, 0.5, 0.4, "w1; w2")
+
+
+def test_the_grid_figure_shows_a_time_axis_under_every_column(tmp_path, monkeypatch):
+    """Eight aircraft on a grid of 6 columns: the second row has two panels, so columns 3-6 end on the first row,
+    whose panels must carry the time labels (sharex hides them above the bottom row).  Oracle: the grid's
+    arithmetic (8 = 6 + 2) and matplotlib's own tick parameters at savefig."""
+    import json
+
+    import matplotlib.figure
+
+    from flightmfsmc import fleet
+
+    (tmp_path / "traces").mkdir()
+    rows = []
+    for i in range(8):
+        (tmp_path / "traces" / f"a{i}.json").write_text(json.dumps({"t_s": [0.0, 1.0], "p_radps": [0.0, 0.1],
+                                                                     "p_radps_ref": [0.0, 0.1]}))
+        rows.append({"aircraft": f"a{i}", "scenario": "roll_step", "controller": "mfsmc_siso", "p_max_error_pct": 1.0})
+    shown = {}
+    real = matplotlib.figure.Figure.savefig
+
+    def record(self, path, *a, **k):
+        for ax in self.axes:
+            if ax.get_visible():
+                shown[ax.get_title().split()[0]] = ax.xaxis.get_tick_params(which="major").get("labelbottom", True)
+        return real(self, path, *a, **k)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", record)
+    fleet._figure_grid(pd.DataFrame(rows), tmp_path)
+    assert [k for k, v in sorted(shown.items()) if v] == ["a2", "a3", "a4", "a5", "a6", "a7"]
