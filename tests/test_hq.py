@@ -414,3 +414,37 @@ def test_the_class_iii_frequency_exemption_is_class_iii_only():
 
     assert dutch_roll_level(0.9, 0.39, "I", "A", class_iii_wn_exempt=True) == 4
     assert dutch_roll_level(0.9, 0.39, "III", "A", class_iii_wn_exempt=True) == 1
+
+
+def test_the_time_delay_level_is_the_fitted_delays(monkeypatch):
+    """The closed-loop Levels take the LOES fit's own time delay: a fit with tau 0.22 s is Level 3 by the table
+    (0.10 / 0.20 / 0.25 s), whatever the run.  Oracle: the table by hand; the fit replaced by a known one."""
+    from flightmfsmc.hq import experiments
+
+    real = experiments.fit_roll_loes
+
+    def fit(*a, **k):
+        out = real(*a, **k)
+        return dict(out, tau_s=0.22)
+
+    monkeypatch.setattr(experiments, "fit_roll_loes", fit)
+    res = hq.closed_loop_hq_from_run(THESIS / "3_3_4_roll.toml", "aileron", duration_s=10.0, w_band_radps=(1.0, 10.0),
+                                     n_freq=12)
+    assert res["levels"]["time_delay"] == 3 and res["level"] == 3
+
+
+def test_time_to_bank_through_a_printed_numerator_filter_and_any_lead():
+    """The roll-rate step is scaled by its filter's DC gain, K / w_n for the printed numerator: a printed filter of
+    gain K w_n is the unity filter of gain K (the same transfer function), so both reach the bank angle at the
+    same time; and the time is counted from the step, so a longer lead changes nothing.  Oracle: those
+    identities, to 1 ms (one plant step)."""
+    base = ["channels.aileron.command.filter=\"second_order\"", "channels.aileron.command.wn_radps=2.0",
+            "channels.aileron.command.zeta=0.8"]
+    unity = hq.closed_loop_time_to_bank(THESIS / "3_3_4_roll.toml", base + ["channels.aileron.command.gain=1.5"])
+    printed = hq.closed_loop_time_to_bank(THESIS / "3_3_4_roll.toml", base + [
+        "channels.aileron.command.gain=3.0", "channels.aileron.command.numerator=\"printed\""])
+    later = hq.closed_loop_time_to_bank(THESIS / "3_3_4_roll.toml", base + ["channels.aileron.command.gain=1.5"],
+                                        lead_s=1.0)
+    assert math.isfinite(unity["time_s"]) and unity["time_s"] > 0
+    assert printed["time_s"] == pytest.approx(unity["time_s"], abs=1e-3)
+    assert later["time_s"] == pytest.approx(unity["time_s"], abs=1e-3)
