@@ -390,6 +390,11 @@ def test_bad_sweep_files_name_file_and_key(tmp_path):
                                              'grid = [2.0]\n'))
     with pytest.raises(ScenarioError, match="exactly one of"):
         load_sweep(p)
+    # a bad override of the sweep's own set is the sweep file's error, on sweep.set, with the base's reason
+    p = _write(tmp_path, _sweep_text().replace('set = ["run.t_final_s=1.0"', 'set = ["run.t_final=1.0"'))
+    with pytest.raises(ScenarioError) as err:
+        Plan(*load_sweep(p))
+    assert err.value.key == "sweep.set" and str(p) in str(err.value) and "unknown key 't_final'" in str(err.value)
 
 
 def test_shipped_sweeps():

@@ -8,6 +8,7 @@ of the sweep modules.
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
 from pathlib import Path
@@ -157,8 +158,18 @@ class Plan:
         self.base = Path(cfg["base"])
         self.params = cfg["params"]
         doc = scn.read_scenario(self.base)
-        self.base_doc = scn.apply_overrides(doc, cfg["set"], self.base)
-        self.base_cfg = scn.resolve(self.base_doc, self.base)
+        try:
+            self.base_doc = scn.apply_overrides(copy.deepcopy(doc), cfg["set"], self.base)
+            self.base_cfg = scn.resolve(self.base_doc, self.base)
+        except ScenarioError as exc:
+            if not cfg["set"]:
+                raise
+            try:            # the base scenario alone: its own error is its file's, not the sweep's
+                scn.resolve(doc, self.base)
+            except ScenarioError:
+                raise exc from None
+            raise ScenarioError(self.path, "sweep.set", f"overrides that the base scenario {self.base.name} accepts "
+                                f"({exc})", cfg["set"]) from None
         self.grid = [p for p in self.params if p["grid"] is not None]
         self.grid_size = int(np.prod([len(p["grid"]) for p in self.grid])) if self.grid else 1
         self.total = self.grid_size * cfg["runs"]
