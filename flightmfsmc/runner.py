@@ -341,6 +341,10 @@ def write_run(out, overrides=(), figures=True, figure_options=None):
             else None,
             "log_file": out.log_path.name, "wall_time_s": out.wall_s, "engine": out.engine,
             "columns": columns}
+    if out.summary.get("zero_tuning") is not None:
+        # the law's gains and bounds zero tuning derived at the engagement, which scenario_resolved cannot hold
+        # (its controller table keeps the keys' defaults: zero tuning refuses them as input)
+        meta["flown_controller"] = {"derived_by": "zero tuning", **_jsonable(out.summary["zero_tuning"])}
     (d / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
     (d / "summary.json").write_text(json.dumps(_jsonable(out.summary), indent=2) + "\n")
     if out.error is not None:

@@ -207,3 +207,17 @@ def test_bounds_are_k_standard_errors_and_the_forgetting_horizon_is_memory_s():
     assert inside.sum() >= 1          # the test sees k, not only the clip
     np.testing.assert_allclose(G, want, rtol=1e-4)
     assert zt.forgetting() ** (cfg["memory_s"] / dt) == pytest.approx(math.exp(-1.0), rel=1e-9)
+
+
+def test_meta_records_the_gains_zero_tuning_flew(tmp_path):
+    """meta.json's scenario holds the controller keys' defaults (zero tuning refuses them as input); the gains
+    flown are recorded beside it.  Oracle: the bandwidth rule, lambda = 3 / tau = 3 / 0.3 s on the aileron."""
+    import json
+
+    out = run_scenario(ROLL, ["plant.aircraft=thesis_lateral", "run.t_final_s=1.0"], out_dir=tmp_path / "r",
+                       figures=False)
+    meta = json.loads((tmp_path / "r" / "meta.json").read_text())
+    flown = meta["flown_controller"]
+    assert flown["derived_by"] == "zero tuning"
+    assert flown["channels"]["aileron"]["lambda"] == pytest.approx(3 / 0.3)
+    assert flown["channels"] == json.loads(json.dumps(out.summary["zero_tuning"]["channels"]))
