@@ -352,6 +352,17 @@ def _sigterm_as_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
+def _from_set(exc, sets):
+    """``" (given by --set KEY=VALUE)"`` when the bad key of ``exc`` is one a ``--set`` override wrote (the message
+    names the scenario file, which does not hold that value), else ``""``."""
+    key = getattr(exc, "key", None)
+    for s in sets or ():
+        k = s.split("=", 1)[0].strip()
+        if key and (key == k or key.startswith(k + ".") or k.startswith(key + ".")):
+            return f" (given by --set {s})"
+    return ""
+
+
 def _traceback_file(exc):
     """Write ``exc``'s traceback to a new file in the temporary directory; ``'traceback in <file>'``, or why not."""
     import tempfile
@@ -381,7 +392,7 @@ def main(argv=None):
         print("flightmfsmc: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except ScenarioError as exc:
-        print(f"flightmfsmc: error: {exc}", file=sys.stderr)
+        print(f"flightmfsmc: error: {exc}{_from_set(exc, getattr(args, 'set', None))}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except BrokenPipeError:      # the reader went away (``flightmfsmc list | head``): nothing to say to it
         try:

@@ -270,3 +270,14 @@ def test_a_final_time_between_two_steps_is_refused_naming_the_nearest(capsys, tm
     code, err = _cli(capsys, "run", ROLL, "--set", "run.t_final_s=0.002", "--set", "run.transient_s=0",
                      "--out", tmp_path / "o", "--no-figures")
     assert code == 0, err
+
+
+def test_an_error_in_a_set_value_says_it_came_from_set(capsys, tmp_path):
+    """The message names the scenario file, which does not hold the bad value: it says which --set gave it;
+    an error of the file's own keys does not.  Oracle: the overrides given."""
+    code, err = _cli(capsys, "run", ROLL, "--set", "run.t_final=3", "--out", tmp_path / "o")
+    assert code == 2 and "key 'run.t_final'" in err and "(given by --set run.t_final=3)" in err
+    code, err = _cli(capsys, "run", ROLL, "--set", "controller.aileron={lambda=-1.0}", "--out", tmp_path / "o")
+    assert code == 2 and "given by --set controller.aileron=" in err
+    code, err = _cli(capsys, "run", ROLL, "--set", "run.dt_s=1e-300", "--out", tmp_path / "o")
+    assert code == 2 and "run.t_final_s" in err and "given by --set" not in err   # a relation: not that key
