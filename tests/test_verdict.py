@@ -146,3 +146,20 @@ def test_swapped_mfsmc_bounds_are_named():
     assert verdict(_summary(), cfg)[0] == "clean"
     cfg["controller"]["B_low"] = [[1.0, -12.0], [0.1, 1.0]]
     assert any("[0][1]: -12 against -9.7" in x for x in verdict(_summary(), cfg)[1])
+
+
+def test_the_default_thesis_run_carries_its_notes_and_stays_clean(capsys, tmp_path):
+    """The thesis 3.3.4 roll step, 2 s: r held at 0 through a 20 rad/s roll (uncoordinated) on a model without
+    surface limits.  Its summary notes the sideslip at its own beta_max_deg and both commands past 90 deg, and
+    the command line prints them under a clean verdict.  Oracle: the summary's own numbers."""
+    from conftest import THESIS
+    from flightmfsmc.cli import main
+    from flightmfsmc.runner import run_scenario
+
+    s = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=2"]).summary
+    assert s["verdict"] == "clean" and s["beta_max_deg"] > 5.0
+    assert s["notes"][0].startswith(f"sideslip reached {s['beta_max_deg']:.1f} deg")
+    assert [n.split("_cmd")[0] for n in s["notes"][1:]] == ["da_rad", "dr_rad"]
+    assert main(["run", str(THESIS / "3_3_4_roll.toml"), "--set", "run.t_final_s=2", "--no-figures", "--out",
+                 str(tmp_path / "r")]) == 0
+    assert capsys.readouterr().out.count("\n  note: ") == 3
