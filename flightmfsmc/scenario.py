@@ -297,9 +297,11 @@ def resolve(doc, file=None):
         raise ScenarioError(file, None, "a TOML document")
     unknown = [k for k in doc if k not in TOP_KEYS]
     if unknown:
+        other = {"compare": "a comparison file: flightmfsmc compare FILE runs it",
+                 "sweep": "a sweep file: flightmfsmc sweep FILE runs it"}.get(unknown[0])
         raise ScenarioError(file, unknown[0], "one of the valid top-level keys: extends (in a file), "
                             + ", ".join(TOP_KEYS),
-                            f"unknown key {unknown[0]!r}", has_got=True)
+                            f"unknown key {unknown[0]!r}" + (f" ({other})" if other else ""), has_got=True)
     for key in ("plant", "channels", "controller"):
         if key not in doc:
             raise ScenarioError(file, key, f"a [{key}] table (required)")

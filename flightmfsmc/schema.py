@@ -8,6 +8,7 @@ not know what any key means: schemas live beside the code they configure.
 """
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 
@@ -141,8 +142,10 @@ def validate(table, schema, file=None, prefix=""):
     unknown = [k for k in table if k not in schema]
     if unknown:
         key = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        near = difflib.get_close_matches(str(unknown[0]), [str(k) for k in schema], n=1)
         raise ScenarioError(file, key, "one of the valid keys: " + ", ".join(sorted(schema)),
-                            f"unknown key {unknown[0]!r}", has_got=True)
+                            f"unknown key {unknown[0]!r}" + (f" (did you mean {near[0]!r}?)" if near else ""),
+                            has_got=True)
     for name, spec in schema.items():
         key = f"{prefix}.{name}" if prefix else name
         if isinstance(spec, Field):

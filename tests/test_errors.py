@@ -131,3 +131,17 @@ def test_zero_tuning_uncertainty_bounds_in_the_wrong_order_are_refused():
                                                             "controller.zero_tuning.min_uncertainty=0.6",
                                                             "controller.zero_tuning.max_uncertainty=0.5"])
     assert exc.value.key == "controller.zero_tuning"
+
+
+def test_an_unknown_key_names_the_nearest_valid_one_and_a_file_of_another_kind_its_command(tmp_path):
+    """A mistyped key gets the closest valid one (difflib); a comparison file given to run names its command.
+    Oracle: the schema's own keys; the comparison file's top table."""
+    from conftest import SCENARIOS
+
+    with pytest.raises(ScenarioError, match=r"unknown key 't_final' \(did you mean 't_final_s'\?\)"):
+        run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final=3"])
+    with pytest.raises(ScenarioError) as exc:
+        run_scenario(THESIS / "3_3_4_roll.toml", ["run.zzzz=3"])
+    assert "did you mean" not in str(exc.value)          # nothing close: no guess
+    with pytest.raises(ScenarioError, match="a comparison file: flightmfsmc compare FILE runs it"):
+        run_scenario(SCENARIOS / "compare" / "controllers_roll.toml")
