@@ -36,9 +36,15 @@ def _print_summary(summary, out_dir, figures=True):
         print(f"  {name:>14s}: max error {'-' if err is None else f'{err:.3f}'} %, "
               f"rms error {m['rms_error'] if m['rms_error'] is None else round(m['rms_error'], 5)}, "
               f"max |u| {m['max_abs_u'] if m['max_abs_u'] is None else round(m['max_abs_u'], 4)}, "
-              f"chatter {m['chatter_index'] if m['chatter_index'] is None else round(m['chatter_index'], 3)}")
+              f"chatter {m['chatter_index'] if m['chatter_index'] is None else round(m['chatter_index'], 3)}"
+              + _after_transient(m.get("chatter_index_after_transient")))
     if out_dir:
         print(f"wrote {out_dir}/ (log, meta.json, summary.json" + (", figures)" if figures else ")"))
+
+
+def _after_transient(ci):
+    """The chatter index after the transient window, which the verdict judges, beside the whole run's."""
+    return "" if ci is None else f" ({round(ci, 3)} after the transient)"
 
 
 def cmd_run(args):

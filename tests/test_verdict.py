@@ -163,3 +163,19 @@ def test_the_default_thesis_run_carries_its_notes_and_stays_clean(capsys, tmp_pa
     assert main(["run", str(THESIS / "3_3_4_roll.toml"), "--set", "run.t_final_s=2", "--no-figures", "--out",
                  str(tmp_path / "r")]) == 0
     assert capsys.readouterr().out.count("\n  note: ") == 3
+
+
+def test_the_command_line_prints_the_chatter_index_the_verdict_judges(capsys, tmp_path):
+    """3.3.3: whole run 1.506 (a miss of the thesis's 1.5), after the transient 1.003 (clean): both printed, so
+    the console and the verdict agree.  Oracle: summary.json's own two indices."""
+    import json
+
+    from conftest import THESIS
+    from flightmfsmc.cli import main
+
+    assert main(["run", str(THESIS / "3_3_3.toml"), "--no-figures", "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    m = json.loads((tmp_path / "r" / "summary.json").read_text())["channels"]["x_ndps"]
+    assert f"chatter {round(m['chatter_index'], 3)} ({round(m['chatter_index_after_transient'], 3)} after the " \
+           "transient)" in out
+    assert m["chatter_index"] > 1.5 > m["chatter_index_after_transient"] and "verdict: clean" in out
