@@ -300,10 +300,12 @@ def run_variants(cfg, cpath, out_dir, progress=print, overrides=()):
     from .plotting import overlay_figure
 
     figures = []
+    # with several model factors only the nominal runs are overlaid (their logs are the ones kept): say so
+    title = cfg["title"] + (" (the runs with the nominal model, factor 1)" if len(factors) > 1 else "")
     for sig in signals:
         have = {k: v for k, v in logs.items() if sig in v}
         if have:
-            figures.append(overlay_figure(have, sig, out_dir / f"overlay_{sig}.png", cfg["title"]))
+            figures.append(overlay_figure(have, sig, out_dir / f"overlay_{sig}.png", title))
     write_tables(rows, out_dir, cfg["title"])
     (out_dir / "compare.json").write_text(json.dumps({"file": str(cpath), "title": cfg["title"], "rows": rows},
                                                      indent=1, default=float) + "\n")

@@ -63,7 +63,7 @@ def test_every_shipped_comparison_runs(rel, tmp_path):
     assert figs and all(f.is_file() for f in figs)
 
 
-def test_mismatch_factor_scales_the_named_keys_and_ratios_refer_to_nominal(tmp_path):
+def test_mismatch_factor_scales_the_named_keys_and_ratios_refer_to_nominal(tmp_path, monkeypatch):
     thesis = THESIS.as_posix()
     p = _write(tmp_path, f'''
 [compare]
@@ -74,7 +74,19 @@ label = "siso"
 scenario = "{thesis}/3_3_4_roll.toml"
 scale = ["controller.aileron.b_upp0", "controller.aileron.b_low0"]
 ''')
+    import matplotlib.figure
+
+    titles = []
+    real = matplotlib.figure.Figure.savefig
+
+    def record(self, path, *a, **k):
+        titles.extend(ax.get_title() for ax in self.axes)
+        return real(self, path, *a, **k)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", record)
     rows, _ = run_compare(p, tmp_path / "out", progress=lambda s: None)
+    # the overlays draw the nominal runs only, and say so
+    assert titles and any("the runs with the nominal model, factor 1" in t for t in titles)
     # oracle: the same run with the bounds halved by hand
     alone = run_scenario(THESIS / "3_3_4_roll.toml", ["run.t_final_s=1.5", "controller.aileron.b_upp0=21.89454",
                                                       "controller.aileron.b_low0=14.59636"]).summary
