@@ -165,7 +165,7 @@ def _run_scenario(scenario, overrides, out_dir, figures, source, figure_options=
     if figures:
         from .plotting import FigureData
 
-        data = FigureData(_figure_channels(setup), int(round(run["t_final_s"] / setup.plant.dt)) + 1)
+        data = FigureData(figure_channels(setup.config), int(round(run["t_final_s"] / setup.plant.dt)) + 1)
     t0 = time.perf_counter()
     with LogWriter(log_path) as writer:
         def sink(chunk):
@@ -267,10 +267,6 @@ def figure_channels(cfg):
             for n, c in cfg["channels"].items()]
 
 
-def _figure_channels(setup):
-    return figure_channels(setup.config)
-
-
 # measured on the 3.3.4 roll case: 17-20 bytes per value in the CSV; the estimates round it up
 BYTES_PER_VALUE_CSV, BYTES_PER_VALUE_PARQUET = 24, 10
 
@@ -358,7 +354,7 @@ def write_run(out, overrides=(), figures=True, figure_options=None):
         if source is None:
             source = read_log(out.log_path)
         title = cfg["meta"]["title"] or (out.setup.path.stem if out.setup.path else "")
-        write_run_figures(source, _figure_channels(out.setup), list(out.setup.plant.input_names), d, out.summary,
+        write_run_figures(source, figure_channels(out.setup.config), list(out.setup.plant.input_names), d, out.summary,
                           title, **(figure_options or {}))
     return d
 

@@ -296,12 +296,7 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
         sensors.reset(seed)
     controller.reset(seed)
     d = [a.d for a in actuators]
-    try:
-        y = list(y)
-    except TypeError:
-        raise not_outputs(y, len(plant.output_names), plant, "reset") from None
-    if len(y) != len(plant.output_names):
-        raise not_outputs(y, len(plant.output_names), plant, "reset")
+    y = _outputs_list(y, len(plant.output_names), plant, "reset")
     true = y + d
     meas = sensors.measure(true) if sensors is not None else true
     u = [0.0] * n_in
@@ -418,7 +413,7 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
                     d_plant = d
                 y = plant.step(d_plant)
                 if type(y) is not list or len(y) != q_out:
-                    y = _outputs_list(y, q_out, plant)
+                    y = _outputs_list(y, q_out, plant, "step")
                 true = y + d
                 meas = sensors.measure(true) if sensors is not None else true
         except _SinkError:
@@ -447,15 +442,15 @@ def simulate(plant, actuators, controller, channels, t_final_s, controller_every
     return RunResult(log=log, status=status, reason=reason, t_stop_s=t_stop, meta=meta, error=error)
 
 
-def _outputs_list(y, q, plant):
-    """``y`` as the list of the plant's ``q`` outputs (a tuple or array of them), or the TypeError of
-    :func:`not_outputs` for anything else (a wrong count, not a sequence)."""
+def _outputs_list(y, q, plant, method):
+    """``y``, what the plant's ``method`` returned, as the list of its ``q`` outputs (from a list, tuple or array of
+    them), or the TypeError of :func:`not_outputs` for anything else (a wrong count, not a sequence)."""
     try:
         y = list(y)
     except TypeError:
-        raise not_outputs(y, q, plant, "step") from None
+        raise not_outputs(y, q, plant, method) from None
     if len(y) != q:
-        raise not_outputs(y, q, plant, "step")
+        raise not_outputs(y, q, plant, method)
     return y
 
 

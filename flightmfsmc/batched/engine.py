@@ -490,9 +490,10 @@ class _Engine:
         input (``Dp[r]``, with faults what they leave of it) into ``Y[r]``; 0, or 1 with what it raised kept in
         :attr:`errors`.  A matrix fault of plant step k reaches the run's own plant (its ``set_matrices``) before
         that step.  Outputs that are not ``q`` numbers (a wrong count or values that are not numbers, in
-        ``struct``'s packing; not a sequence, in the unpacking of ``y``) are a broken plant, not a diverged run: a
-        TypeError (re-raised, as the per-step loop raises on them).  The names it reads are bound once: it runs
-        at every plant step."""
+        ``struct``'s packing; not a sequence, in the unpacking of ``y``) are a broken plant, not a diverged run: the
+        TypeError of :func:`~flightmfsmc.simulation.not_outputs`, which stops the run as the per-step loop stops it
+        (an error of the code, :attr:`BatchResult.error`).  The names it reads are bound once: it runs at every
+        plant step."""
         steps = [p.step for p in self.plants]
         rows, errors, put, y_bytes, q = self._in_rows, self.errors, self._put_y, self._y_bytes, self.q
         matrix_steps, calls = self._matrix_steps, [0] * self.N      # plant steps called back per run
@@ -506,7 +507,7 @@ class _Engine:
                     if mats is not None:
                         self.plants[r].set_matrices(*mats)
                 y = steps[r](rows[r][:])
-            except BaseException as exc:    # carried past the compiled code, judged by run()
+            except BaseException as exc:    # carried past the compiled code, worded by _results
                 errors[r] = exc
                 return 1
             try:
