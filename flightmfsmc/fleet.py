@@ -78,6 +78,15 @@ def _scenario_files(scenarios_dir=None):
     return files
 
 
+def _with_controller(doc, controller, path):
+    """A copy of the scenario document ``doc`` flown by the fleet's ``controller`` (its table, or the scenario's own)."""
+    doc = copy.deepcopy(doc)
+    table = _controller_table(controller, path)
+    if table is not None:
+        doc["controller"] = table
+    return doc
+
+
 def _check_overrides(files, controllers, aircraft, overrides):
     """Refuse, before any run, an override that the fleet's runs would refuse (a ScenarioError naming the file,
     the key and the expectation, as ``flightmfsmc run`` gives): each scenario and controller is resolved on the
@@ -91,10 +100,7 @@ def _check_overrides(files, controllers, aircraft, overrides):
         path = Path(f)
         doc = read_scenario(path)
         for ctrl in controllers:
-            d = copy.deepcopy(doc)
-            table = _controller_table(ctrl, path)
-            if table is not None:
-                d["controller"] = table
+            d = _with_controller(doc, ctrl, path)
             base = [f"plant.aircraft={aircraft}"]
             try:
                 resolve(apply_overrides(copy.deepcopy(d), base, path), path)
@@ -107,12 +113,9 @@ def _run_row(doc, path, aircraft_file, controller, overrides):
     """Fly one scenario document on one aircraft file with one controller; return its row fields."""
     from .runner import run_scenario
 
-    doc = copy.deepcopy(doc)
     t0 = time.perf_counter()
     try:
-        table = _controller_table(controller, path)
-        if table is not None:
-            doc["controller"] = table
+        doc = _with_controller(doc, controller, path)
         out = run_scenario(doc, [f"plant.aircraft={aircraft_file}", *overrides], source=path, figures=False)
     except ScenarioError as exc:
         return {"status": "error", "verdict": "warnings", "warnings": str(exc), "wall_s": time.perf_counter() - t0}, None
